@@ -1,0 +1,5 @@
+"""Closed-form solutions used to verify the solver."""
+
+from .lame import LameCylinder
+
+__all__ = ["LameCylinder"]

@@ -1,0 +1,95 @@
+"""The padded point-node interaction table that every basis and recovery produces.
+
+Assembly, transfers and recoveries only see :class:`Interactions`, never the basis that
+made it, so adding a basis touches no core file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from .._types import FloatArray, IntArray
+from ..grid.structured import StructuredGrid
+from ..registry import Registry
+
+
+@dataclass(frozen=True)
+class Interactions:
+    """Functions of each point over its (padded) node set.
+
+    Attributes
+    ----------
+    node : (n, k) int array
+        Node ids; padded slots hold a valid id with zero N and dN.
+    N : (n, k) array
+        Function values at the points.
+    dN : (n, k, 2) array
+        Physical gradients [1/m].
+    cell : (n,) int array
+        The cell that holds each point.
+    """
+
+    node: IntArray
+    N: FloatArray
+    dN: FloatArray
+    cell: IntArray
+
+    @property
+    def n_points(self) -> int:
+        """Number of points."""
+        return int(self.node.shape[0])
+
+    def dofs(self) -> IntArray:
+        """(n, 2k) global DOFs in B-column order (x of node 0, y of node 0, x of node 1...)."""
+        return (2 * self.node[:, :, None] + np.array([0, 1])).reshape(self.node.shape[0], -1)
+
+    def gather(self, du: FloatArray) -> FloatArray:
+        """Nodal vectors (n_node, 2) -> per-point local values (n, k, 2)."""
+        return du[self.node]
+
+    def interpolate(self, du: FloatArray) -> FloatArray:
+        """Σ_a N_a u_a at each point: (n_node, 2) -> (n, 2)."""
+        return np.einsum("pk,pkc->pc", self.N, du[self.node])
+
+    def scatter(self, values: FloatArray, n_nodes: int) -> FloatArray:
+        """Σ_p N_ap q_p: per-point vectors (n, 2) -> nodal vectors (n_node, 2)."""
+        out = np.empty((n_nodes, values.shape[1]))
+        for c in range(values.shape[1]):
+            out[:, c] = np.bincount(
+                self.node.ravel(), weights=(self.N * values[:, c : c + 1]).ravel(), minlength=n_nodes
+            )
+        return out
+
+    def touched_nodes(self, n_nodes: int) -> np.ndarray:
+        """(n_node,) bool: nodes with a non-zero function value or gradient at some point."""
+        nonzero = (self.N != 0.0) | np.any(self.dN != 0.0, axis=2)
+        mask = np.zeros(n_nodes, dtype=bool)
+        mask[self.node[nonzero]] = True
+        return mask
+
+
+class Basis(Protocol):
+    """A basis maps point data to interactions on a grid."""
+
+    name: str
+
+    def supports(self, grid: StructuredGrid) -> None:
+        """Raise CmpmInputError if this basis cannot be used on ``grid``."""
+        ...
+
+    def interactions(
+        self, grid: StructuredGrid, position: FloatArray, cell: IntArray, local: FloatArray
+    ) -> Interactions:
+        """Interactions of points at ``position`` located in ``cell`` at ``local`` (ξ, η)."""
+        ...
+
+
+BASES: Registry[Basis] = Registry("basis")
+
+
+def get_basis(name: str) -> Basis:
+    """Basis by registry name."""
+    return BASES.get(name)

@@ -1,0 +1,44 @@
+"""Standard MPM basis: the FE shape functions of the cell that holds the point."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .._types import FloatArray, IntArray
+from ..grid.structured import StructuredGrid
+from .base import BASES, Interactions
+
+
+@BASES.register("standard")
+@dataclass(frozen=True)
+class StandardBasis:
+    """N_a(ξ_p) of the Q4/Q8 cell that contains the point (spec §3).
+
+    On a rectangular cell ∂N/∂x = (2/h_x) ∂N/∂ξ and ∂N/∂y = (2/h_y) ∂N/∂η (spec §3.3).
+    Local coordinates outside [-1, 1] extrapolate the cell's polynomial.
+    """
+
+    name: str = "standard"
+
+    def supports(self, grid: StructuredGrid) -> None:
+        """Every structured Q4/Q8 grid is supported."""
+
+    def interactions(
+        self, grid: StructuredGrid, position: FloatArray, cell: IntArray, local: FloatArray
+    ) -> Interactions:
+        """Interactions of n points over the n_en nodes of their cells.
+
+        Parameters
+        ----------
+        grid : StructuredGrid
+        position : (n, 2) array (unused; the local coordinates carry the position)
+        cell : (n,) int array
+        local : (n, 2) array of (ξ, η)
+        """
+        el = grid.element
+        N = el.shape(local[:, 0], local[:, 1])
+        dN = el.dshape(local[:, 0], local[:, 1]).copy()
+        h = grid.cell_size(cell)
+        dN[:, :, 0] *= 2.0 / h[:, 0:1]
+        dN[:, :, 1] *= 2.0 / h[:, 1:2]
+        return Interactions(grid.cells[cell], N, dN, cell)

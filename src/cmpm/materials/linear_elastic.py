@@ -1,0 +1,64 @@
+"""Isotropic linear elasticity (spec §3.5)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._types import FloatArray
+from ..errors import CmpmInputError, require_positive
+from .base import MATERIALS
+
+
+@MATERIALS.register("linear_elastic")
+@dataclass(frozen=True)
+class LinearElastic:
+    """Hooke's law in the 4-slot Voigt order [xx, yy, zz, xy] (engineering shear strain).
+
+    Parameters
+    ----------
+    E : float
+        Young's modulus [kPa], > 0.
+    nu : float
+        Poisson's ratio, -1 < ν < 0.5.
+    """
+
+    E: float
+    nu: float
+    name: str = "linear_elastic"
+
+    def __post_init__(self) -> None:
+        require_positive("E", self.E)
+        try:
+            nu = float(self.nu)
+        except (TypeError, ValueError):
+            raise CmpmInputError("nu", self.nu, "must be a number with -1 < nu < 0.5") from None
+        if not (-1.0 < nu < 0.5):
+            raise CmpmInputError("nu", self.nu, "must satisfy -1 < nu < 0.5")
+
+    @property
+    def lame(self) -> tuple[float, float]:
+        """Lamé constants (λ, μ) [kPa]."""
+        E, nu = float(self.E), float(self.nu)
+        return E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+
+    @property
+    def D(self) -> FloatArray:
+        """(4, 4) elastic matrix."""
+        lam, mu = self.lame
+        D = np.zeros((4, 4))
+        D[:3, :3] = lam
+        D[[0, 1, 2], [0, 1, 2]] += 2 * mu
+        D[3, 3] = mu
+        return D
+
+    def tangent(self, stress: FloatArray, state: dict[str, FloatArray]) -> FloatArray:
+        """The constant (4, 4) elastic matrix."""
+        return self.D
+
+    def update(
+        self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
+    ) -> tuple[FloatArray, dict[str, FloatArray]]:
+        """σ + D Δε, shape (n, 4); the state is returned unchanged."""
+        return stress + dstrain @ self.D.T, state

@@ -1,0 +1,141 @@
+"""Material points as a struct of arrays, and their generators (spec §2.2-2.3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ._types import BoolArray, FloatArray, IntArray
+from .errors import CmpmInputError, require_int
+from .grid.elements import cell_points
+from .grid.structured import StructuredGrid
+from .kinematics import Kinematics
+
+
+@dataclass
+class MaterialPoints:
+    """State carried by the material points.
+
+    Attributes
+    ----------
+    position : (n_mp, 2) array
+        x, y (plane strain) or r, z (axisymmetric) [m].
+    volume : (n_mp,) array
+        Plane strain: area per unit thickness [m²]; axisymmetric: volume per radian
+        V_p = r_p A_p [m³/rad].
+    stress : (n_mp, 4) array
+        Total stress [kPa], order of :mod:`cmpm.voigt`, tension positive.
+    strain : (n_mp, 4) array
+        Accumulated small-strain increments, engineering shear.
+    material : (n_mp,) int array
+        Material id (index into the problem's material list).
+    state : dict of str -> (n_mp, ...) arrays
+        Extra history variables of the material models.
+    """
+
+    position: FloatArray
+    volume: FloatArray
+    stress: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
+    strain: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
+    material: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+    state: dict[str, FloatArray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.position = np.array(self.position, dtype=float).reshape(-1, 2)
+        n = self.position.shape[0]
+        self.volume = np.array(self.volume, dtype=float).reshape(-1)
+        if self.volume.shape != (n,):
+            raise CmpmInputError("volume", f"shape {self.volume.shape}", f"need shape ({n},)")
+        if not np.all(self.volume > 0):
+            raise CmpmInputError("volume", "non-positive entries", "every volume must be > 0")
+        if not np.all(np.isfinite(self.position)):
+            raise CmpmInputError("position", "non-finite entries", "positions must be finite")
+        for name in ("stress", "strain"):
+            a = np.asarray(getattr(self, name), dtype=float)
+            a = np.zeros((n, 4)) if a.size == 0 else np.array(a, dtype=float).reshape(-1, 4)
+            if a.shape != (n, 4):
+                raise CmpmInputError(name, f"shape {a.shape}", f"need shape ({n}, 4)")
+            setattr(self, name, a)
+        m = np.asarray(self.material, dtype=np.intp)
+        self.material = np.zeros(n, dtype=np.intp) if m.size == 0 else m.reshape(n).copy()
+
+    @property
+    def n(self) -> int:
+        """Number of material points."""
+        return int(self.position.shape[0])
+
+    def copy(self) -> MaterialPoints:
+        """Deep copy (arrays and state)."""
+        return replace(
+            self,
+            position=self.position.copy(),
+            volume=self.volume.copy(),
+            stress=self.stress.copy(),
+            strain=self.strain.copy(),
+            material=self.material.copy(),
+            state={k: v.copy() for k, v in self.state.items()},
+        )
+
+    @classmethod
+    def fill(
+        cls,
+        grid: StructuredGrid,
+        kinematics: Kinematics,
+        region: tuple[float, float, float, float] | None = None,
+        per_cell: int = 2,
+        placement: str = "gauss",
+        cells: BoolArray | IntArray | None = None,
+        material: int = 0,
+    ) -> MaterialPoints:
+        """Put ``per_cell × per_cell`` points in every cell whose centre lies in ``region``.
+
+        Parameters
+        ----------
+        grid : StructuredGrid
+        kinematics : Kinematics
+            Sets the volume weight (×r per radian in axisymmetry).
+        region : (x0, x1, y0, y1), optional
+            Cells with centres inside are filled; default the whole grid.
+        per_cell : int
+            Points per direction (2 gives the 2×2 Gauss points of spec §2.3).
+        placement : {"gauss", "regular"}
+            Gauss points (V_p = w_g det J) or the centres of equal sub-cells.
+        cells : optional
+            Explicit cell ids or a (n_cells,) mask instead of ``region``.
+        material : int
+            Material id given to the points.
+
+        Returns
+        -------
+        MaterialPoints with points ordered cell by cell, then ξ fastest within a cell.
+        """
+        per_cell = require_int("points per cell", per_cell, 1)
+        if cells is not None:
+            c = np.asarray(cells)
+            cell_ids = np.flatnonzero(c) if c.dtype == bool else c.astype(np.intp).ravel()
+        else:
+            centres = grid.cell_centres()
+            if region is None:
+                inside = np.ones(grid.n_cells, dtype=bool)
+            else:
+                x0, x1, y0, y1 = region
+                inside = (
+                    (centres[:, 0] > x0)
+                    & (centres[:, 0] < x1)
+                    & (centres[:, 1] > y0)
+                    & (centres[:, 1] < y1)
+                )
+            cell_ids = np.flatnonzero(inside)
+        if cell_ids.size == 0:
+            raise CmpmInputError("region", region, "must contain at least one cell centre")
+        local, w = cell_points(per_cell, placement)
+        h = grid.cell_size(cell_ids)  # (n_c, 2)
+        ex, ey = cell_ids % grid.nx, cell_ids // grid.nx
+        lo = np.column_stack([grid.xs[ex], grid.ys[ey]])
+        pos = lo[:, None, :] + 0.5 * (local[None, :, :] + 1.0) * h[:, None, :]  # (n_c, q, 2)
+        pos = pos.reshape(-1, 2)
+        area = (w[None, :] * 0.25 * h[:, 0:1] * h[:, 1:2]).ravel()
+        kinematics.check_positions(pos)
+        vol = area * kinematics.weight(pos)
+        return cls(pos, vol, material=np.full(pos.shape[0], material, dtype=np.intp))

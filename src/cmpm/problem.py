@@ -1,0 +1,101 @@
+"""The problem definition and the method settings of a quasi-static analysis."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._types import FloatArray, IntArray
+from .constraints import PrescribedDisplacement, SurfaceDisplacement
+from .errors import CmpmInputError, require_int
+from .grid.structured import StructuredGrid
+from .kinematics import Kinematics
+from .materials.base import Material
+from .points import MaterialPoints
+
+VOLUME_UPDATES = ("det_f", "linear")
+RHS_FORMS = ("incremental", "equilibrium")
+
+
+@dataclass(frozen=True)
+class NodalLoad:
+    """A force increment per step on grid nodes (component 0 = x/r, 1 = y/z) [kN, or kN/rad]."""
+
+    nodes: IntArray
+    component: int
+    increment: float
+
+
+@dataclass
+class Problem:
+    """Everything that defines the physical problem.
+
+    Attributes
+    ----------
+    grid, points, kinematics, material
+        Background grid, initial material points, analysis type, constitutive model.
+    displacements : list of PrescribedDisplacement
+        Conditions on grid nodes, Δu per step.
+    surfaces : list of SurfaceDisplacement
+        Conditions on material surfaces (spec §2.5), Δu per step.
+    loads : list of NodalLoad
+        Nodal force increments per step.
+    body_force : (2,) array
+        Body-force increment per step [kN/m³] (ρ Δb).
+    n_steps : int
+        Number of load/displacement steps.
+    scale : (n_steps,) array, optional
+        Factor on every increment at each step (default 1).
+    """
+
+    grid: StructuredGrid
+    points: MaterialPoints
+    kinematics: Kinematics
+    material: Material
+    displacements: list[PrescribedDisplacement] = field(default_factory=list)
+    surfaces: list[SurfaceDisplacement] = field(default_factory=list)
+    loads: list[NodalLoad] = field(default_factory=list)
+    body_force: FloatArray = field(default_factory=lambda: np.zeros(2))
+    n_steps: int = 1
+    scale: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        self.n_steps = require_int("steps", self.n_steps, 1)
+        if self.scale is None:
+            self.scale = np.ones(self.n_steps)
+        self.scale = np.asarray(self.scale, float)
+        if self.scale.shape != (self.n_steps,):
+            raise CmpmInputError("scale", self.scale.shape, f"need {self.n_steps} factors")
+        self.body_force = np.asarray(self.body_force, float).reshape(2)
+        self.kinematics.check_positions(self.points.position)
+        self.grid.locate(self.points.position)  # raises if a point lies outside the grid
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Method choices.
+
+    Attributes
+    ----------
+    stiffness : ``kconst`` | ``knon``
+    basis : basis name (``standard``)
+    recovery : recovery name (``standard``)
+    solver : linear solver name (``superlu`` | ``auto`` | ...)
+    volume_update : ``det_f`` (V ← V det ΔF) or ``linear`` (V ← V (1 + tr Δε)), spec A12
+    rhs : ``incremental`` (r = Δf_ext, default, spec A10) or ``equilibrium``
+        (r = f_ext^{n+1} − f_int^n, which corrects the drift of the previous steps)
+    """
+
+    stiffness: str = "kconst"
+    basis: str = "standard"
+    recovery: str = "standard"
+    solver: str = "superlu"
+    volume_update: str = "det_f"
+    rhs: str = "incremental"
+
+    def __post_init__(self) -> None:
+        if self.volume_update not in VOLUME_UPDATES:
+            raise CmpmInputError("volume_update", self.volume_update, f"one of {VOLUME_UPDATES}")
+        if self.rhs not in RHS_FORMS:
+            raise CmpmInputError("rhs", self.rhs, f"one of {RHS_FORMS}")

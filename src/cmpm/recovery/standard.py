@@ -1,0 +1,29 @@
+"""Standard MPM recovery: the point's own cell (basis) functions."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .._types import BoolArray, FloatArray
+from ..basis.base import Interactions
+from ..grid.structured import Location, StructuredGrid
+from .base import RECOVERIES
+
+
+@RECOVERIES.register("standard")
+@dataclass(frozen=True)
+class StandardRecovery:
+    """Δε_p = B_e(x_p) Δu_e with the basis functions of the point (spec §2.4 step 5)."""
+
+    name: str = "standard"
+
+    def interactions(
+        self,
+        grid: StructuredGrid,
+        basis: Interactions,
+        position: FloatArray,
+        location: Location,
+        known_nodes: BoolArray,
+    ) -> Interactions:
+        """The basis interactions themselves."""
+        return basis

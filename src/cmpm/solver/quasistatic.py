@@ -1,0 +1,211 @@
+"""The quasi-static implicit MPM step (spec §2.4), readable on one page.
+
+Each step: locate points → basis interactions → stiffness (kconst cached | knon) → loads
+and constraints → one constrained sparse solve → recovery functions → strain increment
+and stress update at the points → position and volume update with the basis functions.
+The grid keeps no state between steps.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from .._types import BoolArray, FloatArray, IntArray
+from ..assembly import body_force, internal_force
+from ..basis.base import BASES, Basis
+from ..constraints import Solution, SurfaceDisplacement, solve_constrained
+from ..grid.structured import StructuredGrid
+from ..points import MaterialPoints
+from ..problem import Problem, Settings
+from ..recovery.base import RECOVERIES
+from ..stiffness import STIFFNESS
+
+
+@dataclass
+class StepResult:
+    """What one step produced (arrays refer to the points in their input order).
+
+    Attributes
+    ----------
+    step : 1-based step number.
+    position : (n_mp, 2) positions at the start of the step [m].
+    cell : (n_mp,) cell of each point at the start of the step.
+    dstrain, dstress : (n_mp, 4) increments of the step.
+    stress : (n_mp, 4) stress at the end of the step [kPa].
+    du : (n_node, 2) nodal displacement increments [m]; known : (n_node,) bool.
+    surfaces : per SurfaceDisplacement, (m, 2) marker positions at the start of the step,
+        and ``surface_du`` the interpolated increments there.
+    timings : seconds per phase.
+    """
+
+    step: int
+    position: FloatArray
+    cell: IntArray
+    dstrain: FloatArray
+    dstress: FloatArray
+    stress: FloatArray
+    du: FloatArray
+    known: BoolArray
+    n_unknowns: int
+    residual: float
+    ignored_prescribed: int
+    surfaces: list[FloatArray] = field(default_factory=list)
+    surface_du: list[FloatArray] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class Result:
+    """All steps of a run and the final material points."""
+
+    steps: list[StepResult]
+    points: MaterialPoints
+    settings: Settings
+
+
+def run(
+    problem: Problem,
+    settings: Settings | None = None,
+    on_step: Callable[[StepResult], None] | None = None,
+) -> Result:
+    """Run all steps of ``problem``; ``on_step`` is called after each committed step."""
+    settings = settings or Settings()
+    grid, kin, material = problem.grid, problem.kinematics, problem.material
+    basis = BASES.get(settings.basis)
+    basis.supports(grid)
+    recovery = RECOVERIES.get(settings.recovery)
+    stiffness = STIFFNESS.get(settings.stiffness)
+    points = problem.points.copy()
+    surfaces = [SurfaceDisplacement(s.markers.copy(), s.component, s.increment) for s in problem.surfaces]
+    stiffness.prepare(grid, points, kin, material, basis)
+    assert problem.scale is not None
+    results = []
+    for n in range(1, problem.n_steps + 1):
+        clock = _Clock()
+        loc = grid.locate(points.position)  # 1. locate
+        clock.lap("locate")
+        inter = basis.interactions(grid, points.position, loc.cell, loc.local)  # 2. basis
+        clock.lap("basis")
+        K, active_nodes, active_cells = stiffness.matrix(grid, points, loc, inter, kin, material)
+        clock.lap("assembly")
+        s = problem.scale[n - 1]  # 4. loads and boundary conditions
+        f = s * _external_force(problem, inter, points)
+        if settings.rhs == "equilibrium":
+            f_int = internal_force(inter, kin, points.position, points.stress, points.volume, grid.n_nodes)
+            f = f + _external_force_total(problem, inter, points, n) - f_int.ravel()
+        fixed, values = _prescribed(problem, s)
+        C, g, rows = _surface_constraints(grid, surfaces, active_cells, basis, s)
+        clock.lap("loads")
+        sol = solve_constrained(K, f, fixed, values, active_nodes, C, g, settings.solver)
+        clock.lap("solve")
+        rec = recovery.interactions(grid, inter, points.position, loc, sol.known)  # 5. recovery
+        dstrain = kin.strain(rec.N, rec.dN, rec.gather(sol.du), points.position)
+        stress, state = material.update(points.stress, dstrain, points.state)  # 6. stress
+        du_p = inter.gather(sol.du)
+        if settings.volume_update == "det_f":  # 8. volume (before the positions move)
+            ratio = kin.det_increment_gradient(inter.N, inter.dN, du_p, points.position)
+        else:
+            ratio = 1.0 + dstrain[:, 0] + dstrain[:, 1] + dstrain[:, 2]
+        start = points.position
+        new = MaterialPoints(
+            start + inter.interpolate(sol.du),  # 7. position, basis functions (spec A11)
+            points.volume * ratio,
+            stress,
+            points.strain + dstrain,
+            points.material,
+            state,
+        )
+        marker_start = [m.markers.copy() for m in surfaces]
+        marker_du = [r.interpolate(sol.du) for r in rows]
+        for m, d in zip(surfaces, marker_du, strict=True):
+            m.markers = m.markers + d
+        clock.lap("recovery_update")
+        res = StepResult(
+            n, start, loc.cell, dstrain, stress - points.stress, stress, sol.du, sol.known,
+            sol.n_unknowns, sol.residual, sol.ignored_prescribed, marker_start, marker_du,
+            clock.laps,
+        )
+        points = new  # commit
+        results.append(res)
+        if on_step is not None:
+            on_step(res)
+    return Result(results, points, settings)
+
+
+# -- helpers ------------------------------------------------------------------------------
+class _Clock:
+    def __init__(self) -> None:
+        self.t = time.perf_counter()
+        self.laps: dict[str, float] = {}
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.laps[name] = self.laps.get(name, 0.0) + now - self.t
+        self.t = now
+
+
+def _external_force(problem: Problem, inter, points: MaterialPoints) -> FloatArray:  # type: ignore[no-untyped-def]
+    n_nodes = problem.grid.n_nodes
+    f = body_force(inter, problem.body_force, points.volume, n_nodes) if np.any(problem.body_force) else np.zeros((n_nodes, 2))
+    for load in problem.loads:
+        np.add.at(f[:, load.component], np.asarray(load.nodes, dtype=np.intp), load.increment)
+    return f.ravel()
+
+
+def _external_force_total(problem: Problem, inter, points: MaterialPoints, n: int) -> FloatArray:  # type: ignore[no-untyped-def]
+    """Total external force after step n minus the increment (f_ext^n), for the equilibrium RHS."""
+    assert problem.scale is not None
+    done = float(np.sum(problem.scale[: n - 1]))
+    return done * _external_force(problem, inter, points)
+
+
+def _prescribed(problem: Problem, s: float) -> tuple[IntArray, FloatArray]:
+    dofs, vals = [], []
+    for bc in problem.displacements:
+        nodes = np.asarray(bc.nodes, dtype=np.intp)
+        dofs.append(2 * nodes + bc.component)
+        vals.append(np.full(nodes.size, s * bc.increment))
+    if not dofs:
+        return np.zeros(0, dtype=np.intp), np.zeros(0)
+    return np.concatenate(dofs), np.concatenate(vals)
+
+
+def _surface_constraints(
+    grid: StructuredGrid,
+    surfaces: list[SurfaceDisplacement],
+    active_cells: BoolArray,
+    basis: Basis,
+    s: float,
+) -> tuple[sp.csr_matrix | None, FloatArray | None, list]:  # type: ignore[type-arg]
+    """Rows Σ_a N_a(x_m) Δu_{c,a} = δ for every surface marker (spec §2.5).
+
+    The functions are those of the cell holding the marker when that cell carries stiffness,
+    else of the nearest active cell in the same cell row, extrapolated to the marker.
+    """
+    if not surfaces:
+        return None, None, []
+    act = active_cells.reshape(grid.ny, grid.nx)
+    blocks, g, inters = [], [], []
+    for surf in surfaces:
+        loc = grid.locate(surf.markers)
+        row_active = act[loc.ey]  # (m, nx)
+        dist = np.abs(np.arange(grid.nx)[None, :] - loc.ex[:, None]).astype(float)
+        dist[~row_active] = np.inf
+        if np.any(np.all(~row_active, axis=1)):
+            raise RuntimeError("a surface marker lies in a cell row without material")
+        ex = np.argmin(dist, axis=1)
+        local = grid.local_coordinates(surf.markers, ex, loc.ey)
+        cell = loc.ey * grid.nx + ex
+        inter = basis.interactions(grid, surf.markers, cell, local)
+        m = surf.markers.shape[0]
+        rows = np.repeat(np.arange(m), inter.node.shape[1])
+        cols = (2 * inter.node + surf.component).ravel()
+        blocks.append(sp.csr_matrix((inter.N.ravel(), (rows, cols)), shape=(m, grid.n_dofs)))
+        g.append(np.full(m, s * surf.increment))
+        inters.append(inter)
+    return sp.vstack(blocks).tocsr(), np.concatenate(g), inters

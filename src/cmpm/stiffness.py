@@ -1,0 +1,162 @@
+"""Stiffness strategies ``kconst`` and ``knon`` (P17 §4.2, spec §2.4 step 3).
+
+* ``kconst``: the FE stiffness from the 2×2 Gauss points (full for Q4, reduced for Q8,
+  spec A7) of the cells filled at the start, assembled once and reused every step.
+* ``knon``: K = Σ_p B(x_p)ᵀ D_p B(x_p) V_p from the current material points, every step.
+
+Both always use the *basis* functions, never the recovery's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import scipy.sparse as sp
+
+from ._types import BoolArray, FloatArray
+from .assembly import stiffness as assemble_stiffness
+from .basis.base import Basis, Interactions
+from .grid.elements import cell_points
+from .grid.structured import Location, StructuredGrid
+from .kinematics import Kinematics
+from .materials.base import Material
+from .points import MaterialPoints
+from .registry import Registry
+
+
+class Stiffness(Protocol):
+    """Gives the step's stiffness and which nodes / cells carry it."""
+
+    name: str
+
+    def prepare(
+        self,
+        grid: StructuredGrid,
+        points: MaterialPoints,
+        kinematics: Kinematics,
+        material: Material,
+        basis: Basis,
+    ) -> None:
+        """Called once before the first step with the initial points."""
+        ...
+
+    def matrix(
+        self,
+        grid: StructuredGrid,
+        points: MaterialPoints,
+        location: Location,
+        inter: Interactions,
+        kinematics: Kinematics,
+        material: Material,
+    ) -> tuple[sp.csr_matrix, BoolArray, BoolArray]:
+        """(K, active_nodes (n_node,), active_cells (n_cell,)) for this step."""
+        ...
+
+
+STIFFNESS: Registry[Stiffness] = Registry("stiffness")
+
+
+def gauss_interactions(
+    grid: StructuredGrid, cells: np.ndarray, kinematics: Kinematics, basis: Basis, n_gauss: int = 2
+) -> tuple[Interactions, FloatArray, FloatArray]:
+    """Basis interactions, positions (m, 2) and weights w det J (× r) (m,) at Gauss points."""
+    local, w = cell_points(n_gauss, "gauss")
+    q = local.shape[0]
+    cell = np.repeat(cells, q)
+    loc = np.tile(local, (cells.size, 1))
+    h = grid.cell_size(cell)
+    ex, ey = cell % grid.nx, cell // grid.nx
+    pos = np.column_stack(
+        [
+            grid.xs[ex] + 0.5 * (loc[:, 0] + 1.0) * h[:, 0],
+            grid.ys[ey] + 0.5 * (loc[:, 1] + 1.0) * h[:, 1],
+        ]
+    )
+    weight = np.tile(w, cells.size) * 0.25 * h[:, 0] * h[:, 1] * kinematics.weight(pos)
+    return basis.interactions(grid, pos, cell, loc), pos, weight
+
+
+@STIFFNESS.register("kconst")
+@dataclass
+class KConst:
+    """FE stiffness at the Gauss points of the initially filled cells, built once."""
+
+    name: str = "kconst"
+    n_gauss: int = 2
+    _K: sp.csr_matrix | None = field(default=None, repr=False)
+    _nodes: BoolArray | None = field(default=None, repr=False)
+    _cells: BoolArray | None = field(default=None, repr=False)
+
+    def prepare(
+        self,
+        grid: StructuredGrid,
+        points: MaterialPoints,
+        kinematics: Kinematics,
+        material: Material,
+        basis: Basis,
+    ) -> None:
+        """Assemble K_e = Σ_g Bᵀ D B w_g det J_g [r_g] over the cells holding points at t = 0."""
+        filled = np.unique(grid.locate(points.position).cell)
+        inter, pos, weight = gauss_interactions(grid, filled, kinematics, basis, self.n_gauss)
+        D = np.asarray(material.tangent(np.zeros((1, 4)), {}))
+        if D.ndim == 3:  # a per-point tangent has no meaning at Gauss points: take the first
+            D = D[0]
+        self._K = assemble_stiffness(inter, kinematics, pos, D, weight, grid.n_dofs)
+        self._nodes = inter.touched_nodes(grid.n_nodes)
+        cells = np.zeros(grid.n_cells, dtype=bool)
+        cells[filled] = True
+        self._cells = cells
+
+    def matrix(
+        self,
+        grid: StructuredGrid,
+        points: MaterialPoints,
+        location: Location,
+        inter: Interactions,
+        kinematics: Kinematics,
+        material: Material,
+    ) -> tuple[sp.csr_matrix, BoolArray, BoolArray]:
+        """The stiffness assembled in :meth:`prepare`."""
+        assert self._K is not None and self._nodes is not None and self._cells is not None
+        return self._K, self._nodes, self._cells
+
+
+@STIFFNESS.register("knon")
+@dataclass
+class KNon:
+    """Stiffness integrated at the current material points, re-assembled every step."""
+
+    name: str = "knon"
+
+    def prepare(
+        self,
+        grid: StructuredGrid,
+        points: MaterialPoints,
+        kinematics: Kinematics,
+        material: Material,
+        basis: Basis,
+    ) -> None:
+        """Nothing to precompute."""
+
+    def matrix(
+        self,
+        grid: StructuredGrid,
+        points: MaterialPoints,
+        location: Location,
+        inter: Interactions,
+        kinematics: Kinematics,
+        material: Material,
+    ) -> tuple[sp.csr_matrix, BoolArray, BoolArray]:
+        """K = Σ_p B_pᵀ D_p B_p V_p; active nodes are those the points touch."""
+        D = material.tangent(points.stress, points.state)
+        K = assemble_stiffness(inter, kinematics, points.position, D, points.volume, grid.n_dofs)
+        cells = np.zeros(grid.n_cells, dtype=bool)
+        cells[location.cell] = True
+        return K, inter.touched_nodes(grid.n_nodes), cells
+
+
+def get_stiffness(name: str) -> Stiffness:
+    """Stiffness strategy by name (``kconst`` or ``knon``)."""
+    return STIFFNESS.get(name)
