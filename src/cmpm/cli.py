@@ -1,0 +1,130 @@
+"""Command line: ``cmpm cylinder ...``.
+
+User mistakes (bad option values, invalid physics, points outside the grid) print one
+line naming the field, the value and what is allowed, and exit with status 2 — never a
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from .errors import CmpmInputError, SolverError
+
+EXIT_USER_ERROR = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USER_ERROR, f"cmpm: error: {message}\n")
+
+
+def _float(name: str):  # type: ignore[no-untyped-def]
+    def conv(text: str) -> float:
+        try:
+            return float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+
+    return conv
+
+
+def _int(name: str):  # type: ignore[no-untyped-def]
+    def conv(text: str) -> int:
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+
+    return conv
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``cmpm`` command."""
+    from .recovery import RECOVERIES
+    from .solver.linear import LINEAR_SOLVERS
+
+    p = _Parser(prog="cmpm", description="Quasi-static implicit MPM with CMPM stress recovery.")
+    p.add_argument("-v", "--verbose", action="store_true", help="log solver details")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    c = sub.add_parser(
+        "cylinder",
+        help="thick-walled cylinder with prescribed inner displacement vs Lamé (P17 §4.2)",
+        description="Thick-walled cylinder (ri 0.5 m, re 1.1 m, E 2500 kPa) against Lamé.",
+    )
+    c.add_argument("--element", choices=["q4", "q8"], default="q4")
+    c.add_argument("--stiffness", choices=["kconst", "knon"], default="kconst")
+    c.add_argument("--recovery", choices=RECOVERIES.names(), default="standard")
+    c.add_argument("--bc", choices=["grid", "surface"], default="grid",
+                   help="inner condition on the grid nodes at ri, or at the moving material surface")
+    c.add_argument("--nu", type=_float("--nu"), default=0.35, help="Poisson's ratio")
+    c.add_argument("--E", dest="E", type=_float("--E"), default=2500.0, help="Young's modulus [kPa]")
+    c.add_argument("--delta", type=_float("--delta"), default=0.02, help="inner Δu_r per step [m]")
+    c.add_argument("--steps", type=_int("--steps"), default=5)
+    c.add_argument("--cells-r", type=_int("--cells-r"), default=9)
+    c.add_argument("--cells-z", type=_int("--cells-z"), default=1)
+    c.add_argument("--solver", choices=["auto", *LINEAR_SOLVERS], default="superlu")
+    c.add_argument("--out", type=Path, default=Path("cmpm-out/cylinder"), help="output folder")
+    c.add_argument("--no-plot", action="store_true", help="skip the PNG figure")
+    return p
+
+
+def _cmd_cylinder(args: argparse.Namespace) -> int:
+    from .io import write_csv, write_json
+    from .plots import cylinder_profiles, have_matplotlib
+    from .problems.cylinder import CylinderCase, csv_columns, run_cylinder
+
+    case = CylinderCase(
+        cells_r=args.cells_r, cells_z=args.cells_z, element=args.element, E=args.E, nu=args.nu,
+        delta=args.delta, steps=args.steps, stiffness=args.stiffness, recovery=args.recovery,
+        bc=args.bc, solver=args.solver,
+    )  # fmt: skip
+    print(
+        f"cylinder: {case.element} {case.stiffness} recovery={case.recovery} bc={case.bc} "
+        f"nu={case.nu} cells {case.cells_r}x{case.cells_z}, {case.steps} steps"
+    )
+    run = run_cylinder(case)
+    print(f"{'step':>4} {'r_inner':>8} {'RMS err dsr':>12} {'max err dsr':>12}")
+    for e in run.errors:
+        print(f"{e.step:>4} {e.inner_radius:>8.4f} {e.rms:>12.5f} {e.max:>12.5f}")
+    out: Path = args.out
+    header, cols = csv_columns(run)
+    write_csv(out / "points.csv", header, cols)
+    figure = None
+    if not args.no_plot:
+        if have_matplotlib():
+            figure = cylinder_profiles(run, out / "cylinder_dsigma_r.png")
+        else:
+            print("matplotlib not installed (pip install 'cmpm[plot]'): no figure written")
+    summary = run.summary()
+    summary["files"] = ["points.csv"] + (["cylinder_dsigma_r.png"] if figure else [])
+    write_json(out / "summary.json", summary)  # last: marks the run complete
+    print(f"wrote {out / 'points.csv'}, {out / 'summary.json'}" + (f", {figure}" if figure else ""))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``cmpm`` console command; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s")
+    try:
+        if args.command == "cylinder":
+            return _cmd_cylinder(args)
+    except CmpmInputError as exc:
+        print(f"cmpm: error: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except SolverError as exc:
+        print(f"cmpm: solver failed: {exc}", file=sys.stderr)
+        return 1
+    parser.error(f"unknown command {args.command!r}")
+    return EXIT_USER_ERROR
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

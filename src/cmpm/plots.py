@@ -1,0 +1,87 @@
+"""Figures (matplotlib is an optional extra, imported lazily with the Agg backend)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _pyplot() -> Any:
+    try:
+        import matplotlib
+    except ImportError:
+        return None
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def have_matplotlib() -> bool:
+    """Whether figures can be drawn."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def save_figure(fig: Any, path: str | os.PathLike[str]) -> Path:
+    """Save ``fig`` as PNG atomically (temporary file, then rename) and close it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120, bbox_inches="tight")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        fig.clf()
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    return path
+
+
+def cylinder_profiles(run: Any, path: str | os.PathLike[str]) -> Path | None:
+    """Δσ_r of every step across the wall against Lamé (one panel per step).
+
+    ``run`` is a :class:`~cmpm.problems.cylinder.CylinderRun`.  Returns the PNG path, or
+    None when matplotlib is not installed.
+    """
+    plt = _pyplot()
+    if plt is None:
+        return None
+    from .analytic.lame import LameCylinder
+    from .problems.cylinder import reference_inner_radius
+
+    case = run.case
+    steps = run.result.steps
+    ncol = min(len(steps), 5)
+    nrow = int(np.ceil(len(steps) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 3.0 * nrow), squeeze=False, sharey=True)
+    for ax, s, err in zip(axes.ravel(), steps, run.errors, strict=False):
+        rb = reference_inner_radius(case, s.step)
+        r = np.linspace(rb, case.re, 200)
+        lame = LameCylinder(rb, case.re, case.E, case.nu)
+        ax.plot(r, lame.stress_displacement_driven(r, case.delta)[:, 0], "k-", lw=1, label="Lamé")
+        order = np.argsort(s.position[:, 0])
+        ax.plot(s.position[order, 0], s.dstress[order, 0], "o-", ms=3, lw=0.8, label="MPM")
+        ax.set_title(f"step {s.step}: RMS {err.rms:.3f}", fontsize=9)
+        ax.set_xlabel("r at step start [m]")
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(steps) :]:
+        ax.set_visible(False)
+    axes[0, 0].set_ylabel("Δσ_r [kPa]")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(
+        f"Cylinder {case.element.upper()} {case.stiffness} {case.recovery} bc={case.bc} ν={case.nu}",
+        fontsize=10,
+    )
+    return save_figure(fig, path)
