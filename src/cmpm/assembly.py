@@ -39,10 +39,8 @@ def stiffness(
     (n_dofs, n_dofs) CSR matrix [kN/m] (per unit thickness or per radian).
     """
     B = kinematics.b_matrix(inter.N, inter.dN, position)  # (n, 4, 2k)
-    if D.ndim == 2:
-        DB = np.einsum("ij,pjl->pil", D, B)  # (n, 4, 2k)
-    else:
-        DB = np.einsum("pij,pjl->pil", D, B)
+    spec = "ij,pjl->pil" if D.ndim == 2 else "pij,pjl->pil"
+    DB = np.einsum(spec, D, B)  # (n, 4, 2k)
     Ke = np.einsum("pik,pil->pkl", B, DB) * weight[:, None, None]  # (n, 2k, 2k) = Bᵀ D B w
     dofs = inter.dofs()  # (n, 2k)
     m = dofs.shape[1]
@@ -70,7 +68,9 @@ def internal_force(
     return f.reshape(n_nodes, 2)
 
 
-def body_force(inter: Interactions, force_density: FloatArray, weight: FloatArray, n_nodes: int) -> FloatArray:
+def body_force(
+    inter: Interactions, force_density: FloatArray, weight: FloatArray, n_nodes: int
+) -> FloatArray:
     """Consistent nodal forces Σ_p N_a b V_p (n_node, 2) [kN] of a body force b [kN/m³].
 
     ``force_density`` is (2,) shared or (n, 2) per point.

@@ -60,10 +60,16 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--element", choices=["q4", "q8"], default="q4")
     c.add_argument("--stiffness", choices=["kconst", "knon"], default="kconst")
     c.add_argument("--recovery", choices=RECOVERIES.names(), default="standard")
-    c.add_argument("--bc", choices=["grid", "surface"], default="grid",
-                   help="inner condition on the grid nodes at ri, or at the moving material surface")
+    c.add_argument(
+        "--bc",
+        choices=["grid", "surface"],
+        default="grid",
+        help="inner condition on the grid nodes at ri, or at the moving material surface",
+    )
     c.add_argument("--nu", type=_float("--nu"), default=0.35, help="Poisson's ratio")
-    c.add_argument("--E", dest="E", type=_float("--E"), default=2500.0, help="Young's modulus [kPa]")
+    c.add_argument(
+        "--E", dest="E", type=_float("--E"), default=2500.0, help="Young's modulus [kPa]"
+    )
     c.add_argument("--delta", type=_float("--delta"), default=0.02, help="inner Δu_r per step [m]")
     c.add_argument("--steps", type=_int("--steps"), default=5)
     c.add_argument("--cells-r", type=_int("--cells-r"), default=9)
@@ -112,7 +118,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``cmpm`` console command; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s"
+    )
     try:
         if args.command == "cylinder":
             return _cmd_cylinder(args)

@@ -65,7 +65,9 @@ def cylinder_profiles(run: Any, path: str | os.PathLike[str]) -> Path | None:
     steps = run.result.steps
     ncol = min(len(steps), 5)
     nrow = int(np.ceil(len(steps) / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 3.0 * nrow), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(
+        nrow, ncol, figsize=(3.2 * ncol, 3.0 * nrow), squeeze=False, sharey=True
+    )
     for ax, s, err in zip(axes.ravel(), steps, run.errors, strict=False):
         rb = reference_inner_radius(case, s.step)
         r = np.linspace(rb, case.re, 200)
@@ -81,7 +83,8 @@ def cylinder_profiles(run: Any, path: str | os.PathLike[str]) -> Path | None:
     axes[0, 0].set_ylabel("Δσ_r [kPa]")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(
-        f"Cylinder {case.element.upper()} {case.stiffness} {case.recovery} bc={case.bc} ν={case.nu}",
+        f"Cylinder {case.element.upper()} {case.stiffness} {case.recovery} "
+        f"bc={case.bc} ν={case.nu}",
         fontsize=10,
     )
     return save_figure(fig, path)

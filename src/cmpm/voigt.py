@@ -41,7 +41,7 @@ def to_tensor(v: FloatArray, engineering_shear: bool = False) -> FloatArray:
     With ``engineering_shear`` the shear slot is halved (strain vectors).
     """
     v = np.asarray(v, dtype=float)
-    t = np.zeros(v.shape[:-1] + (3, 3))
+    t = np.zeros((*v.shape[:-1], 3, 3))
     shear = v[..., XY] / (2.0 if engineering_shear else 1.0)
     t[..., 0, 0] = v[..., XX]
     t[..., 1, 1] = v[..., YY]
@@ -54,7 +54,7 @@ def to_tensor(v: FloatArray, engineering_shear: bool = False) -> FloatArray:
 def from_tensor(t: FloatArray, engineering_shear: bool = False) -> FloatArray:
     """Symmetric 3×3 tensors (..., 3, 3) -> Voigt vectors (..., 4) (inverse of to_tensor)."""
     t = np.asarray(t, dtype=float)
-    v = np.empty(t.shape[:-2] + (4,))
+    v = np.empty((*t.shape[:-2], 4))
     v[..., XX] = t[..., 0, 0]
     v[..., YY] = t[..., 1, 1]
     v[..., ZZ] = t[..., 2, 2]

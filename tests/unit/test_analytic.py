@@ -7,8 +7,8 @@ from cmpm import LameCylinder
 def test_reference_table_of_the_spec():
     c = LameCylinder(0.5, 1.1, 2500.0, 0.35)
     A, B = c.constants_displacement(0.02)
-    assert A == pytest.approx(-1.041667e-2, rel=1e-6)
-    assert B == pytest.approx(1.260417e-2, rel=1e-6)
+    assert pytest.approx(-1.041667e-2, rel=1e-6) == A
+    assert pytest.approx(1.260417e-2, rel=1e-6) == B
     s = c.stress(np.array([0.5, 1.1]), A, B)
     assert s[0, 0] == pytest.approx(-157.665, abs=2e-3)
     assert s[1, 2] == pytest.approx(-45.010, abs=2e-3)

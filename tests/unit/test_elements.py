@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from cmpm.grid import cell_points, get_element
 from cmpm.errors import CmpmInputError
+from cmpm.grid import cell_points, get_element
 
 ELEMENTS = ["q4", "q8"]
 

@@ -77,7 +77,9 @@ def test_elastic_matrix_matches_lame_form():
     assert np.allclose(m.D, D)
 
 
-@pytest.mark.parametrize("E,nu,field", [(0, 0.3, "E"), (-1, 0.3, "E"), (1, 0.5, "nu"), (1, -1, "nu")])
+@pytest.mark.parametrize(
+    "E,nu,field", [(0, 0.3, "E"), (-1, 0.3, "E"), (1, 0.5, "nu"), (1, -1, "nu")]
+)
 def test_elastic_parameters_validated(E, nu, field):
     with pytest.raises(CmpmInputError, match=f"invalid {field} ="):
         LinearElastic(E, nu)

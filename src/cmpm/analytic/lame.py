@@ -55,7 +55,9 @@ class LameCylinder:
         lam, mu = self.lame
         if outer == "free":
             # 2(λ+μ)A − 2μB/r² = −p at ri, 0 at re
-            M = np.array([[2 * (lam + mu), -2 * mu / self.ri**2], [2 * (lam + mu), -2 * mu / self.re**2]])
+            M = np.array(
+                [[2 * (lam + mu), -2 * mu / self.ri**2], [2 * (lam + mu), -2 * mu / self.re**2]]
+            )
             rhs = np.array([-p, 0.0])
         elif outer == "fixed":
             M = np.array([[2 * (lam + mu), -2 * mu / self.ri**2], [self.re, 1.0 / self.re]])
@@ -73,7 +75,7 @@ class LameCylinder:
     def strain(self, r: FloatArray, A: float, B: float) -> FloatArray:
         """(n, 4) [ε_r, ε_z, ε_θ, γ_rz]."""
         r = np.asarray(r, float)
-        e = np.zeros(r.shape + (4,))
+        e = np.zeros((*r.shape, 4))
         e[..., 0] = A - B / r**2
         e[..., 2] = A + B / r**2
         return e
@@ -82,7 +84,7 @@ class LameCylinder:
         """(n, 4) [σ_r, σ_z, σ_θ, τ_rz] [kPa]."""
         lam, mu = self.lame
         r = np.asarray(r, float)
-        s = np.zeros(r.shape + (4,))
+        s = np.zeros((*r.shape, 4))
         s[..., 0] = 2 * (lam + mu) * A - 2 * mu * B / r**2
         s[..., 2] = 2 * (lam + mu) * A + 2 * mu * B / r**2
         s[..., 1] = 2 * lam * A

@@ -59,7 +59,9 @@ class Interactions:
         out = np.empty((n_nodes, values.shape[1]))
         for c in range(values.shape[1]):
             out[:, c] = np.bincount(
-                self.node.ravel(), weights=(self.N * values[:, c : c + 1]).ravel(), minlength=n_nodes
+                self.node.ravel(),
+                weights=(self.N * values[:, c : c + 1]).ravel(),
+                minlength=n_nodes,
             )
         return out
 

@@ -60,7 +60,7 @@ def _shape(name: str, nodes: FloatArray, xi: FloatArray, eta: FloatArray) -> Flo
     e = eta[..., None]
     if name == "q4":
         return 0.25 * (1 + x * xa) * (1 + e * ea)
-    N = np.empty(np.broadcast(xi, eta).shape + (8,))
+    N = np.empty((*np.broadcast(xi, eta).shape, 8))
     c = slice(0, 4)
     N[..., c] = 0.25 * (1 + x * xa[c]) * (1 + e * ea[c]) * (x * xa[c] + e * ea[c] - 1)
     # mid-sides with ξ_a = 0 (local nodes 4, 6) and with η_a = 0 (local nodes 5, 7)
@@ -76,7 +76,7 @@ def _dshape(name: str, nodes: FloatArray, xi: FloatArray, eta: FloatArray) -> Fl
     x = xi[..., None]
     e = eta[..., None]
     shape = np.broadcast(xi, eta).shape
-    dN = np.empty(shape + (nodes.shape[0], 2))
+    dN = np.empty((*shape, nodes.shape[0], 2))
     if name == "q4":
         dN[..., 0] = 0.25 * xa * (1 + e * ea)
         dN[..., 1] = 0.25 * ea * (1 + x * xa)

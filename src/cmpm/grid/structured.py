@@ -31,7 +31,8 @@ class PointsOutsideGridError(CmpmInputError):
 
     def __init__(self, indices: IntArray, positions: FloatArray, bounds: tuple[float, ...]) -> None:
         shown = ", ".join(
-            f"#{i} at ({x:.6g}, {y:.6g})" for i, (x, y) in zip(indices[:10], positions[:10], strict=True)
+            f"#{i} at ({x:.6g}, {y:.6g})"
+            for i, (x, y) in zip(indices[:10], positions[:10], strict=True)
         )
         more = f" and {len(indices) - 10} more" if len(indices) > 10 else ""
         self.indices = indices
@@ -109,7 +110,9 @@ class StructuredGrid:
         return cls(np.linspace(x0, x1, nx + 1), np.linspace(y0, y1, ny + 1), get_element(element))
 
     @classmethod
-    def from_coordinates(cls, xs: FloatArray, ys: FloatArray, element: str = "q4") -> StructuredGrid:
+    def from_coordinates(
+        cls, xs: FloatArray, ys: FloatArray, element: str = "q4"
+    ) -> StructuredGrid:
         """Grid from strictly increasing edge coordinates (at least two per direction)."""
         xs = np.asarray(xs, float)
         ys = np.asarray(ys, float)

@@ -65,7 +65,9 @@ class CylinderCase:
             raise CmpmInputError("bc", self.bc, f"must be one of {', '.join(BCS)}")
         if self.delta * (self.steps - 1) >= self.re - self.ri:
             raise CmpmInputError(
-                "steps", self.steps, "the inner surface would pass the outer radius; use fewer steps"
+                "steps",
+                self.steps,
+                "the inner surface would pass the outer radius; use fewer steps",
             )
 
     @property
@@ -82,7 +84,9 @@ def build_cylinder(case: CylinderCase) -> Problem:
     """The axisymmetric problem of ``case``."""
     kin = get_kinematics("axisymmetric")
     height = case.cells_z * case.h
-    grid = StructuredGrid.rectangle(case.ri, case.re, 0.0, height, case.cells_r, case.cells_z, case.element)
+    grid = StructuredGrid.rectangle(
+        case.ri, case.re, 0.0, height, case.cells_r, case.cells_z, case.element
+    )
     points = MaterialPoints.fill(grid, kin, per_cell=case.per_cell)
     disp = [
         PrescribedDisplacement(grid.nodes_on("bottom"), 1, 0.0),
@@ -94,7 +98,9 @@ def build_cylinder(case: CylinderCase) -> Problem:
         disp.append(PrescribedDisplacement(grid.nodes_on("left"), 0, case.delta))
     else:
         z = np.unique(grid.nodes[grid.nodes_on("left"), 1])
-        surfaces.append(SurfaceDisplacement(np.column_stack([np.full(z.size, case.ri), z]), 0, case.delta))
+        surfaces.append(
+            SurfaceDisplacement(np.column_stack([np.full(z.size, case.ri), z]), 0, case.delta)
+        )
     return Problem(
         grid, points, kin, LinearElastic(case.E, case.nu), disp, surfaces, n_steps=case.steps
     )
@@ -142,7 +148,9 @@ def step_error(case: CylinderCase, s: StepResult) -> tuple[FloatArray, StepError
     exact = lame.stress_displacement_driven(s.position[:, 0], case.delta)
     norm = abs(float(lame.stress_displacement_driven(np.array([rb]), case.delta)[0, 0]))
     err = (s.dstress[:, 0] - exact[:, 0]) / norm
-    return exact, StepError(s.step, rb, float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err))), norm)
+    return exact, StepError(
+        s.step, rb, float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err))), norm
+    )
 
 
 def run_cylinder(case: CylinderCase, on_step=None) -> CylinderRun:  # type: ignore[no-untyped-def]

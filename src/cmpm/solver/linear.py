@@ -90,7 +90,9 @@ def resolve_solver(name: str) -> str:
     return name
 
 
-def solve_linear(K: sp.spmatrix, f: FloatArray, solver: str = "superlu") -> tuple[FloatArray, float]:
+def solve_linear(
+    K: sp.spmatrix, f: FloatArray, solver: str = "superlu"
+) -> tuple[FloatArray, float]:
     """Solve the SPD system K u = f.
 
     Parameters

@@ -18,7 +18,7 @@ import scipy.sparse as sp
 from .._types import BoolArray, FloatArray, IntArray
 from ..assembly import body_force, internal_force
 from ..basis.base import BASES, Basis
-from ..constraints import Solution, SurfaceDisplacement, solve_constrained
+from ..constraints import SurfaceDisplacement, solve_constrained
 from ..grid.structured import StructuredGrid
 from ..points import MaterialPoints
 from ..problem import Problem, Settings
@@ -81,7 +81,9 @@ def run(
     recovery = RECOVERIES.get(settings.recovery)
     stiffness = STIFFNESS.get(settings.stiffness)
     points = problem.points.copy()
-    surfaces = [SurfaceDisplacement(s.markers.copy(), s.component, s.increment) for s in problem.surfaces]
+    surfaces = [
+        SurfaceDisplacement(s.markers.copy(), s.component, s.increment) for s in problem.surfaces
+    ]
     stiffness.prepare(grid, points, kin, material, basis)
     assert problem.scale is not None
     results = []
@@ -96,7 +98,9 @@ def run(
         s = problem.scale[n - 1]  # 4. loads and boundary conditions
         f = s * _external_force(problem, inter, points)
         if settings.rhs == "equilibrium":
-            f_int = internal_force(inter, kin, points.position, points.stress, points.volume, grid.n_nodes)
+            f_int = internal_force(
+                inter, kin, points.position, points.stress, points.volume, grid.n_nodes
+            )
             f = f + _external_force_total(problem, inter, points, n) - f_int.ravel()
         fixed, values = _prescribed(problem, s)
         C, g, rows = _surface_constraints(grid, surfaces, active_cells, basis, s)
@@ -126,8 +130,19 @@ def run(
             m.markers = m.markers + d
         clock.lap("recovery_update")
         res = StepResult(
-            n, start, loc.cell, dstrain, stress - points.stress, stress, sol.du, sol.known,
-            sol.n_unknowns, sol.residual, sol.ignored_prescribed, marker_start, marker_du,
+            n,
+            start,
+            loc.cell,
+            dstrain,
+            stress - points.stress,
+            stress,
+            sol.du,
+            sol.known,
+            sol.n_unknowns,
+            sol.residual,
+            sol.ignored_prescribed,
+            marker_start,
+            marker_du,
             clock.laps,
         )
         points = new  # commit
@@ -151,7 +166,11 @@ class _Clock:
 
 def _external_force(problem: Problem, inter, points: MaterialPoints) -> FloatArray:  # type: ignore[no-untyped-def]
     n_nodes = problem.grid.n_nodes
-    f = body_force(inter, problem.body_force, points.volume, n_nodes) if np.any(problem.body_force) else np.zeros((n_nodes, 2))
+    f = (
+        body_force(inter, problem.body_force, points.volume, n_nodes)
+        if np.any(problem.body_force)
+        else np.zeros((n_nodes, 2))
+    )
     for load in problem.loads:
         np.add.at(f[:, load.component], np.asarray(load.nodes, dtype=np.intp), load.increment)
     return f.ravel()

@@ -1,0 +1,99 @@
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cmpm import LinearElastic, MaterialPoints, Problem, StructuredGrid, get_kinematics
+from cmpm.cli import main
+from cmpm.errors import CmpmInputError
+from cmpm.grid import PointsOutsideGridError
+
+
+@pytest.mark.parametrize(
+    "argv,field,allowed",
+    [
+        (["--E", "0"], "E", "> 0"),
+        (["--E", "-5"], "E", "> 0"),
+        (["--nu", "0.5"], "nu", "-1 < nu < 0.5"),
+        (["--nu", "-1"], "nu", "-1 < nu < 0.5"),
+        (["--cells-r", "0"], "cells-r", ">= 1"),
+        (["--cells-z", "0"], "cells-z", ">= 1"),
+        (["--steps", "0"], "steps", ">= 1"),
+        (["--steps", "40"], "steps", "outer radius"),
+    ],
+)
+def test_bad_values_exit_2_with_field_value_and_allowed(argv, field, allowed, capsys, tmp_path):
+    assert main(["cylinder", "--out", str(tmp_path / "o"), *argv]) == 2
+    err = capsys.readouterr().err
+    assert f"invalid {field} = " in err and argv[1] in err and allowed in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    "argv,text",
+    [
+        (["--bogus"], "unrecognized arguments: --bogus"),
+        (["--element", "q9"], "invalid choice: 'q9'"),
+        (["--stiffness", "kvar"], "choose from"),
+        (["--steps", "two"], "--steps must be an integer"),
+    ],
+)
+def test_unknown_options_exit_2(argv, text, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["cylinder", *argv])
+    assert exc.value.code == 2
+    assert text in capsys.readouterr().err
+
+
+def test_console_script_prints_no_traceback(tmp_path):
+    p = subprocess.run(
+        [sys.executable, "-m", "cmpm.cli", "cylinder", "--nu", "0.7", "--out", str(tmp_path)],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr and "invalid nu = 0.7" in p.stderr
+
+
+def test_cylinder_run_writes_table_and_summary(tmp_path, capsys):
+    out = tmp_path / "cyl"
+    assert main(["cylinder", "--steps", "2", "--out", str(out), "--no-plot"]) == 0
+    printed = capsys.readouterr().out
+    assert "RMS" in printed
+    with open(out / "points.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 2 * 36
+    assert list(rows[0]) == [
+        "step", "point", "r", "z", "dsigma_r", "dsigma_z", "dsigma_theta", "dtau_rz",
+        "sigma_r", "sigma_z", "sigma_theta", "tau_rz", "dsigma_r_exact",
+    ]  # fmt: skip
+    summary = json.loads((out / "summary.json").read_text())
+    assert [e["step"] for e in summary["errors"]] == [1, 2]
+    # the CSV and the summary agree on the step-1 error
+    s1 = [r for r in rows if r["step"] == "1"]
+    d = np.array([float(r["dsigma_r"]) - float(r["dsigma_r_exact"]) for r in s1])
+    norm = summary["errors"][0]["norm"]
+    assert np.sqrt(np.mean(d**2)) / norm == pytest.approx(summary["errors"][0]["rms"], rel=1e-9)
+    # stress totals are the sums of the increments
+    s2 = {r["point"]: r for r in rows if r["step"] == "2"}
+    for r in s1[:5]:
+        tot = float(r["dsigma_r"]) + float(s2[r["point"]]["dsigma_r"])
+        assert float(s2[r["point"]]["sigma_r"]) == pytest.approx(tot, rel=1e-9)
+    assert not list(out.glob(".*tmp"))
+
+
+def test_points_outside_grid_rejected_by_problem():
+    g = StructuredGrid.rectangle(0, 1, 0, 1, 2, 2)
+    pts = MaterialPoints(np.array([[0.5, 0.5], [2.0, 0.5]]), np.ones(2))
+    with pytest.raises(PointsOutsideGridError, match="1 point"):
+        Problem(g, pts, get_kinematics("plane_strain"), LinearElastic(1, 0.3))
+
+
+def test_zero_steps_rejected_by_problem():
+    g = StructuredGrid.rectangle(0, 1, 0, 1, 2, 2)
+    kin = get_kinematics("plane_strain")
+    with pytest.raises(CmpmInputError, match="steps"):
+        Problem(g, MaterialPoints.fill(g, kin), kin, LinearElastic(1, 0.3), n_steps=0)
