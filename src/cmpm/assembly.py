@@ -1,18 +1,88 @@
-"""Global stiffness and force vectors from an interaction table (COO -> CSR).
+"""Global stiffness and force vectors from an interaction table.
 
 All functions take the padded :class:`~cmpm.basis.Interactions` of a set of integration
 points (material points for knon, Gauss points for kconst) and never know which basis made
-them.
+them.  Two assembly paths give the same matrix (tested):
+
+* general: COO triplets (one 2k×2k block per point) → CSR, which sums duplicates;
+* cell path, for interactions whose node set is the cell's own nodes (the standard basis):
+  blocks are summed per cell (points sorted by cell, ``np.add.reduceat``) and added into
+  the grid's fixed CSR pattern, one *colour* of non-touching cells at a time so that
+  fancy-index addition never meets a duplicate.  This avoids sorting 64 triplets per point
+  every step and is several times faster at 10⁶ points (benchmarks/step_timing.py).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 
-from ._types import FloatArray
+from ._types import FloatArray, IntArray
 from .basis.base import Interactions
+from .grid.structured import StructuredGrid
 from .kinematics import Kinematics
+
+_CHUNK = 1 << 15  # points per block of the element-matrix kernel (bounds temporary memory)
+
+
+@dataclass(frozen=True)
+class CellPattern:
+    """The CSR pattern of all grid cells and where each cell block lands in it.
+
+    Attributes
+    ----------
+    indptr, indices : CSR structure of the (n_dof, n_dof) matrix of all cells.
+    slot : (n_cells, (2 n_en)²) position in ``data`` of every entry of every cell block.
+    colour : (n_cells,) in 0..3; cells of one colour share no node.
+    """
+
+    indptr: IntArray
+    indices: IntArray
+    slot: IntArray
+    colour: IntArray
+    n_dofs: int
+
+
+def cell_pattern(grid: StructuredGrid) -> CellPattern:
+    """The (cached) :class:`CellPattern` of ``grid``."""
+    cached = grid.cache.get("cell_pattern")
+    if isinstance(cached, CellPattern):
+        return cached
+    dofs = (2 * grid.cells[:, :, None] + np.array([0, 1])).reshape(grid.n_cells, -1)
+    m = dofs.shape[1]
+    rows = np.broadcast_to(dofs[:, :, None], (grid.n_cells, m, m)).ravel()
+    cols = np.broadcast_to(dofs[:, None, :], (grid.n_cells, m, m)).ravel()
+    P = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(grid.n_dofs,) * 2).tocsr()
+    P.sum_duplicates()
+    P.sort_indices()
+    # position of (r, c) in the row-sorted data: search the global key r*n + c
+    n = grid.n_dofs
+    key_data = np.repeat(np.arange(n, dtype=np.int64), np.diff(P.indptr)) * n + P.indices
+    slot = np.searchsorted(key_data, rows.astype(np.int64) * n + cols).reshape(grid.n_cells, m * m)
+    ex, ey = np.arange(grid.n_cells) % grid.nx, np.arange(grid.n_cells) // grid.nx
+    pattern = CellPattern(
+        P.indptr.astype(np.intp), P.indices.astype(np.intp), slot.astype(np.intp),
+        (ex % 2 + 2 * (ey % 2)).astype(np.intp), n,
+    )  # fmt: skip
+    grid.cache["cell_pattern"] = pattern
+    return pattern
+
+
+def element_matrices(
+    inter: Interactions,
+    kinematics: Kinematics,
+    position: FloatArray,
+    D: FloatArray,
+    weight: FloatArray,
+) -> FloatArray:
+    """Point blocks B_pᵀ D_p B_p w_p, shape (n, 2k, 2k) [kN/m]."""
+    B = kinematics.b_matrix(inter.N, inter.dN, position)  # (n, 4, 2k)
+    spec = "pik,ij,pjl->pkl" if D.ndim == 2 else "pik,pij,pjl->pkl"
+    Ke = np.einsum(spec, B, D, B, optimize=True)  # (n, 2k, 2k) = Bᵀ D B
+    Ke *= weight[:, None, None]
+    return Ke
 
 
 def stiffness(
@@ -22,8 +92,9 @@ def stiffness(
     D: FloatArray,
     weight: FloatArray,
     n_dofs: int,
+    grid: StructuredGrid | None = None,
 ) -> sp.csr_matrix:
-    """K = Σ_p B_pᵀ D_p B_p w_p (spec §2.4 step 3), assembled through COO triplets.
+    """K = Σ_p B_pᵀ D_p B_p w_p (spec §2.4 step 3).
 
     Parameters
     ----------
@@ -33,15 +104,26 @@ def stiffness(
     D : (4, 4) shared or (n, 4, 4) per-point tangent [kPa].
     weight : (n,) integration weights: V_p, or w_g det J_g (× r_g) [m² or m³/rad].
     n_dofs : size of the global system.
+    grid : when given and ``inter.cell_nodes`` holds, the cell path is used.
 
     Returns
     -------
     (n_dofs, n_dofs) CSR matrix [kN/m] (per unit thickness or per radian).
     """
-    B = kinematics.b_matrix(inter.N, inter.dN, position)  # (n, 4, 2k)
-    spec = "ij,pjl->pil" if D.ndim == 2 else "pij,pjl->pil"
-    DB = np.einsum(spec, D, B)  # (n, 4, 2k)
-    Ke = np.einsum("pik,pil->pkl", B, DB) * weight[:, None, None]  # (n, 2k, 2k) = Bᵀ D B w
+    if grid is not None and inter.cell_nodes and inter.n_points > 0:
+        return _stiffness_cells(inter, kinematics, position, D, weight, grid)
+    return _stiffness_coo(inter, kinematics, position, D, weight, n_dofs)
+
+
+def _stiffness_coo(
+    inter: Interactions,
+    kinematics: Kinematics,
+    position: FloatArray,
+    D: FloatArray,
+    weight: FloatArray,
+    n_dofs: int,
+) -> sp.csr_matrix:
+    Ke = element_matrices(inter, kinematics, position, D, weight)
     dofs = inter.dofs()  # (n, 2k)
     m = dofs.shape[1]
     rows = np.broadcast_to(dofs[:, :, None], (dofs.shape[0], m, m)).ravel()
@@ -50,6 +132,41 @@ def stiffness(
     K = sp.coo_matrix((Ke.ravel(), (rows, cols)), shape=(n_dofs, n_dofs)).tocsr()
     K.sum_duplicates()
     return K
+
+
+def _stiffness_cells(
+    inter: Interactions,
+    kinematics: Kinematics,
+    position: FloatArray,
+    D: FloatArray,
+    weight: FloatArray,
+    grid: StructuredGrid,
+) -> sp.csr_matrix:
+    pat = cell_pattern(grid)
+    order = np.argsort(inter.cell, kind="stable")
+    cell_sorted = inter.cell[order]
+    starts = np.flatnonzero(np.r_[True, cell_sorted[1:] != cell_sorted[:-1]])
+    cells = cell_sorted[starts]  # (n_c,) cells holding points, ascending
+    m = 2 * inter.node.shape[1]
+    Kc = np.empty((cells.size, m * m))
+    # chunks end on cell boundaries so each cell is summed in one piece
+    bounds = np.append(starts, order.size)
+    i = 0
+    while i < cells.size:
+        j = int(np.searchsorted(bounds, bounds[i] + _CHUNK, side="right")) - 1
+        j = min(max(j, i + 1), cells.size)
+        p = order[bounds[i] : bounds[j]]
+        sub = Interactions(inter.node[p], inter.N[p], inter.dN[p], inter.cell[p], True)
+        Dp = D if D.ndim == 2 else D[p]
+        Ke = element_matrices(sub, kinematics, position[p], Dp, weight[p]).reshape(p.size, -1)
+        Kc[i:j] = np.add.reduceat(Ke, bounds[i:j] - bounds[i], axis=0)
+        i = j
+    data = np.zeros(pat.indices.size)
+    colour = pat.colour[cells]
+    for c in range(4):  # cells of one colour share no DOF: no duplicate in the fancy add
+        sel = colour == c
+        data[pat.slot[cells[sel]]] += Kc[sel]
+    return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(pat.n_dofs, pat.n_dofs))
 
 
 def internal_force(

@@ -16,6 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._types import BoolArray, FloatArray
+from .assembly import cell_pattern
 from .assembly import stiffness as assemble_stiffness
 from .basis.base import Basis, Interactions
 from .grid.elements import cell_points
@@ -103,7 +104,7 @@ class KConst:
         D = np.asarray(material.tangent(np.zeros((1, 4)), {}))
         if D.ndim == 3:  # a per-point tangent has no meaning at Gauss points: take the first
             D = D[0]
-        self._K = assemble_stiffness(inter, kinematics, pos, D, weight, grid.n_dofs)
+        self._K = assemble_stiffness(inter, kinematics, pos, D, weight, grid.n_dofs, grid)
         self._nodes = inter.touched_nodes(grid.n_nodes)
         cells = np.zeros(grid.n_cells, dtype=bool)
         cells[filled] = True
@@ -138,7 +139,8 @@ class KNon:
         material: Material,
         basis: Basis,
     ) -> None:
-        """Nothing to precompute."""
+        """Build the grid's CSR pattern once (the grid is fixed in space)."""
+        cell_pattern(grid)
 
     def matrix(
         self,
@@ -151,7 +153,9 @@ class KNon:
     ) -> tuple[sp.csr_matrix, BoolArray, BoolArray]:
         """K = Σ_p B_pᵀ D_p B_p V_p; active nodes are those the points touch."""
         D = material.tangent(points.stress, points.state)
-        K = assemble_stiffness(inter, kinematics, points.position, D, points.volume, grid.n_dofs)
+        K = assemble_stiffness(
+            inter, kinematics, points.position, D, points.volume, grid.n_dofs, grid
+        )
         cells = np.zeros(grid.n_cells, dtype=bool)
         cells[location.cell] = True
         return K, inter.touched_nodes(grid.n_nodes), cells

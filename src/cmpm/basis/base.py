@@ -30,12 +30,16 @@ class Interactions:
         Physical gradients [1/m].
     cell : (n,) int array
         The cell that holds each point.
+    cell_nodes : bool
+        True when ``node[p]`` is exactly ``grid.cells[cell[p]]`` (standard basis); lets
+        assembly sum per cell and scatter into the grid's fixed sparsity pattern.
     """
 
     node: IntArray
     N: FloatArray
     dN: FloatArray
     cell: IntArray
+    cell_nodes: bool = False
 
     @property
     def n_points(self) -> int:

@@ -41,4 +41,4 @@ class StandardBasis:
         h = grid.cell_size(cell)
         dN[:, :, 0] *= 2.0 / h[:, 0:1]
         dN[:, :, 1] *= 2.0 / h[:, 1:2]
-        return Interactions(grid.cells[cell], N, dN, cell)
+        return Interactions(grid.cells[cell], N, dN, cell, cell_nodes=True)

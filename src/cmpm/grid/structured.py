@@ -86,6 +86,7 @@ class StructuredGrid:
     cells: IntArray = field(init=False, repr=False)
     lattice: IntArray = field(init=False, repr=False)
     node_lattice: IntArray = field(init=False, repr=False)
+    cache: dict[str, object] = field(init=False, repr=False, compare=False, default_factory=dict)
 
     # -- construction -------------------------------------------------------------------
     @classmethod
