@@ -50,8 +50,9 @@ def _field(kin_name, rng, homogeneous):
 
 
 def _run_patch(
-    element, kin_name, stiffness, points, rng, nx, ny, homogeneous, prescribe="boundary"
-):
+    element, kin_name, stiffness, points, rng, nx, ny, homogeneous, prescribe="boundary",
+    recovery="standard",
+):  # fmt: skip
     kin = get_kinematics(kin_name)
     grid = StructuredGrid.rectangle(0.5, 2.0, 0.0, 1.2, nx, ny, element)  # non-square cells
     pts = points(grid, kin, rng)
@@ -65,7 +66,7 @@ def _run_patch(
         nodes = np.arange(grid.n_nodes)
     bcs = [PrescribedDisplacement(np.array([i]), c, u[i, c]) for i in nodes for c in (0, 1)]
     problem = Problem(grid, pts, kin, MAT, bcs, n_steps=1)
-    res = run(problem, Settings(stiffness=stiffness))
+    res = run(problem, Settings(stiffness=stiffness, recovery=recovery))
     s = res.steps[0]
     x = s.position
     ux = a[0] + x @ G[0]
@@ -92,38 +93,43 @@ ELEMENTS = ["q4", "q8"]
 KINS = ["plane_strain", "axisymmetric"]
 
 
+RECOVERIES = ["standard", "cmpm"]
+
+
+@pytest.mark.parametrize("recovery", RECOVERIES)
 @pytest.mark.parametrize("element", ELEMENTS)
 @pytest.mark.parametrize("kin", KINS)
 @pytest.mark.parametrize("stiffness", ["kconst", "knon"])
-def test_single_cell_patch_random_points(element, kin, stiffness, rng):
+def test_single_cell_patch_random_points(element, kin, stiffness, recovery, rng):
     """1×1 grid: every node is a boundary node; MPs anywhere inside the cell."""
-    _run_patch(element, kin, stiffness, _random_points, rng, 1, 1, homogeneous=False)
+    _run_patch(element, kin, stiffness, _random_points, rng, 1, 1, False, recovery=recovery)
 
 
+@pytest.mark.parametrize("recovery", RECOVERIES)
 @pytest.mark.parametrize("element", ELEMENTS)
 @pytest.mark.parametrize("kin", KINS)
 @pytest.mark.parametrize("stiffness", ["kconst", "knon"])
-def test_multi_cell_field_on_all_nodes_random_points(element, kin, stiffness, rng):
-    _run_patch(
-        element, kin, stiffness, _random_points, rng, 3, 2, homogeneous=False, prescribe="all"
-    )
+def test_multi_cell_field_on_all_nodes_random_points(element, kin, stiffness, recovery, rng):
+    _run_patch(element, kin, stiffness, _random_points, rng, 3, 2, False, "all", recovery)
 
 
+@pytest.mark.parametrize("recovery", RECOVERIES)
 @pytest.mark.parametrize("element", ELEMENTS)
 @pytest.mark.parametrize("kin", KINS)
-def test_kconst_free_interior_random_points(element, kin, rng):
+def test_kconst_free_interior_random_points(element, kin, recovery, rng):
     """FE stiffness: interior nodes solve to the exact field, MPs anywhere.
 
     Axisymmetric: the homogeneous field u_r = b r (u_r = a + b r with a != 0 is not an
     elastic equilibrium state, so interior nodes would rightly not reproduce it).
     """
-    _run_patch(element, kin, "kconst", _random_points, rng, 3, 3, homogeneous=True)
+    _run_patch(element, kin, "kconst", _random_points, rng, 4, 3, True, recovery=recovery)
 
 
+@pytest.mark.parametrize("recovery", RECOVERIES)
 @pytest.mark.parametrize("element", ELEMENTS)
 @pytest.mark.parametrize("kin", KINS)
-def test_knon_free_interior_gauss_points(element, kin, rng):
-    _run_patch(element, kin, "knon", _gauss, rng, 3, 3, homogeneous=True)
+def test_knon_free_interior_gauss_points(element, kin, recovery, rng):
+    _run_patch(element, kin, "knon", _gauss, rng, 4, 3, True, recovery=recovery)
 
 
 @pytest.mark.xfail(strict=True, reason="MP integration with random points is inconsistent (P20)")

@@ -44,6 +44,6 @@ class Recovery(Protocol):
 RECOVERIES: Registry[Recovery] = Registry("recovery")
 
 
-def get_recovery(name: str) -> Recovery:
-    """Recovery by registry name."""
-    return RECOVERIES.get(name)
+def get_recovery(name: str, **options: object) -> Recovery:
+    """Recovery by registry name, with its options (e.g. ``layers``, ``variant`` for cmpm)."""
+    return RECOVERIES.get(name, **options)
