@@ -77,7 +77,28 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--solver", choices=["auto", *LINEAR_SOLVERS], default="superlu")
     c.add_argument("--out", type=Path, default=Path("cmpm-out/cylinder"), help="output folder")
     c.add_argument("--no-plot", action="store_true", help="skip the PNG figure")
+    r = sub.add_parser(
+        "reproduce",
+        help="every result of the CMPM paper: figures, CSV data and report.md",
+        description="Run all cylinder cases of P17 (element x stiffness x recovery x nu).",
+    )
+    r.add_argument("--out", type=Path, default=Path("cmpm-out/reproduce"), help="output folder")
+    r.add_argument("--steps", type=_int("--steps"), default=5)
     return p
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .errors import require_int
+    from .plots import have_matplotlib
+    from .reproduce import reproduce
+
+    require_int("steps", args.steps, 1)
+    if not have_matplotlib():
+        print("cmpm: error: reproduce needs matplotlib: pip install 'cmpm[plot]'", file=sys.stderr)
+        return EXIT_USER_ERROR
+    files = reproduce(args.out, args.steps, lambda line: print(line, flush=True))
+    print(f"wrote {len(files)} files to {args.out} (see {args.out / 'report.md'})")
+    return 0
 
 
 def _cmd_cylinder(args: argparse.Namespace) -> int:
@@ -124,6 +145,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "cylinder":
             return _cmd_cylinder(args)
+        if args.command == "reproduce":
+            return _cmd_reproduce(args)
     except CmpmInputError as exc:
         print(f"cmpm: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR

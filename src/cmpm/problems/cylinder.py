@@ -184,3 +184,43 @@ def csv_columns(run_: CylinderRun) -> tuple[tuple[str, ...], list[FloatArray]]:
     ex = np.concatenate([e[:, 0] for e in run_.exact])
     cols += [pos[:, 0], pos[:, 1], *ds.T, *st.T, ex]
     return CSV_COLUMNS_AXI, cols
+
+
+def mp_a_index(case: CylinderCase) -> int:
+    """Index of MP-A (spec §6.4, A13): the inner radial Gauss point of element 2, bottom row.
+
+    With the default data it starts at r = 0.5808 m and is the only point that crosses a
+    cell boundary in step 4 (element 2 → 3), so its step-5 stress is the first one
+    recovered in the new cell (P17 Fig. 9: "after step 4").
+    """
+    problem = build_cylinder(case)
+    grid = problem.grid
+    loc = grid.locate(problem.points.position)
+    cand = np.flatnonzero((loc.ex == min(1, grid.nx - 1)) & (loc.ey == 0))
+    pos = problem.points.position[cand]
+    order = np.lexsort((pos[:, 1], pos[:, 0]))
+    return int(cand[order[0]])
+
+
+@dataclass
+class CrossingJump:
+    """Change of Δσ_r of one point across its first cell crossing, minus the analytic change.
+
+    ``jump`` is normalised like the step errors; ``step`` is the first step recovered in the
+    new cell (None when the point never crosses).
+    """
+
+    point: int
+    step: int | None
+    jump: float
+
+
+def crossing_jump(run_: CylinderRun, point: int) -> CrossingJump:
+    """The crossing jump of ``point`` (spec §6.3)."""
+    steps = run_.result.steps
+    for k in range(1, len(steps)):
+        if steps[k].cell[point] != steps[k - 1].cell[point]:
+            num = steps[k].dstress[point, 0] - steps[k - 1].dstress[point, 0]
+            ana = run_.exact[k][point, 0] - run_.exact[k - 1][point, 0]
+            return CrossingJump(point, steps[k].step, float((num - ana) / run_.errors[k].norm))
+    return CrossingJump(point, None, float("nan"))
