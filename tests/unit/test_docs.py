@@ -17,7 +17,7 @@ def test_readme_quick_start_is_two_commands_and_ci_runs_the_test_one():
     quick = text.split("## Quick start", 1)[1].split("\n## ", 1)[0]
     blocks = re.findall(r"```bash\n(.*?)\n```", quick, re.S)
     assert len(blocks) == 2 and all("\n" not in b for b in blocks)
-    assert "cmpm cylinder" in blocks[0] and "pytest" in blocks[1]
+    assert "cmpm reproduce" in blocks[0] and "pytest" in blocks[1]
     marker = text.split("<!-- test-command -->", 1)[1]
     assert re.search(r"```bash\n(.*?)\n```", marker, re.S).group(1) == blocks[1]
     assert "test-command" in (ROOT / ".ci" / "run").read_text()
