@@ -61,6 +61,18 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--stiffness", choices=["kconst", "knon"], default="kconst")
     c.add_argument("--recovery", choices=RECOVERIES.names(), default="standard")
     c.add_argument(
+        "--cmpm-layers", type=_int("--cmpm-layers"), default=1,
+        help="CMPM neighbour node layers per side on Q4 grids (C^n)",
+    )  # fmt: skip
+    c.add_argument(
+        "--cmpm-variant", choices=["lagrange", "blend"], default="lagrange",
+        help="CMPM 1-D form on Q4 grids",
+    )  # fmt: skip
+    c.add_argument(
+        "--cmpm-q8", choices=["serendipity8", "quartic17"], default="serendipity8",
+        help="CMPM sub-region functions on Q8 grids (quartic17: spec A3)",
+    )  # fmt: skip
+    c.add_argument(
         "--bc",
         choices=["grid", "surface"],
         default="grid",
@@ -109,7 +121,8 @@ def _cmd_cylinder(args: argparse.Namespace) -> int:
     case = CylinderCase(
         cells_r=args.cells_r, cells_z=args.cells_z, element=args.element, E=args.E, nu=args.nu,
         delta=args.delta, steps=args.steps, stiffness=args.stiffness, recovery=args.recovery,
-        bc=args.bc, solver=args.solver,
+        bc=args.bc, solver=args.solver, cmpm_layers=args.cmpm_layers,
+        cmpm_variant=args.cmpm_variant, cmpm_q8=args.cmpm_q8,
     )  # fmt: skip
     print(
         f"cylinder: {case.element} {case.stiffness} recovery={case.recovery} bc={case.bc} "

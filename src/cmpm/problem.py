@@ -80,7 +80,8 @@ class Settings:
     ----------
     stiffness : ``kconst`` | ``knon``
     basis : basis name (``standard``)
-    recovery : recovery name (``standard``)
+    recovery : recovery name (``standard`` | ``cmpm``)
+    recovery_options : keyword options of the recovery (cmpm: ``layers``, ``variant``, ``q8``)
     solver : linear solver name (``superlu`` | ``auto`` | ...)
     volume_update : ``det_f`` (V ← V det ΔF) or ``linear`` (V ← V (1 + tr Δε)), spec A12
     rhs : ``incremental`` (r = Δf_ext, default, spec A10) or ``equilibrium``
@@ -90,6 +91,7 @@ class Settings:
     stiffness: str = "kconst"
     basis: str = "standard"
     recovery: str = "standard"
+    recovery_options: dict[str, object] = field(default_factory=dict)
     solver: str = "superlu"
     volume_update: str = "det_f"
     rhs: str = "incremental"
@@ -99,3 +101,20 @@ class Settings:
             raise CmpmInputError("volume_update", self.volume_update, f"one of {VOLUME_UPDATES}")
         if self.rhs not in RHS_FORMS:
             raise CmpmInputError("rhs", self.rhs, f"one of {RHS_FORMS}")
+        # every name is checked here, before any computation
+        from .basis.base import BASES
+        from .recovery.base import RECOVERIES
+        from .solver.linear import resolve_solver
+        from .stiffness import STIFFNESS
+
+        STIFFNESS.get(self.stiffness)
+        BASES.get(self.basis)
+        try:
+            RECOVERIES.get(self.recovery, **self.recovery_options)
+        except TypeError as exc:
+            raise CmpmInputError(
+                "recovery options",
+                self.recovery_options,
+                f"not accepted by {self.recovery!r}: {exc}",
+            ) from None
+        resolve_solver(self.solver)

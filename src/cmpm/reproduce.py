@@ -44,7 +44,7 @@ from .recovery.base import get_recovery
 NUS = (0.35, 0.49)
 ELEMENTS = {"q4": 1, "q8": 2}  # element -> rows (Q8 composite needs 2×2 sub-regions, A4)
 METHODS = (("kconst", "grid"), ("knon", "surface"), ("knon", "grid"))
-RECOVERIES = ("standard", "cmpm")
+RECOVERIES = ("standard", "cmpm", "cmpm-q17")  # cmpm-q17: quartic Q8 sub-regions (spec A3)
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,7 @@ class Combo:
     @property
     def label(self) -> str:
         """Short label, e.g. ``CMPM-kconst``."""
-        rec = "MPM" if self.recovery == "standard" else "CMPM"
+        rec = {"standard": "MPM", "cmpm": "CMPM", "cmpm-q17": "CMPM17"}[self.recovery]
         bc = (
             ""
             if (self.stiffness, self.bc) in (("kconst", "grid"), ("knon", "surface"))
@@ -70,15 +70,31 @@ class Combo:
 
     def case(self, steps: int) -> CylinderCase:
         """The cylinder case of this combination."""
+        q17 = self.recovery == "cmpm-q17"
         return CylinderCase(
             element=self.element,
             cells_z=ELEMENTS[self.element],
             stiffness=self.stiffness,
             bc=self.bc,
-            recovery=self.recovery,
+            recovery="cmpm" if q17 else self.recovery,
+            cmpm_q8="quartic17" if q17 else "serendipity8",
             nu=self.nu,
             steps=steps,
         )
+
+
+def _recs(element: str) -> list[tuple[str, str]]:
+    """Recoveries drawn for ``element`` with their line styles."""
+    out = [("standard", "o-"), ("cmpm", "s--")]
+    return [*out, ("cmpm-q17", "^-.")] if element == "q8" else out
+
+
+def _colour(k: int, rec: str) -> str:
+    return f"C{3 * k + RECOVERIES.index(rec)}"
+
+
+def _recovery(rec: str) -> Any:
+    return get_recovery("cmpm", q8="quartic17") if rec == "cmpm-q17" else get_recovery(rec)
 
 
 def all_combos() -> list[Combo]:
@@ -89,6 +105,7 @@ def all_combos() -> list[Combo]:
         for st, bc in METHODS
         for rec in RECOVERIES
         for nu in NUS
+        if not (rec == "cmpm-q17" and el != "q8")
     ]
 
 
@@ -141,8 +158,9 @@ def _fig2(out: Path, plt: Any) -> list[str]:
                 lw=1.2,
                 label="Lamé",
             )
-            for rec, style in (("standard", "C0-"), ("cmpm", "C3--")):
-                eps = strain_at(grid, kin, get_recovery(rec), step.du, step.known, x)
+            for rec, style in _recs(el):
+                style = {"standard": "C0-", "cmpm": "C3--", "cmpm-q17": "C2-."}[rec]
+                eps = strain_at(grid, kin, _recovery(rec), step.du, step.known, x)
                 s = eps @ D.T
                 for c in range(grid.nx):
                     sl = slice(25 * c, 25 * (c + 1))
@@ -151,7 +169,9 @@ def _fig2(out: Path, plt: Any) -> list[str]:
                         s[sl, 0],
                         style,
                         lw=1.0,
-                        label=("MPM" if rec == "standard" else "CMPM") if c == 0 else None,
+                        label=Combo(el, "kconst", "grid", rec, nu).label.split("-")[0]
+                        if c == 0
+                        else None,
                     )
                 rows += [
                     (el, nu, rec, float(a), float(b), float(cx))
@@ -207,7 +227,7 @@ def _fig8(out: Path, plt: Any, runs: dict[Combo, CylinderRun]) -> list[str]:
     rows: list[tuple[Any, ...]] = []
     for ax, nu in zip(axes, NUS, strict=True):
         for k, (st, bc) in enumerate(METHODS[:2]):
-            for rec, mk in (("standard", "o-"), ("cmpm", "s--")):
+            for rec, mk in _recs("q4"):
                 c = Combo("q4", st, bc, rec, nu)
                 run = runs[c]
                 last = run.result.steps[-1]
@@ -219,7 +239,7 @@ def _fig8(out: Path, plt: Any, runs: dict[Combo, CylinderRun]) -> list[str]:
                     r[o],
                     total[o],
                     mk,
-                    color=f"C{2 * k + (rec == 'cmpm')}",
+                    color=_colour(k, rec),
                     ms=3,
                     lw=0.8,
                     label=c.label,
@@ -264,13 +284,13 @@ def _history(
     ax: Any, runs: dict[Combo, CylinderRun], element: str, nu: float, rows: list[tuple[Any, ...]]
 ) -> None:
     for k, (st, bc) in enumerate(METHODS[:2]):
-        for rec, mk in (("standard", "o-"), ("cmpm", "s--")):
+        for rec, mk in _recs(element):
             c = Combo(element, st, bc, rec, nu)
             run = runs[c]
             p = mp_a_index(run.case)
             n = [s.step for s in run.result.steps]
             ds = [s.dstress[p, 0] for s in run.result.steps]
-            ax.plot(n, ds, mk, color=f"C{2 * k + (rec == 'cmpm')}", ms=4, label=c.label)
+            ax.plot(n, ds, mk, color=_colour(k, rec), ms=4, label=c.label)
             rows += [
                 (
                     element,
@@ -332,7 +352,7 @@ def _fig10(out: Path, plt: Any, runs: dict[Combo, CylinderRun]) -> list[str]:
     ax = axes[0]
     nu = 0.35
     for k, (st, bc) in enumerate(METHODS[:2]):
-        for rec, mk in (("standard", "o-"), ("cmpm", "s--")):
+        for rec, mk in _recs("q8"):
             c = Combo("q8", st, bc, rec, nu)
             run = runs[c]
             for si in (0, 2, 4):
@@ -346,7 +366,7 @@ def _fig10(out: Path, plt: Any, runs: dict[Combo, CylinderRun]) -> list[str]:
                     s.position[bottom, 0][o],
                     total[o],
                     mk,
-                    color=f"C{2 * k + (rec == 'cmpm')}",
+                    color=_colour(k, rec),
                     ms=2.5,
                     lw=0.7,
                     label=c.label if si == 0 else None,
@@ -427,23 +447,24 @@ def _tables(out: Path, runs: dict[Combo, CylinderRun]) -> tuple[list[str], str]:
 
 def _ratios(runs: dict[Combo, CylinderRun]) -> str:
     lines = [
-        "| element | stiffness | ν | RMS ratio standard/CMPM per step | MP-A jump ratio |",
-        "|---|---|---|---|---|",
+        "| element | stiffness | recovery | ν | RMS ratio standard/recovery per step "
+        "| MP-A jump ratio |",
+        "|---|---|---|---|---|---|",
     ]
     for el in ELEMENTS:
         for st, bc in METHODS[:2]:
             for nu in NUS:
-                a, b = runs[Combo(el, st, bc, "standard", nu)], runs[Combo(el, st, bc, "cmpm", nu)]
-                ratio = ", ".join(
-                    f"{x.rms / y.rms:.1f}" for x, y in zip(a.errors, b.errors, strict=True)
-                )
-                ja, jb = crossing_jump(a, mp_a_index(a.case)), crossing_jump(b, mp_a_index(b.case))
-                jr = (
-                    "—"
-                    if ja.step is None or jb.step is None
-                    else f"{abs(ja.jump) / abs(jb.jump):.1f}"
-                )
-                lines.append(f"| {el} | {st} | {nu} | {ratio} | {jr} |")
+                for rec in [r for r, _ in _recs(el)][1:]:
+                    a = runs[Combo(el, st, bc, "standard", nu)]
+                    b = runs[Combo(el, st, bc, rec, nu)]
+                    ratio = ", ".join(
+                        f"{x.rms / y.rms:.1f}" for x, y in zip(a.errors, b.errors, strict=True)
+                    )
+                    ja = crossing_jump(a, mp_a_index(a.case))
+                    jb = crossing_jump(b, mp_a_index(b.case))
+                    ok = ja.step is not None and jb.step is not None
+                    jr = f"{abs(ja.jump) / abs(jb.jump):.1f}" if ok else "—"
+                    lines.append(f"| {el} | {st} | {rec} | {nu} | {ratio} | {jr} |")
     return "\n".join(lines)
 
 
@@ -487,9 +508,12 @@ normalised like the errors.
 * **Q8, kconst**: the standard Q8 recovery at the reduced Gauss points is superconvergent
   in step 1 and stays accurate after the points move, so the stress oscillation is "small
   and almost the same in both cases" (P17 §4.3).  The composite Q8 functions as read in
-  the paper (8-node serendipity on 2×2-cell sub-regions, which ignores the patch centre
-  and the cells' own mid-side nodes, spec A3) are *less* accurate than the superconvergent
-  Gauss-point values in step 1, while staying below 1 % error in every step.
+  the paper (`cmpm`: 8-node serendipity on 2×2-cell sub-regions, which ignores the patch
+  centre and the cells' own mid-side nodes, spec A3) are *less* accurate than the
+  superconvergent Gauss-point values, while staying below 1 % error in every step.  The
+  17-node quartic serendipity sub-regions of spec A3 (`cmpm-q17`, `--cmpm-q8 quartic17`)
+  use all boundary nodes of the 2×2 patch and its centre and are 47-60× more accurate
+  than standard Q8 once the points have moved (steps 2-5).
 * **knon**: the stiffness is integrated at the moving material points, whose positions
   no longer form a quadrature rule once they leave the Gauss points and cross cells.  The
   nodal displacements themselves are then wrong, and a recovery can only interpolate them:

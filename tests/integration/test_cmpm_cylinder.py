@@ -66,3 +66,13 @@ def test_knon_error_is_not_removed_by_cmpm(nu):
     for x, y in zip(a.errors[1:], b.errors[1:], strict=True):
         assert 0.5 < x.rms / y.rms < 2.0
         assert y.rms > 0.05
+
+
+@pytest.mark.parametrize("nu", [0.35, 0.49])
+def test_q8_kconst_quartic17_beats_standard_after_step_1(nu):
+    """spec A3: 17-node quartic sub-regions.  Steps 2-5: >= 10x smaller error than standard
+    Q8; step 1 (points at the reduced Gauss points, standard superconvergent): both < 5e-5."""
+    a, b = _pair(nu=nu, element="q8", cells_z=2, cmpm_q8="quartic17")
+    assert b.errors[0].rms < 5e-5 and a.errors[0].rms < 5e-5
+    for x, y in zip(a.errors[1:], b.errors[1:], strict=True):
+        assert x.rms >= 10 * y.rms

@@ -261,3 +261,31 @@ def test_bad_options():
         get_recovery("cmpm", variant="spline")
     with pytest.raises(CmpmInputError, match="blend"):
         get_recovery("cmpm", layers=2, variant="blend")
+
+
+QUARTIC_17 = [(a, b) for a in range(5) for b in range(5) if a + b <= 4] + [(4, 1), (1, 4)]
+
+
+@pytest.mark.parametrize("nx,ny", [(2, 2), (3, 2), (5, 4)])
+def test_q8_quartic17_partition_of_unity_and_quartic_space(nx, ny, rng):
+    g = _uniform(nx, ny, "q8")
+    x, loc = _random(g, rng, 300)
+    it = get_recovery("cmpm", q8="quartic17").interactions(
+        g, None, x, loc, np.ones(g.n_nodes, bool)
+    )
+    assert np.allclose(it.N.sum(axis=1), 1.0) and np.allclose(it.dN.sum(axis=1), 0.0, atol=1e-9)
+    scale = max(abs(v) for v in g.bounds) ** 5
+    for a, b in QUARTIC_17:
+        ev, eg = _reproduction_error(it, g, x, *_mono(a, b))
+        assert ev.max() < 1e-9 * scale and eg.max() < 1e-8 * scale, (a, b)
+    ev, eg = _reproduction_error(it, g, x, *_mono(5, 0))
+    assert np.median(ev + eg) > 1e-6  # one degree above: pinned failure
+
+
+def test_q8_quartic17_falls_back_to_serendipity8_on_one_row_grids(rng):
+    g = _uniform(4, 1, "q8")
+    x, loc = _random(g, rng, 50)
+    known = np.ones(g.n_nodes, bool)
+    a = get_recovery("cmpm", q8="quartic17").interactions(g, None, x, loc, known)
+    b = get_recovery("cmpm").interactions(g, None, x, loc, known)
+    assert np.array_equal(a.node, b.node) and np.allclose(a.N, b.N)

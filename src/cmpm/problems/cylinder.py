@@ -47,6 +47,9 @@ class CylinderCase:
     per_cell: int = 2
     stiffness: str = "kconst"
     recovery: str = "standard"
+    cmpm_layers: int = 1
+    cmpm_variant: str = "lagrange"
+    cmpm_q8: str = "serendipity8"
     bc: str = "grid"
     solver: str = "superlu"
 
@@ -63,6 +66,7 @@ class CylinderCase:
             raise CmpmInputError("delta", self.delta, "must be a finite non-zero displacement")
         if self.bc not in BCS:
             raise CmpmInputError("bc", self.bc, f"must be one of {', '.join(BCS)}")
+        self.settings()  # validates the method names and recovery options
         if self.delta * (self.steps - 1) >= self.re - self.ri:
             raise CmpmInputError(
                 "steps",
@@ -77,7 +81,13 @@ class CylinderCase:
 
     def settings(self) -> Settings:
         """Method settings of this case."""
-        return Settings(stiffness=self.stiffness, recovery=self.recovery, solver=self.solver)
+        options: dict[str, object] = {}
+        if self.recovery == "cmpm":
+            options = {"layers": self.cmpm_layers, "variant": self.cmpm_variant, "q8": self.cmpm_q8}
+        return Settings(
+            stiffness=self.stiffness, recovery=self.recovery, recovery_options=options,
+            solver=self.solver,
+        )  # fmt: skip
 
 
 def build_cylinder(case: CylinderCase) -> Problem:

@@ -37,6 +37,7 @@ from ..grid.structured import Location, StructuredGrid
 from .base import RECOVERIES
 
 VARIANTS = ("lagrange", "blend")
+Q8_FORMS = ("serendipity8", "quartic17")
 
 
 def lagrange_1d(
@@ -254,6 +255,76 @@ def q8_subregions(
     return Interactions(node.reshape(n, 40), N.reshape(n, 40), dN.reshape(n, 40, 2), location.cell)
 
 
+# 17-node quartic serendipity on a 2×2-cell Q8 patch (spec A3): the 16 boundary nodes at
+# ξ, η ∈ {-1, -½, 0, ½, 1} and the centre node; space {x^a y^b, a+b <= 4} + {x⁴y, xy⁴}
+_Q17_OFFSETS = np.array(
+    [(i, j) for i in range(5) for j in range(5) if i in (0, 4) or j in (0, 4)] + [(2, 2)],
+    dtype=np.intp,
+)
+_Q17_MONO = [(a, b) for a in range(5) for b in range(5) if a + b <= 4] + [(4, 1), (1, 4)]
+_Q17_COEF = np.linalg.inv(
+    np.array(
+        [[(o[0] / 2 - 1) ** a * (o[1] / 2 - 1) ** b for a, b in _Q17_MONO] for o in _Q17_OFFSETS]
+    )
+)  # N_i(ξ, η) = Σ_k m_k(ξ, η) C[k, i]
+
+
+def _q17_functions(xi: FloatArray, eta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Values and local derivatives (..., 17) of the quartic serendipity functions."""
+    m = np.stack([xi**a * eta**b for a, b in _Q17_MONO], axis=-1)
+    mx = np.stack([a * xi ** max(a - 1, 0) * eta**b for a, b in _Q17_MONO], axis=-1)
+    my = np.stack([b * xi**a * eta ** max(b - 1, 0) for a, b in _Q17_MONO], axis=-1)
+    return m @ _Q17_COEF, mx @ _Q17_COEF, my @ _Q17_COEF
+
+
+def _half_linear_map(
+    X0: FloatArray, Xm: FloatArray, X1: FloatArray, x: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """ξ(x) piecewise linear on the two cells of a span (exact cell mid-points at ξ = ±½)."""
+    left = x <= Xm
+    xi = np.where(left, -1.0 + (x - X0) / (Xm - X0), (x - Xm) / (X1 - Xm))
+    return xi, np.where(left, 1.0 / (Xm - X0), 1.0 / (X1 - Xm))
+
+
+def q8_quartic(
+    grid: StructuredGrid, location: Location, position: FloatArray, known: BoolArray
+) -> Interactions:
+    """Sub-region average with 17-node quartic serendipity on 2×2-cell patches (spec A3).
+
+    Needs at least two cells in both directions; the sub-regions are those of
+    :func:`q8_subregions` and are skipped when one of their 17 nodes is unknown (then the
+    point falls back to its own cell).
+    """
+    n = position.shape[0]
+    lx = grid.nodes[grid.lattice[0, :], 0]
+    ly = grid.nodes[grid.lattice[:, 0], 1]
+    fx, _, okx = _q8_axis_candidates(grid.nx, location.ex)
+    fy, _, oky = _q8_axis_candidates(grid.ny, location.ey)
+    F_x = np.column_stack([fx[:, 0], fx[:, 1], fx[:, 0], fx[:, 1]])
+    F_y = np.column_stack([fy[:, 0], fy[:, 0], fy[:, 1], fy[:, 1]])
+    ok = np.column_stack(
+        [okx[:, 0] & oky[:, 0], okx[:, 1] & oky[:, 0], okx[:, 0] & oky[:, 1], okx[:, 1] & oky[:, 1]]
+    )
+    L, B = 2 * F_x, 2 * F_y  # (n, 4) lattice origin of each 2×2 patch
+    ii = L[:, :, None] + _Q17_OFFSETS[None, None, :, 0]  # (n, 4, 17)
+    jj = B[:, :, None] + _Q17_OFFSETS[None, None, :, 1]
+    node = grid.lattice[jj, ii]
+    ok = ok & np.all(known[node], axis=2)
+    S = ok.sum(axis=1)
+    weight = ok / np.maximum(S, 1)[:, None]  # (n, 4)
+    xi, dxi = _half_linear_map(lx[L], lx[L + 2], lx[L + 4], position[:, 0:1])
+    eta, deta = _half_linear_map(ly[B], ly[B + 2], ly[B + 4], position[:, 1:2])
+    N, Nx, Ny = _q17_functions(xi, eta)  # (n, 4, 17)
+    N = N * weight[:, :, None]
+    dN = np.stack([Nx * (dxi * weight)[:, :, None], Ny * (deta * weight)[:, :, None]], axis=-1)
+    own = q8_subregions(grid, location, position, np.zeros_like(known))  # own cell only
+    fallback = (S == 0)[:, None]
+    node_all = np.concatenate([node.reshape(n, 68), own.node], axis=1)
+    N_all = np.concatenate([N.reshape(n, 68), own.N * fallback], axis=1)
+    dN_all = np.concatenate([dN.reshape(n, 68, 2), own.dN * fallback[:, :, None]], axis=1)
+    return Interactions(node_all, N_all, dN_all, location.cell)
+
+
 def _inverse_quadratic_map(
     X0: FloatArray, Xm: FloatArray, X1: FloatArray, x: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
@@ -280,10 +351,13 @@ class CompositeRecovery:
     layers : int
         Neighbour node layers per side for Q4 grids (C^n, default 1).
     variant : ``"lagrange"`` (default, spec A1) or ``"blend"`` (Q4, layers = 1).
+    q8 : ``"serendipity8"`` (default: P17 §3.2 as read) or ``"quartic17"`` (spec A3, on
+        grids with at least two cells in both directions; else serendipity8 is used).
     """
 
     layers: int = 1
     variant: str = "lagrange"
+    q8: str = "serendipity8"
     name: str = "cmpm"
 
     def __post_init__(self) -> None:
@@ -293,6 +367,8 @@ class CompositeRecovery:
             raise CmpmInputError(
                 "cmpm variant", self.variant, f"must be one of {', '.join(VARIANTS)}"
             )
+        if self.q8 not in Q8_FORMS:
+            raise CmpmInputError("cmpm q8", self.q8, f"must be one of {', '.join(Q8_FORMS)}")
         if self.variant == "blend" and self.layers != 1:
             raise CmpmInputError("cmpm layers", self.layers, "the blend variant needs layers = 1")
 
@@ -307,4 +383,6 @@ class CompositeRecovery:
         """Composite node sets, values and gradients at every point."""
         if grid.element.name == "q4":
             return q4_composite(grid, location, position, known_nodes, self.layers, self.variant)
+        if self.q8 == "quartic17" and grid.nx >= 2 and grid.ny >= 2:
+            return q8_quartic(grid, location, position, known_nodes)
         return q8_subregions(grid, location, position, known_nodes)

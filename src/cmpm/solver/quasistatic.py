@@ -78,7 +78,7 @@ def run(
     grid, kin, material = problem.grid, problem.kinematics, problem.material
     basis = BASES.get(settings.basis)
     basis.supports(grid)
-    recovery = RECOVERIES.get(settings.recovery)
+    recovery = RECOVERIES.get(settings.recovery, **settings.recovery_options)
     stiffness = STIFFNESS.get(settings.stiffness)
     points = problem.points.copy()
     surfaces = [
