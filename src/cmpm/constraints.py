@@ -99,6 +99,7 @@ def solve_constrained(
     C: sp.csr_matrix | None = None,
     g: FloatArray | None = None,
     solver: str = "superlu",
+    coordinates: FloatArray | None = None,
 ) -> Solution:
     """Solve K Δu = f with Dirichlet values and linear constraints eliminated exactly.
 
@@ -110,6 +111,8 @@ def solve_constrained(
     active_nodes : (n_node,) bool, nodes carrying stiffness.
     C, g : (m, n_dof) constraint matrix and (m,) values, optional.
     solver : linear solver name.
+    coordinates : (n_node, 2) node positions; when given, the 2-D rigid-body modes are
+        passed to the solver (used by ``pyamg`` as its near-null space).
     """
     n = K.shape[0]
     active = np.repeat(np.asarray(active_nodes, bool), 2)
@@ -127,6 +130,14 @@ def solve_constrained(
     Kf = K[fi]
     Kff = Kf[:, fi]
     r = f[fi] - Kf[:, pi] @ u[pi]
+    modes = None
+    if coordinates is not None and solver == "pyamg":
+        xy = np.asarray(coordinates, float)
+        rigid = np.zeros((n, 3))
+        rigid[0::2, 0] = 1.0
+        rigid[1::2, 1] = 1.0
+        rigid[0::2, 2], rigid[1::2, 2] = -xy[:, 1], xy[:, 0]
+        modes = rigid[fi]
     if C is not None and C.shape[0] > 0:
         assert g is not None
         C = sp.csr_matrix(C)
@@ -134,15 +145,20 @@ def solve_constrained(
         if off.nnz and np.any(off.data != 0):
             raise SolverError("a surface constraint involves nodes without stiffness")
         g2 = g - C[:, pi] @ u[pi]
-        uf, res = _solve_with_constraints(Kff, r, C[:, fi], g2, solver)
+        uf, res = _solve_with_constraints(Kff, r, C[:, fi], g2, solver, modes)
     else:
-        uf, res = solve_linear(Kff, r, solver)
+        uf, res = solve_linear(Kff, r, solver, modes)
     u[fi] = uf
     return Solution(u.reshape(-1, 2), np.asarray(active_nodes, bool).copy(), fi.size, res, ignored)
 
 
 def _solve_with_constraints(
-    Kff: sp.csr_matrix, r: FloatArray, Cf: sp.csr_matrix, g: FloatArray, solver: str
+    Kff: sp.csr_matrix,
+    r: FloatArray,
+    Cf: sp.csr_matrix,
+    g: FloatArray,
+    solver: str,
+    modes: FloatArray | None = None,
 ) -> tuple[FloatArray, float]:
     nf = Kff.shape[0]
     m = Cf.shape[0]
@@ -173,5 +189,5 @@ def _solve_with_constraints(
     t0[master] = t
     Kr = (T.T @ Kff @ T).tocsr()
     rr = T.T @ (r - Kff @ t0)
-    v, res = solve_linear(Kr, rr, solver)
+    v, res = solve_linear(Kr, rr, solver, None if modes is None else modes[keep])
     return T @ v + t0, res

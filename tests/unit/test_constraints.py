@@ -77,3 +77,21 @@ def test_solver_names():
     assert resolve_solver("auto") in ("superlu", "cholmod", "pardiso")
     with pytest.raises(CmpmInputError, match="did you mean 'superlu'"):
         resolve_solver("superlux")
+
+
+@pytest.mark.parametrize("name", ["pyamg", "pardiso", "cholmod"])
+def test_optional_solvers_agree_with_superlu(name):
+    from cmpm.solver.linear import available_solvers
+
+    if name not in available_solvers():
+        pytest.skip(f"{name} not installed (optional extra)")
+    g, K, nodes = _system("q4")
+    fixed = np.concatenate([2 * g.nodes_on("bottom"), 2 * g.nodes_on("bottom") + 1])
+    f = np.zeros(g.n_dofs)
+    f[2 * g.nodes_on("top") + 1] = -1.0
+    ref = solve_constrained(K, f, fixed, np.zeros(fixed.size), nodes)
+    sol = solve_constrained(
+        K, f, fixed, np.zeros(fixed.size), nodes, solver=name, coordinates=g.nodes
+    )
+    assert np.allclose(sol.du, ref.du, rtol=1e-8, atol=1e-10 * np.abs(ref.du).max())
+    assert sol.residual < 1e-9

@@ -105,7 +105,9 @@ def run(
         fixed, values = _prescribed(problem, s)
         C, g, rows = _surface_constraints(grid, surfaces, active_cells, basis, s)
         clock.lap("loads")
-        sol = solve_constrained(K, f, fixed, values, active_nodes, C, g, settings.solver)
+        sol = solve_constrained(
+            K, f, fixed, values, active_nodes, C, g, settings.solver, grid.nodes
+        )
         clock.lap("solve")
         rec = recovery.interactions(grid, inter, points.position, loc, sol.known)  # 5. recovery
         dstrain = kin.strain(rec.N, rec.dN, rec.gather(sol.du), points.position)
