@@ -16,9 +16,10 @@ from .constraints import PrescribedDisplacement, SurfaceDisplacement
 from .errors import CmpmInputError, SolverError
 from .grid import StructuredGrid
 from .kinematics import Kinematics, get_kinematics
+from .loads import NodalLoad, SurfaceTraction
 from .materials import LinearElastic, get_material
 from .points import MaterialPoints
-from .problem import NodalLoad, Problem, Settings
+from .problem import Problem, Settings
 from .problems.cylinder import CylinderCase, CylinderRun, run_cylinder
 from .recovery import RECOVERIES, get_recovery
 from .solver.quasistatic import Result, StepResult, run
@@ -48,6 +49,7 @@ __all__ = [
     "StepResult",
     "StructuredGrid",
     "SurfaceDisplacement",
+    "SurfaceTraction",
     "__version__",
     "get_basis",
     "get_kinematics",

@@ -32,6 +32,8 @@ class MaterialPoints:
         Material id (index into the problem's material list).
     state : dict of str -> (n_mp, ...) arrays
         Extra history variables of the material models.
+    mass : (n_mp,) array
+        Mass [t] (per radian in axisymmetry), constant in time; gravity acts on it.
     """
 
     position: FloatArray
@@ -40,6 +42,7 @@ class MaterialPoints:
     strain: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
     material: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
     state: dict[str, FloatArray] = field(default_factory=dict)
+    mass: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
         self.position = np.array(self.position, dtype=float).reshape(-1, 2)
@@ -59,6 +62,10 @@ class MaterialPoints:
             setattr(self, name, a)
         m = np.asarray(self.material, dtype=np.intp)
         self.material = np.zeros(n, dtype=np.intp) if m.size == 0 else m.reshape(n).copy()
+        mass = np.asarray(self.mass, dtype=float)
+        self.mass = np.zeros(n) if mass.size == 0 else mass.reshape(n).copy()
+        if self.mass.shape != (n,) or np.any(self.mass < 0) or not np.all(np.isfinite(self.mass)):
+            raise CmpmInputError("mass", f"shape {self.mass.shape}", f"need ({n},) finite >= 0")
 
     @property
     def n(self) -> int:
@@ -75,6 +82,7 @@ class MaterialPoints:
             strain=self.strain.copy(),
             material=self.material.copy(),
             state={k: v.copy() for k, v in self.state.items()},
+            mass=self.mass.copy(),
         )
 
     @classmethod
@@ -87,6 +95,7 @@ class MaterialPoints:
         placement: str = "gauss",
         cells: BoolArray | IntArray | None = None,
         material: int = 0,
+        density: float = 0.0,
     ) -> MaterialPoints:
         """Put ``per_cell × per_cell`` points in every cell whose centre lies in ``region``.
 
@@ -105,6 +114,8 @@ class MaterialPoints:
             Explicit cell ids or a (n_cells,) mask instead of ``region``.
         material : int
             Material id given to the points.
+        density : float
+            Mass density [t/m³]; mass = density × volume (per radian in axisymmetry).
 
         Returns
         -------
@@ -138,4 +149,8 @@ class MaterialPoints:
         area = (w[None, :] * 0.25 * h[:, 0:1] * h[:, 1:2]).ravel()
         kinematics.check_positions(pos)
         vol = area * kinematics.weight(pos)
-        return cls(pos, vol, material=np.full(pos.shape[0], material, dtype=np.intp))
+        if not (np.isfinite(density) and density >= 0):
+            raise CmpmInputError("density", density, "must be a finite number >= 0")
+        return cls(
+            pos, vol, material=np.full(pos.shape[0], material, dtype=np.intp), mass=density * vol
+        )

@@ -6,25 +6,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._types import FloatArray, IntArray
+from ._types import FloatArray
 from .constraints import PrescribedDisplacement, SurfaceDisplacement
 from .errors import CmpmInputError, require_int
 from .grid.structured import StructuredGrid
 from .kinematics import Kinematics
+from .loads import NodalLoad, SurfaceTraction
 from .materials.base import Material
 from .points import MaterialPoints
 
 VOLUME_UPDATES = ("det_f", "linear")
 RHS_FORMS = ("incremental", "equilibrium")
-
-
-@dataclass(frozen=True)
-class NodalLoad:
-    """A force increment per step on grid nodes (component 0 = x/r, 1 = y/z) [kN, or kN/rad]."""
-
-    nodes: IntArray
-    component: int
-    increment: float
 
 
 @dataclass
@@ -41,8 +33,12 @@ class Problem:
         Conditions on material surfaces (spec §2.5), Δu per step.
     loads : list of NodalLoad
         Nodal force increments per step.
+    tractions : list of SurfaceTraction
+        Traction increments per step on material surfaces.
+    gravity : (2,) array
+        Gravity increment per step [m/s²], acting on the point masses.
     body_force : (2,) array
-        Body-force increment per step [kN/m³] (ρ Δb).
+        Body-force increment per step [kN/m³] acting on the current volumes.
     n_steps : int
         Number of load/displacement steps.
     scale : (n_steps,) array, optional
@@ -56,6 +52,8 @@ class Problem:
     displacements: list[PrescribedDisplacement] = field(default_factory=list)
     surfaces: list[SurfaceDisplacement] = field(default_factory=list)
     loads: list[NodalLoad] = field(default_factory=list)
+    tractions: list[SurfaceTraction] = field(default_factory=list)
+    gravity: FloatArray = field(default_factory=lambda: np.zeros(2))
     body_force: FloatArray = field(default_factory=lambda: np.zeros(2))
     n_steps: int = 1
     scale: FloatArray | None = None
@@ -68,6 +66,10 @@ class Problem:
         if self.scale.shape != (self.n_steps,):
             raise CmpmInputError("scale", self.scale.shape, f"need {self.n_steps} factors")
         self.body_force = np.asarray(self.body_force, float).reshape(2)
+        self.gravity = np.asarray(self.gravity, float).reshape(2)
+        for t in self.tractions:
+            self.kinematics.check_positions(t.markers, "traction marker")
+            self.grid.locate(t.markers)
         self.kinematics.check_positions(self.points.position)
         self.grid.locate(self.points.position)  # raises if a point lies outside the grid
 

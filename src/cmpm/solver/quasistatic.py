@@ -17,9 +17,11 @@ import scipy.sparse as sp
 
 from .._types import BoolArray, FloatArray, IntArray
 from ..assembly import body_force, internal_force
-from ..basis.base import BASES, Basis
+from ..basis.base import BASES, Basis, Interactions
 from ..constraints import SurfaceDisplacement, solve_constrained
+from ..errors import SolverError
 from ..grid.structured import StructuredGrid
+from ..loads import SurfaceTraction
 from ..points import MaterialPoints
 from ..problem import Problem, Settings
 from ..recovery.base import RECOVERIES
@@ -84,6 +86,10 @@ def run(
     surfaces = [
         SurfaceDisplacement(s.markers.copy(), s.component, s.increment) for s in problem.surfaces
     ]
+    tractions = [
+        SurfaceTraction(t.markers.copy(), t.weights.copy(), t.traction.copy())
+        for t in problem.tractions
+    ]
     stiffness.prepare(grid, points, kin, material, basis)
     assert problem.scale is not None
     results = []
@@ -96,12 +102,14 @@ def run(
         K, active_nodes, active_cells = stiffness.matrix(grid, points, loc, inter, kin, material)
         clock.lap("assembly")
         s = problem.scale[n - 1]  # 4. loads and boundary conditions
-        f = s * _external_force(problem, inter, points)
-        if settings.rhs == "equilibrium":
+        trac = [(t, _marker_interactions(grid, t.markers, active_cells, basis)) for t in tractions]
+        f_unit = _external_force(problem, inter, points, trac)
+        f = s * f_unit
+        if settings.rhs == "equilibrium":  # r = f_ext^{n+1} − f_int^n
             f_int = internal_force(
                 inter, kin, points.position, points.stress, points.volume, grid.n_nodes
             )
-            f = f + _external_force_total(problem, inter, points, n) - f_int.ravel()
+            f = f + float(np.sum(problem.scale[: n - 1])) * f_unit - f_int.ravel()
         fixed, values = _prescribed(problem, s)
         C, g, rows = _surface_constraints(grid, surfaces, active_cells, basis, s)
         clock.lap("loads")
@@ -125,11 +133,14 @@ def run(
             points.strain + dstrain,
             points.material,
             state,
+            points.mass,
         )
         marker_start = [m.markers.copy() for m in surfaces]
         marker_du = [r.interpolate(sol.du) for r in rows]
         for m, d in zip(surfaces, marker_du, strict=True):
             m.markers = m.markers + d
+        for t, tint in trac:  # traction markers follow the material too
+            t.markers = t.markers + tint.interpolate(sol.du)
         clock.lap("recovery_update")
         res = StepResult(
             n,
@@ -166,23 +177,25 @@ class _Clock:
         self.t = now
 
 
-def _external_force(problem: Problem, inter, points: MaterialPoints) -> FloatArray:  # type: ignore[no-untyped-def]
+def _external_force(
+    problem: Problem,
+    inter: Interactions,
+    points: MaterialPoints,
+    tractions: list[tuple[SurfaceTraction, Interactions]],
+) -> FloatArray:
+    """Unscaled load increment (n_dof,): body force, gravity, nodal loads, tractions."""
     n_nodes = problem.grid.n_nodes
-    f = (
-        body_force(inter, problem.body_force, points.volume, n_nodes)
-        if np.any(problem.body_force)
-        else np.zeros((n_nodes, 2))
-    )
+    f = np.zeros((n_nodes, 2))
+    if np.any(problem.body_force):
+        f += body_force(inter, problem.body_force, points.volume, n_nodes)
+    if np.any(problem.gravity):
+        f += body_force(inter, problem.gravity, points.mass, n_nodes)  # m_p g, mass conserved
     for load in problem.loads:
         np.add.at(f[:, load.component], np.asarray(load.nodes, dtype=np.intp), load.increment)
+    for trac, tint in tractions:
+        w = trac.weights * problem.kinematics.weight(trac.markers)  # × r per radian
+        f += tint.scatter(np.outer(w, trac.traction), n_nodes)
     return f.ravel()
-
-
-def _external_force_total(problem: Problem, inter, points: MaterialPoints, n: int) -> FloatArray:  # type: ignore[no-untyped-def]
-    """Total external force after step n minus the increment (f_ext^n), for the equilibrium RHS."""
-    assert problem.scale is not None
-    done = float(np.sum(problem.scale[: n - 1]))
-    return done * _external_force(problem, inter, points)
 
 
 def _prescribed(problem: Problem, s: float) -> tuple[IntArray, FloatArray]:
@@ -196,33 +209,48 @@ def _prescribed(problem: Problem, s: float) -> tuple[IntArray, FloatArray]:
     return np.concatenate(dofs), np.concatenate(vals)
 
 
+def _marker_interactions(
+    grid: StructuredGrid, markers: FloatArray, active_cells: BoolArray, basis: Basis
+) -> Interactions:
+    """Basis functions at surface markers (spec §2.5).
+
+    The functions are those of the cell holding the marker when that cell carries stiffness,
+    else of the nearest active cell in the same cell row or column, extrapolated to the
+    marker (a material surface moving off the nodes where it was loaded).
+    """
+    act = active_cells.reshape(grid.ny, grid.nx)
+    loc = grid.locate(markers)
+    dist_x = np.abs(np.arange(grid.nx)[None, :] - loc.ex[:, None]).astype(float)
+    dist_x[~act[loc.ey]] = np.inf  # (m, nx) along the marker's row
+    dist_y = np.abs(np.arange(grid.ny)[None, :] - loc.ey[:, None]).astype(float)
+    dist_y[~act[:, loc.ex].T] = np.inf  # (m, ny) along the marker's column
+    bx, by = np.argmin(dist_x, axis=1), np.argmin(dist_y, axis=1)
+    dx, dy = dist_x[np.arange(len(bx)), bx], dist_y[np.arange(len(by)), by]
+    if np.any(~np.isfinite(np.minimum(dx, dy))):
+        raise SolverError(
+            "a surface marker has no cell with material in its row or column; "
+            "the loaded surface has left the material"
+        )
+    use_row = dx <= dy
+    ex = np.where(use_row, bx, loc.ex)
+    ey = np.where(use_row, loc.ey, by)
+    local = grid.local_coordinates(markers, ex, ey)
+    return basis.interactions(grid, markers, ey * grid.nx + ex, local)
+
+
 def _surface_constraints(
     grid: StructuredGrid,
     surfaces: list[SurfaceDisplacement],
     active_cells: BoolArray,
     basis: Basis,
     s: float,
-) -> tuple[sp.csr_matrix | None, FloatArray | None, list]:  # type: ignore[type-arg]
-    """Rows Σ_a N_a(x_m) Δu_{c,a} = δ for every surface marker (spec §2.5).
-
-    The functions are those of the cell holding the marker when that cell carries stiffness,
-    else of the nearest active cell in the same cell row, extrapolated to the marker.
-    """
+) -> tuple[sp.csr_matrix | None, FloatArray | None, list[Interactions]]:
+    """Rows Σ_a N_a(x_m) Δu_{c,a} = δ for every surface marker (spec §2.5)."""
     if not surfaces:
         return None, None, []
-    act = active_cells.reshape(grid.ny, grid.nx)
     blocks, g, inters = [], [], []
     for surf in surfaces:
-        loc = grid.locate(surf.markers)
-        row_active = act[loc.ey]  # (m, nx)
-        dist = np.abs(np.arange(grid.nx)[None, :] - loc.ex[:, None]).astype(float)
-        dist[~row_active] = np.inf
-        if np.any(np.all(~row_active, axis=1)):
-            raise RuntimeError("a surface marker lies in a cell row without material")
-        ex = np.argmin(dist, axis=1)
-        local = grid.local_coordinates(surf.markers, ex, loc.ey)
-        cell = loc.ey * grid.nx + ex
-        inter = basis.interactions(grid, surf.markers, cell, local)
+        inter = _marker_interactions(grid, surf.markers, active_cells, basis)
         m = surf.markers.shape[0]
         rows = np.repeat(np.arange(m), inter.node.shape[1])
         cols = (2 * inter.node + surf.component).ravel()
