@@ -96,7 +96,39 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--out", type=Path, default=Path("cmpm-out/reproduce"), help="output folder")
     r.add_argument("--steps", type=_int("--steps"), default=5)
+    v = sub.add_parser(
+        "verify",
+        help="analytic benchmarks x refinement x every method: errors, rates, plots",
+        description="Run verification benchmarks for every element x stiffness x recovery.",
+    )
+    v.add_argument("benchmarks", nargs="*", default=["all"], help="benchmark names or 'all'")
+    v.add_argument("--quick", action="store_true", help="coarse levels, Q4 only (seconds)")
+    v.add_argument("--out", type=Path, default=Path("cmpm-out/verify"), help="output folder")
+    v.add_argument("--markdown", type=Path, default=None, help="also write the tables here")
+    v.add_argument("--list", action="store_true", help="list the benchmarks and exit")
     return p
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from .verification import BENCHMARKS, verify
+
+    if args.list:
+        for name, b in BENCHMARKS.items():
+            print(f"{name:<18} levels {list(b.levels)}: {b.measures}")
+        return 0
+    names = args.benchmarks or ["all"]
+    for n in names:
+        if n != "all" and n not in BENCHMARKS:
+            from .errors import did_you_mean
+
+            raise CmpmInputError(
+                "benchmark",
+                n,
+                f"must be one of all, {', '.join(BENCHMARKS)}{did_you_mean(n, BENCHMARKS)}",
+            )
+    rows = verify(names, args.out, args.quick, args.markdown, lambda s: print(s, flush=True))
+    print(f"{len(rows)} studies; tables in {args.out / 'verification.md'}")
+    return 0
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -160,6 +192,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_cylinder(args)
         if args.command == "reproduce":
             return _cmd_reproduce(args)
+        if args.command == "verify":
+            return _cmd_verify(args)
     except CmpmInputError as exc:
         print(f"cmpm: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR

@@ -33,16 +33,27 @@ from .solver.linear import solve_linear
 class PrescribedDisplacement:
     """Δu_c = ``increment`` per step on grid ``nodes`` (``component`` 0 = x/r, 1 = y/z).
 
-    ``increment = 0`` is a fixed support / roller.
+    ``increment`` is one value for all the nodes or one per node; 0 is a fixed support or
+    roller.
     """
 
     nodes: IntArray
     component: int
-    increment: float = 0.0
+    increment: float | FloatArray = 0.0
 
     def __post_init__(self) -> None:
         if self.component not in (0, 1):
             raise CmpmInputError("component", self.component, "must be 0 (x/r) or 1 (y/z)")
+        inc = np.asarray(self.increment, dtype=float)
+        n = np.asarray(self.nodes).size
+        if inc.ndim > 0 and inc.shape != (n,):
+            raise CmpmInputError("increment", inc.shape, f"one value or one per node ({n})")
+        if not np.all(np.isfinite(inc)):
+            raise CmpmInputError("increment", "non-finite", "prescribed values must be finite")
+
+    def values(self) -> FloatArray:
+        """(n_nodes,) increment per node."""
+        return np.broadcast_to(np.asarray(self.increment, float), (np.asarray(self.nodes).size,))
 
 
 @dataclass

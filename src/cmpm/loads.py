@@ -44,11 +44,18 @@ class SurfaceTraction:
         of axisymmetry is applied at the current marker radius).
     traction : (2,) traction vector increment per step [kPa] (t = −p n for a pressure p on a
         surface with outward normal n).
+    follow : bool
+        True: the markers move with the material (the load follows the surface).  False: they
+        stay where they were placed (a load on the fixed grid boundary; exact for kconst,
+        and consistent with material-point integration while the material fills the loaded
+        cells).  A marker whose cell carries no stiffness is extrapolated from the nearest
+        active cell in its row or column in both cases.
     """
 
     markers: FloatArray
     weights: FloatArray
     traction: FloatArray
+    follow: bool = True
 
     def __post_init__(self) -> None:
         self.markers = np.array(self.markers, dtype=float).reshape(-1, 2)
@@ -68,6 +75,7 @@ class SurfaceTraction:
         pressure: float | None = None,
         extent: tuple[float, float] | None = None,
         n_gauss: int = 3,
+        follow: bool = True,
     ) -> SurfaceTraction:
         """Markers at the Gauss points of the cell edges on a grid side.
 
@@ -78,6 +86,7 @@ class SurfaceTraction:
         pressure : a pressure (positive pushes into the body: t = −p n).
         extent : (a, b) part of the side to load (coordinate along the side), default all.
         n_gauss : points per edge (3 integrates Q8 edge functions times r exactly).
+        follow : whether the markers move with the material (see the class).
         """
         normals = {
             "left": (-1.0, 0.0),
@@ -111,4 +120,4 @@ class SurfaceTraction:
         }[side]
         other = np.full(s.size, fixed)
         pos = np.column_stack([s.ravel(), other] if along_x else [other, s.ravel()])
-        return cls(pos, wt.ravel(), t)
+        return cls(pos, wt.ravel(), t, follow)

@@ -87,7 +87,7 @@ def run(
         SurfaceDisplacement(s.markers.copy(), s.component, s.increment) for s in problem.surfaces
     ]
     tractions = [
-        SurfaceTraction(t.markers.copy(), t.weights.copy(), t.traction.copy())
+        SurfaceTraction(t.markers.copy(), t.weights.copy(), t.traction.copy(), t.follow)
         for t in problem.tractions
     ]
     stiffness.prepare(grid, points, kin, material, basis)
@@ -125,6 +125,12 @@ def run(
             ratio = kin.det_increment_gradient(inter.N, inter.dN, du_p, points.position)
         else:
             ratio = 1.0 + dstrain[:, 0] + dstrain[:, 1] + dstrain[:, 2]
+        if not np.all(ratio > 0):
+            bad = int(np.count_nonzero(~(ratio > 0)))
+            raise SolverError(
+                f"step {n}: {bad} material point(s) inverted (det ΔF <= 0); the step is too "
+                "large for the discretisation or the stiffness is near-singular"
+            )
         start = points.position
         new = MaterialPoints(
             start + inter.interpolate(sol.du),  # 7. position, basis functions (spec A11)
@@ -139,8 +145,9 @@ def run(
         marker_du = [r.interpolate(sol.du) for r in rows]
         for m, d in zip(surfaces, marker_du, strict=True):
             m.markers = m.markers + d
-        for t, tint in trac:  # traction markers follow the material too
-            t.markers = t.markers + tint.interpolate(sol.du)
+        for t, tint in trac:  # traction markers follow the material too (unless fixed)
+            if t.follow:
+                t.markers = t.markers + tint.interpolate(sol.du)
         clock.lap("recovery_update")
         res = StepResult(
             n,
@@ -203,7 +210,7 @@ def _prescribed(problem: Problem, s: float) -> tuple[IntArray, FloatArray]:
     for bc in problem.displacements:
         nodes = np.asarray(bc.nodes, dtype=np.intp)
         dofs.append(2 * nodes + bc.component)
-        vals.append(np.full(nodes.size, s * bc.increment))
+        vals.append(s * bc.values())
     if not dofs:
         return np.zeros(0, dtype=np.intp), np.zeros(0)
     return np.concatenate(dofs), np.concatenate(vals)
