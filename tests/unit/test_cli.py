@@ -97,3 +97,19 @@ def test_zero_steps_rejected_by_problem():
     kin = get_kinematics("plane_strain")
     with pytest.raises(CmpmInputError, match="steps"):
         Problem(g, MaterialPoints.fill(g, kin), kin, LinearElastic(1, 0.3), n_steps=0)
+
+
+def test_verify_quick_writes_tables_and_plots(tmp_path, capsys):
+    out = tmp_path / "v"
+    assert main(["verify", "cylinder_plane", "patch_quadratic", "--quick", "--out", str(out)]) == 0
+    md = (out / "verification.md").read_text()
+    assert "### cylinder_plane" in md and "q4-kconst-cmpm" in md
+    assert (out / "convergence_cylinder_plane.png").stat().st_size > 5000
+    with open(out / "verification.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["benchmark"] for r in rows} == {"cylinder_plane", "patch_quadratic"}
+
+
+def test_verify_unknown_benchmark_exit_2(capsys):
+    assert main(["verify", "colum"]) == 2
+    assert "did you mean 'column'" in capsys.readouterr().err
