@@ -106,7 +106,78 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--out", type=Path, default=Path("cmpm-out/verify"), help="output folder")
     v.add_argument("--markdown", type=Path, default=None, help="also write the tables here")
     v.add_argument("--list", action="store_true", help="list the benchmarks and exit")
+    rc = sub.add_parser(
+        "run",
+        help="run a TOML case file (see examples/)",
+        description="Run a case file; --resume FOLDER continues a killed or interrupted run.",
+    )
+    rc.add_argument("case", nargs="?", type=Path, help="case file (.toml)")
+    rc.add_argument("--out", type=Path, default=None, help="output folder (overrides the case)")
+    rc.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="FOLDER",
+        help="continue the run in FOLDER from its last checkpoint",
+    )
+    rc.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
+    rc.add_argument("--check", action="store_true", help="validate the case and print it resolved")
+    rc.add_argument("--no-progress", action="store_true", help="no progress bar")
+    pl = sub.add_parser("plot", help="plot a stress profile or a point history from a run folder")
+    pl.add_argument("folder", type=Path)
+    pl.add_argument("--field", default=None, help="column of points_*.csv (default: first stress)")
+    pl.add_argument("--along", choices=["x", "y"], default=None, help="profile coordinate")
+    pl.add_argument("--step", type=_int("--step"), default=None, help="step (default: last)")
+    pl.add_argument(
+        "--history",
+        type=_int("--history"),
+        default=None,
+        metavar="POINT",
+        help="plot the field of one point over the written steps",
+    )
+    pl.add_argument("--out", type=Path, default=None, help="PNG path (default in the folder)")
     return p
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from . import config
+    from .runner import default_folder, run_case
+
+    if args.resume is not None:
+        if args.case is not None:
+            raise CmpmInputError(
+                "case", str(args.case), "give either a case file or --resume FOLDER"
+            )
+        case = config.load(args.resume / "case.resolved.toml")
+        return run_case(
+            case, args.resume, resume=True, progress=None if not args.no_progress else False
+        )
+    if args.case is None:
+        raise CmpmInputError("case", "(missing)", "give a case file, or --resume FOLDER")
+    case = config.load(args.case)
+    if args.check:
+        print(config.dumps(case), end="")
+        return 0
+    out = args.out or (
+        Path(case["output"]["folder"]) if "folder" in case["output"] else default_folder(args.case)
+    )
+    status = run_case(
+        case, out, progress=None if not args.no_progress else False, overwrite=args.overwrite
+    )
+    if status == 0:
+        print(f"wrote {out} (summary.json)")
+    return status
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from .plots import have_matplotlib, run_plot
+
+    if not have_matplotlib():
+        print("cmpm: error: plot needs matplotlib: pip install 'cmpm[plot]'", file=sys.stderr)
+        return EXIT_USER_ERROR
+    path = run_plot(args.folder, args.field, args.along, args.step, args.history, args.out)
+    print(f"wrote {path}")
+    return 0
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
@@ -194,6 +265,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_reproduce(args)
         if args.command == "verify":
             return _cmd_verify(args)
+        if args.command == "run":
+            return _cmd_run(args)
+        if args.command == "plot":
+            return _cmd_plot(args)
     except CmpmInputError as exc:
         print(f"cmpm: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR

@@ -88,3 +88,66 @@ def cylinder_profiles(run: Any, path: str | os.PathLike[str]) -> Path | None:
         fontsize=10,
     )
     return save_figure(fig, path)
+
+
+def run_plot(
+    folder: Path,
+    field: str | None = None,
+    along: str | None = None,
+    step: int | None = None,
+    history: int | None = None,
+    out: Path | None = None,
+) -> Path:
+    """Profile of a field along x or y at one step, or the history of one point (``cmpm plot``)."""
+    import csv
+
+    from .errors import CmpmInputError
+
+    files = sorted(Path(folder).glob("points_*.csv"))
+    if not files:
+        raise CmpmInputError(
+            "folder", str(folder), "holds no points_*.csv (is it a cmpm run folder?)"
+        )
+    steps = [int(f.stem.split("_")[1]) for f in files]
+
+    def read(f: Path) -> dict[str, np.ndarray]:
+        with open(f, newline="") as fh:
+            rows = list(csv.reader(fh))
+        return {h: np.array([float(r[i]) for r in rows[1:]]) for i, h in enumerate(rows[0])}
+
+    first = read(files[-1])
+    names = list(first)
+    coords = names[1:3]
+    field = field or names[3]
+    if field not in first:
+        from .errors import did_you_mean
+
+        raise CmpmInputError(
+            "--field", field, f"must be one of {', '.join(names[3:])}{did_you_mean(field, names)}"
+        )
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    if history is not None:
+        series = [read(f) for f in files]
+        if not 0 <= history < len(first[field]):
+            raise CmpmInputError("--history", history, f"point ids are 0..{len(first[field]) - 1}")
+        ax.plot(steps, [d[field][history] for d in series], "o-")
+        ax.set_xlabel("step")
+        ax.set_title(f"{field} of point {history}")
+        target = out or Path(folder) / f"history_{field}_{history}.png"
+    else:
+        n = steps[-1] if step is None else step
+        if n not in steps:
+            raise CmpmInputError("--step", n, f"written steps are {steps}")
+        d = read(files[steps.index(n)])
+        c = coords[0 if (along or "x") == "x" else 1]
+        if along is None:  # the longer direction
+            c = coords[int(np.ptp(d[coords[1]]) > np.ptp(d[coords[0]]))]
+        o = np.argsort(d[c], kind="stable")
+        ax.plot(d[c][o], d[field][o], "o-", ms=3, lw=0.8)
+        ax.set_xlabel(f"{c} [m]")
+        ax.set_title(f"{field} after step {n}")
+        target = out or Path(folder) / f"profile_{field}_{n:05d}.png"
+    ax.set_ylabel(field)
+    ax.grid(alpha=0.3)
+    return save_figure(fig, target)

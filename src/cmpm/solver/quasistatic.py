@@ -68,32 +68,69 @@ class Result:
     steps: list[StepResult]
     points: MaterialPoints
     settings: Settings
+    state: RunState | None = None
+
+
+@dataclass
+class RunState:
+    """Everything that evolves between steps: enough to checkpoint and resume a run.
+
+    Attributes
+    ----------
+    step : number of completed steps.
+    points : the material points after that step.
+    surface_markers, traction_markers : current marker positions (m_i, 2) of the problem's
+        surface conditions and tractions, in order.
+    """
+
+    step: int
+    points: MaterialPoints
+    surface_markers: list[FloatArray]
+    traction_markers: list[FloatArray]
+
+    @classmethod
+    def initial(cls, problem: Problem) -> RunState:
+        """The state before the first step."""
+        return cls(
+            0,
+            problem.points.copy(),
+            [s.markers.copy() for s in problem.surfaces],
+            [t.markers.copy() for t in problem.tractions],
+        )
 
 
 def run(
     problem: Problem,
     settings: Settings | None = None,
-    on_step: Callable[[StepResult], None] | None = None,
+    on_step: Callable[[StepResult, RunState], None] | None = None,
+    state: RunState | None = None,
 ) -> Result:
-    """Run all steps of ``problem``; ``on_step`` is called after each committed step."""
+    """Run the steps of ``problem`` (from ``state`` when resuming).
+
+    ``on_step(result, state)`` is called after each committed step with the state reached,
+    so a caller can write output and checkpoints.  kconst is always assembled from the
+    problem's *initial* points, so a resumed run is bit-for-bit the uninterrupted one.
+    """
     settings = settings or Settings()
     grid, kin, material = problem.grid, problem.kinematics, problem.material
     basis = BASES.get(settings.basis)
     basis.supports(grid)
     recovery = RECOVERIES.get(settings.recovery, **settings.recovery_options)
     stiffness = STIFFNESS.get(settings.stiffness)
-    points = problem.points.copy()
+    state = state or RunState.initial(problem)
+    points = state.points.copy()
     surfaces = [
-        SurfaceDisplacement(s.markers.copy(), s.component, s.increment) for s in problem.surfaces
+        SurfaceDisplacement(m.copy(), s.component, s.increment)
+        for s, m in zip(problem.surfaces, state.surface_markers, strict=True)
     ]
     tractions = [
-        SurfaceTraction(t.markers.copy(), t.weights.copy(), t.traction.copy(), t.follow)
-        for t in problem.tractions
+        SurfaceTraction(m.copy(), t.weights.copy(), t.traction.copy(), t.follow)
+        for t, m in zip(problem.tractions, state.traction_markers, strict=True)
     ]
-    stiffness.prepare(grid, points, kin, material, basis)
+    stiffness.prepare(grid, problem.points, kin, material, basis)
     assert problem.scale is not None
     results = []
-    for n in range(1, problem.n_steps + 1):
+    for n in range(state.step + 1, problem.n_steps + 1):
         clock = _Clock()
         loc = grid.locate(points.position)  # 1. locate
         clock.lap("locate")
@@ -167,9 +204,12 @@ def run(
         )
         points = new  # commit
         results.append(res)
+        state = RunState(
+            n, points, [m.markers.copy() for m in surfaces], [t.markers.copy() for t in tractions]
+        )
         if on_step is not None:
-            on_step(res)
-    return Result(results, points, settings)
+            on_step(res, state)
+    return Result(results, points, settings, state)
 
 
 # -- helpers ------------------------------------------------------------------------------

@@ -1,0 +1,645 @@
+"""Case files in TOML: schema, validation with useful messages, and the Problem they build.
+
+A case file has the sections ``[analysis]``, ``[grid]``, ``[[materials]]``, ``[[bodies]]``,
+``[[boundary]]``, ``[[loads]]``, ``[method]``, ``[solver]``, ``[output]`` and optionally
+``[analytic]`` (see ``docs/case-files.md`` and ``examples/``).  Validation happens before
+any computation or output: an unknown key gets a did-you-mean suggestion, a wrong type or
+value names the key path (``loads[1].pressure``), the value and what is allowed, and
+inconsistent cases (a body outside the grid, a load on a side that does not exist, an
+unknown material) are caught.  :func:`resolve` returns the case with every default filled
+in; it is written next to the results.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .constraints import PrescribedDisplacement, SurfaceDisplacement
+from .errors import CmpmInputError, did_you_mean
+from .grid.structured import StructuredGrid
+from .kinematics import get_kinematics
+from .loads import NodalLoad, SurfaceTraction
+from .materials.base import MATERIALS
+from .points import MaterialPoints
+from .problem import Problem, Settings
+
+
+class ConfigError(CmpmInputError):
+    """A case-file error; ``field`` is the key path."""
+
+
+Check = Callable[[str, Any], Any]
+_MISSING = object()
+
+
+# -- value checks (each returns the normalised value or raises ConfigError) ---------------------
+def _type_name(v: Any) -> str:
+    return {
+        bool: "boolean",
+        int: "integer",
+        float: "number",
+        str: "string",
+        list: "array",
+        dict: "table",
+    }.get(type(v), type(v).__name__)
+
+
+def number(
+    lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, hi_open: bool = False
+) -> Check:
+    """A finite number in [lo, hi] (open ends if asked)."""
+
+    def check(path: str, v: Any) -> float:
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ConfigError(path, v, f"must be a number (got {_type_name(v)})")
+        x = float(v)
+        ok = (
+            math.isfinite(x)
+            and (x > lo if lo_open else x >= lo)
+            and (x < hi if hi_open else x <= hi)
+        )
+        if not ok:
+            lb = "(" if lo_open else "["
+            rb = ")" if hi_open else "]"
+            raise ConfigError(path, v, f"must be a finite number in {lb}{lo:g}, {hi:g}{rb}")
+        return x
+
+    return check
+
+
+def integer(lo: int = 1) -> Check:
+    """An integer >= lo."""
+
+    def check(path: str, v: Any) -> int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ConfigError(path, v, f"must be an integer >= {lo} (got {_type_name(v)})")
+        if v < lo:
+            raise ConfigError(path, v, f"must be an integer >= {lo}")
+        return int(v)
+
+    return check
+
+
+def choice(*options: str) -> Check:
+    """One of the given strings."""
+
+    def check(path: str, v: Any) -> str:
+        if not isinstance(v, str) or v not in options:
+            hint = did_you_mean(v, options) if isinstance(v, str) else ""
+            raise ConfigError(path, v, f"must be one of {', '.join(options)}{hint}")
+        return v
+
+    return check
+
+
+def boolean(path: str, v: Any) -> bool:
+    """true or false."""
+    if not isinstance(v, bool):
+        raise ConfigError(path, v, f"must be true or false (got {_type_name(v)})")
+    return v
+
+
+def text(path: str, v: Any) -> str:
+    """A non-empty string."""
+    if not isinstance(v, str) or not v.strip():
+        raise ConfigError(path, v, "must be a non-empty string")
+    return v
+
+
+def array(item: Check, length: int | None = None, min_length: int = 1) -> Check:
+    """An array of items (fixed length if given)."""
+
+    def check(path: str, v: Any) -> list[Any]:
+        if not isinstance(v, list):
+            need = f"{length} " if length else ""
+            raise ConfigError(path, v, f"must be an array of {need}values (got {_type_name(v)})")
+        if length is not None and len(v) != length:
+            raise ConfigError(path, v, f"must have exactly {length} entries")
+        if len(v) < min_length:
+            raise ConfigError(path, v, f"must have at least {min_length} entries")
+        return [item(f"{path}[{i}]", x) for i, x in enumerate(v)]
+
+    return check
+
+
+def interval(path: str, v: Any) -> list[float]:
+    """[a, b] with a < b."""
+    a, b = array(number(), 2)(path, v)
+    if not b > a:
+        raise ConfigError(path, v, "must be [a, b] with a < b")
+    return [a, b]
+
+
+def table(schema: dict[str, tuple[Check, Any]]) -> Check:
+    """A table with known keys: schema maps key -> (check, default or _MISSING = required)."""
+
+    def check(path: str, v: Any) -> dict[str, Any]:
+        if not isinstance(v, dict):
+            raise ConfigError(path, v, f"must be a table (got {_type_name(v)})")
+        out: dict[str, Any] = {}
+        for key in v:
+            if key not in schema:
+                where = f"{path}." if path else ""
+                raise ConfigError(
+                    f"{where}{key}",
+                    v[key],
+                    f"unknown key{did_you_mean(key, schema)}; allowed: {', '.join(schema)}",
+                )
+        for key, (chk, default) in schema.items():
+            sub = f"{path}.{key}" if path else key
+            if key in v:
+                out[key] = chk(sub, v[key])
+            elif default is _MISSING:
+                raise ConfigError(sub, "(missing)", "is required")
+            elif default is not None:
+                out[key] = default
+        return out
+
+    return check
+
+
+def table_array(
+    make: Callable[[str, dict[str, Any]], dict[str, Any]], min_length: int = 0
+) -> Check:
+    """An array of tables, each validated by ``make(path, table)``."""
+
+    def check(path: str, v: Any) -> list[dict[str, Any]]:
+        if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
+            raise ConfigError(
+                path,
+                v if not isinstance(v, list) else "(array)",
+                f"must be an array of tables ([[{path}]])",
+            )
+        if len(v) < min_length:
+            raise ConfigError(
+                path, v, f"needs at least {min_length} entr{'y' if min_length == 1 else 'ies'}"
+            )
+        return [make(f"{path}[{i}]", x) for i, x in enumerate(v)]
+
+    return check
+
+
+# -- the schema ------------------------------------------------------------------------------
+SIDES = ("left", "right", "bottom", "top")
+COMPONENTS = ("x", "y")
+
+ANALYSIS = table(
+    {
+        "kinematics": (choice("plane_strain", "axisymmetric"), "plane_strain"),
+        "steps": (integer(1), _MISSING),
+        "factors": (array(number()), None),
+        "title": (text, None),
+    }
+)
+GRID = table(
+    {
+        "element": (choice("q4", "q8"), "q4"),
+        "x": (interval, _MISSING),
+        "y": (interval, _MISSING),
+        "cells": (array(integer(1), 2), _MISSING),
+    }
+)
+MATERIAL_BASE: dict[str, tuple[Check, Any]] = {
+    "name": (text, _MISSING),
+    "type": (choice(*MATERIALS.names()), "linear_elastic"),
+    "density": (number(0.0), 0.0),
+}
+MATERIAL_PARAMS: dict[str, dict[str, tuple[Check, Any]]] = {
+    "linear_elastic": {
+        "E": (number(0.0, lo_open=True), _MISSING),
+        "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
+    }
+}
+BODY = table(
+    {
+        "region": (array(number(), 4), _MISSING),
+        "material": (text, _MISSING),
+        "points_per_cell": (integer(1), 2),
+        "placement": (choice("gauss", "regular"), "gauss"),
+    }
+)
+BOUNDARY = table(
+    {
+        "type": (choice("fixed", "displacement", "surface"), _MISSING),
+        "side": (choice(*SIDES), None),
+        "nodes": (array(integer(0)), None),
+        "components": (array(choice(*COMPONENTS)), None),
+        "component": (choice(*COMPONENTS), None),
+        "value": (number(), None),
+        "per_step": (boolean, False),
+    }
+)
+LOAD_SCHEMAS: dict[str, dict[str, tuple[Check, Any]]] = {
+    "gravity": {"g": (array(number(), 2), _MISSING)},
+    "traction": {
+        "side": (choice(*SIDES), _MISSING),
+        "pressure": (number(), None),
+        "traction": (array(number(), 2), None),
+        "follow": (boolean, True),
+        "extent": (interval, None),
+    },
+    "point": {
+        "nodes": (array(integer(0)), None),
+        "at": (array(number(), 2), None),
+        "force": (array(number(), 2), _MISSING),
+    },
+}
+CMPM = table(
+    {
+        "layers": (integer(0), 1),
+        "variant": (choice("lagrange", "blend"), "lagrange"),
+        "q8": (choice("serendipity8", "quartic17"), "serendipity8"),
+    }
+)
+METHOD = table(
+    {
+        "stiffness": (choice("kconst", "knon"), "kconst"),
+        "basis": (choice("standard"), "standard"),
+        "recovery": (choice("standard", "cmpm"), "standard"),
+        "integration": (choice("mp"), "mp"),
+        "rhs": (choice("incremental", "equilibrium"), "incremental"),
+        "volume_update": (choice("det_f", "linear"), "det_f"),
+        "cmpm": (CMPM, {"layers": 1, "variant": "lagrange", "q8": "serendipity8"}),
+    }
+)
+SOLVER = table({"linear": (choice("superlu", "auto", "pyamg", "pardiso", "cholmod"), "superlu")})
+OUTPUT = table(
+    {
+        "folder": (text, None),
+        "formats": (array(choice("csv", "vtu")), ["csv"]),
+        "every": (integer(1), 1),
+        "checkpoint_every": (integer(1), 1),
+    }
+)
+ANALYTIC = table(
+    {
+        "solution": (choice("lame_displacement", "lame_pressure", "column", "surcharge"), _MISSING),
+    }
+)
+TOP: dict[str, tuple[Check, Any]] = {
+    "analysis": (ANALYSIS, _MISSING),
+    "grid": (GRID, _MISSING),
+    "materials": (None, _MISSING),  # type: ignore[dict-item]
+    "bodies": (None, _MISSING),  # type: ignore[dict-item]
+    "boundary": (None, []),  # type: ignore[dict-item]
+    "loads": (None, []),  # type: ignore[dict-item]
+    "method": (METHOD, None),
+    "solver": (SOLVER, None),
+    "output": (OUTPUT, None),
+    "analytic": (ANALYTIC, None),
+}
+
+
+def _material(path: str, v: dict[str, Any]) -> dict[str, Any]:
+    kind = v.get("type", "linear_elastic")
+    choice(*MATERIALS.names())(f"{path}.type", kind)
+    return table({**MATERIAL_BASE, **MATERIAL_PARAMS[kind]})(path, v)
+
+
+def _load(path: str, v: dict[str, Any]) -> dict[str, Any]:
+    if "type" not in v:
+        raise ConfigError(
+            f"{path}.type", "(missing)", f"is required: one of {', '.join(LOAD_SCHEMAS)}"
+        )
+    kind = choice(*LOAD_SCHEMAS)(f"{path}.type", v["type"])
+    out = table({"type": (text, _MISSING), "per_step": (boolean, False), **LOAD_SCHEMAS[kind]})(
+        path, v
+    )
+    if kind == "traction" and ("pressure" in out) == ("traction" in out):
+        raise ConfigError(
+            f"{path}.pressure",
+            v.get("pressure", "(missing)"),
+            "give exactly one of pressure or traction",
+        )
+    if kind == "point" and ("nodes" in out) == ("at" in out):
+        raise ConfigError(
+            f"{path}.nodes", v.get("nodes", "(missing)"), "give exactly one of nodes or at"
+        )
+    return out
+
+
+def _boundary(path: str, v: dict[str, Any]) -> dict[str, Any]:
+    out = BOUNDARY(path, v)
+    if ("side" in out) == ("nodes" in out):
+        raise ConfigError(
+            f"{path}.side", v.get("side", "(missing)"), "give exactly one of side or nodes"
+        )
+    if out["type"] == "fixed":
+        out.setdefault("components", ["x", "y"])
+        for k in ("component", "value"):
+            if k in out:
+                raise ConfigError(
+                    f"{path}.{k}", out[k], "not used by type = fixed (use components)"
+                )
+    else:
+        for k in ("component", "value"):
+            if k not in out:
+                raise ConfigError(
+                    f"{path}.{k}", "(missing)", f"is required for type = {out['type']}"
+                )
+        if "components" in out:
+            raise ConfigError(f"{path}.components", out["components"], "only for type = fixed")
+        if out["type"] == "surface" and "side" not in out:
+            raise ConfigError(
+                f"{path}.side", "(missing)", "a surface condition starts on a grid side"
+            )
+    return out
+
+
+_ARRAYS = {
+    "materials": (_material, 1),
+    "bodies": (lambda p, v: BODY(p, v), 1),
+    "boundary": (_boundary, 0),
+    "loads": (_load, 0),
+}
+
+
+def resolve(raw: dict[str, Any]) -> dict[str, Any]:
+    """Validate a parsed case and return it with every default filled in."""
+    for key in raw:
+        if key not in TOP:
+            raise ConfigError(
+                key,
+                raw[key] if not isinstance(raw[key], dict) else "(table)",
+                f"unknown section{did_you_mean(key, TOP)}; allowed: {', '.join(TOP)}",
+            )
+    case: dict[str, Any] = {}
+    for key, (chk, default) in TOP.items():
+        if key in _ARRAYS:
+            make, min_len = _ARRAYS[key]
+            if key not in raw and default is _MISSING:
+                raise ConfigError(key, "(missing)", f"is required: at least one [[{key}]] table")
+            case[key] = table_array(make, min_len)(key, raw.get(key, []))
+        elif key in raw:
+            case[key] = chk(key, raw[key])
+        elif default is _MISSING:
+            raise ConfigError(key, "(missing)", f"is required: a [{key}] table")
+        else:
+            case[key] = chk(key, {})
+    _consistency(case)
+    return case
+
+
+def _consistency(case: dict[str, Any]) -> None:
+    a, g = case["analysis"], case["grid"]
+    steps = a["steps"]
+    if "factors" in a and len(a["factors"]) != steps:
+        raise ConfigError("analysis.factors", a["factors"], f"needs one factor per step ({steps})")
+    (x0, x1), (y0, y1) = g["x"], g["y"]
+    if a["kinematics"] == "axisymmetric" and x0 < 0:
+        raise ConfigError("grid.x", g["x"], "axisymmetric grids need r >= 0")
+    names = [m["name"] for m in case["materials"]]
+    if len(set(names)) != len(names):
+        raise ConfigError("materials", names, "material names must be unique")
+    for i, b in enumerate(case["bodies"]):
+        bx0, bx1, by0, by1 = b["region"]
+        path = f"bodies[{i}]"
+        if not (bx1 > bx0 and by1 > by0):
+            raise ConfigError(
+                f"{path}.region", b["region"], "must be [x0, x1, y0, y1] with x0 < x1, y0 < y1"
+            )
+        if bx0 < x0 or bx1 > x1 or by0 < y0 or by1 > y1:
+            raise ConfigError(
+                f"{path}.region",
+                b["region"],
+                f"must lie inside the grid [{x0:g}, {x1:g}] x [{y0:g}, {y1:g}]",
+            )
+        if b["material"] not in names:
+            raise ConfigError(
+                f"{path}.material",
+                b["material"],
+                f"must name a material: {', '.join(names)}{did_you_mean(b['material'], names)}",
+            )
+        grid = build_grid(case)
+        centres = grid.cell_centres()
+        inside = (
+            (centres[:, 0] > bx0)
+            & (centres[:, 0] < bx1)
+            & (centres[:, 1] > by0)
+            & (centres[:, 1] < by1)
+        )
+        if not inside.any():
+            raise ConfigError(
+                f"{path}.region", b["region"], "contains no cell centre (too small for the grid)"
+            )
+    n_nodes = build_grid(case).n_nodes
+    for i, bc in enumerate(case["boundary"]):
+        for n in bc.get("nodes", []):
+            if n >= n_nodes:
+                raise ConfigError(f"boundary[{i}].nodes", n, f"node ids are 0..{n_nodes - 1}")
+    for i, ld in enumerate(case["loads"]):
+        for n in ld.get("nodes", []):
+            if n >= n_nodes:
+                raise ConfigError(f"loads[{i}].nodes", n, f"node ids are 0..{n_nodes - 1}")
+        if "at" in ld:
+            px, py = ld["at"]
+            if not (x0 <= px <= x1 and y0 <= py <= y1):
+                raise ConfigError(f"loads[{i}].at", ld["at"], "must lie inside the grid")
+    if (
+        case.get("analytic")
+        and case["analytic"]["solution"].startswith("lame")
+        and a["kinematics"] != "axisymmetric"
+    ):
+        raise ConfigError(
+            "analytic.solution", case["analytic"]["solution"], "the Lamé cylinder is axisymmetric"
+        )
+
+
+def load(path: str | Path) -> dict[str, Any]:
+    """Read and validate a case file; TOML syntax errors name the line."""
+    p = Path(path)
+    try:
+        text_ = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError("case file", str(p), f"cannot be read ({exc.strerror})") from None
+    return loads(text_, str(p))
+
+
+def loads(source: str, name: str = "<case>") -> dict[str, Any]:
+    """Parse and validate TOML text."""
+    try:
+        raw = tomllib.loads(source)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("case file", name, f"is not valid TOML: {exc}") from None
+    return resolve(raw)
+
+
+# -- building the problem ----------------------------------------------------------------------
+def build_grid(case: dict[str, Any]) -> StructuredGrid:
+    """The grid of a resolved case."""
+    g = case["grid"]
+    return StructuredGrid.rectangle(
+        g["x"][0], g["x"][1], g["y"][0], g["y"][1], g["cells"][0], g["cells"][1], g["element"]
+    )
+
+
+def settings(case: dict[str, Any]) -> Settings:
+    """Method settings of a resolved case."""
+    m = case["method"]
+    opts = dict(m["cmpm"]) if m["recovery"] == "cmpm" else {}
+    return Settings(
+        m["stiffness"],
+        m["basis"],
+        m["recovery"],
+        opts,
+        case["solver"]["linear"],
+        m["volume_update"],
+        m["rhs"],
+    )
+
+
+def build_problem(case: dict[str, Any]) -> Problem:
+    """The :class:`~cmpm.problem.Problem` of a resolved case."""
+    a = case["analysis"]
+    kin = get_kinematics(a["kinematics"])
+    grid = build_grid(case)
+    steps = a["steps"]
+    factors = np.asarray(a.get("factors", [1.0] * steps), float)
+    total = float(np.sum(factors))
+
+    def per(item: dict[str, Any], v: Any) -> np.ndarray:
+        # values are totals over the schedule unless per_step = true
+        return np.asarray(v, float) if item.get("per_step") else np.asarray(v, float) / total
+
+    mats = {m["name"]: i for i, m in enumerate(case["materials"])}
+    if len(case["materials"]) > 1:
+        kinds = {(m["type"], m.get("E"), m.get("nu")) for m in case["materials"]}
+        if len(kinds) > 1:
+            raise ConfigError(
+                "materials",
+                [m["name"] for m in case["materials"]],
+                "several different materials are not supported yet: use one",
+            )
+    m0 = case["materials"][0]
+    params = {k: v for k, v in m0.items() if k not in ("name", "type", "density")}
+    material = MATERIALS.get(m0["type"], **params)
+    parts = []
+    for b in case["bodies"]:
+        x0, x1, y0, y1 = b["region"]
+        dens = case["materials"][mats[b["material"]]]["density"]
+        parts.append(
+            MaterialPoints.fill(
+                grid,
+                kin,
+                (x0, x1, y0, y1),
+                b["points_per_cell"],
+                b["placement"],
+                material=mats[b["material"]],
+                density=dens,
+            )
+        )
+    points = MaterialPoints(
+        np.vstack([p.position for p in parts]),
+        np.concatenate([p.volume for p in parts]),
+        material=np.concatenate([p.material for p in parts]),
+        mass=np.concatenate([p.mass for p in parts]),
+    )
+    disp, surfaces = [], []
+    for bc in case["boundary"]:
+        nodes = grid.nodes_on(bc["side"]) if "side" in bc else np.asarray(bc["nodes"], np.intp)
+        if bc["type"] == "fixed":
+            disp += [
+                PrescribedDisplacement(nodes, COMPONENTS.index(c), 0.0) for c in bc["components"]
+            ]
+        elif bc["type"] == "displacement":
+            disp.append(
+                PrescribedDisplacement(
+                    nodes, COMPONENTS.index(bc["component"]), float(per(bc, bc["value"]))
+                )
+            )
+        else:
+            axis = 1 if bc["side"] in ("left", "right") else 0
+            levels = np.unique(grid.nodes[nodes, axis])
+            fixed = grid.nodes[nodes[0], 1 - axis]
+            pos = np.column_stack(
+                [np.full(levels.size, fixed), levels]
+                if axis == 1
+                else [levels, np.full(levels.size, fixed)]
+            )
+            surfaces.append(
+                SurfaceDisplacement(
+                    pos, COMPONENTS.index(bc["component"]), float(per(bc, bc["value"]))
+                )
+            )
+    loads, tractions, gravity = [], [], np.zeros(2)
+    for ld in case["loads"]:
+        if ld["type"] == "gravity":
+            gravity = gravity + per(ld, ld["g"])
+        elif ld["type"] == "traction":
+            kw = (
+                {"pressure": float(per(ld, ld["pressure"]))}
+                if "pressure" in ld
+                else {"traction": per(ld, ld["traction"])}
+            )
+            ext = tuple(ld["extent"]) if "extent" in ld else None
+            tractions.append(
+                SurfaceTraction.on_side(grid, ld["side"], extent=ext, follow=ld["follow"], **kw)
+            )
+        else:
+            nodes = (
+                np.asarray(ld["nodes"], np.intp)
+                if "nodes" in ld
+                else np.array(
+                    [int(np.argmin(np.linalg.norm(grid.nodes - np.asarray(ld["at"]), axis=1)))]
+                )
+            )
+            f = per(ld, ld["force"])
+            loads += [NodalLoad(nodes, c, float(f[c])) for c in (0, 1) if f[c] != 0.0]
+    return Problem(
+        grid,
+        points,
+        kin,
+        material,
+        disp,
+        surfaces,
+        loads,
+        tractions,
+        gravity,
+        n_steps=steps,
+        scale=factors,
+    )
+
+
+# -- writing TOML (the resolved case) -------------------------------------------------------------
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(type(v))
+
+
+def dumps(case: dict[str, Any]) -> str:
+    """A resolved case as TOML text (round-trips through :func:`loads`)."""
+    lines: list[str] = ["# resolved case: every default filled in (written by cmpm)"]
+
+    def tbl(name: str, d: dict[str, Any], header: str) -> None:
+        lines.append(f"\n{header}")
+        subs = []
+        for k, v in d.items():
+            if isinstance(v, dict):
+                subs.append((k, v))
+            else:
+                lines.append(f"{k} = {_toml_value(v)}")
+        for k, v in subs:
+            tbl(f"{name}.{k}", v, f"[{name}.{k}]")
+
+    for key, v in case.items():
+        if key.startswith("_") or v is None:
+            continue
+        if isinstance(v, list):
+            for item in v:
+                tbl(key, item, f"[[{key}]]")
+        else:
+            tbl(key, v, f"[{key}]")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,376 @@
+"""Run a case file: outputs per step, checkpoints, resume, progress, clean interruption.
+
+Output folder layout (every file written atomically, ``summary.json`` last):
+
+* ``case.resolved.toml`` — the case with every default filled in;
+* ``points_NNNNN.csv`` — material points after step N (every ``output.every`` steps);
+* ``points_NNNNN.vtu``, ``grid_NNNNN.vtu`` and ``points.pvd``, ``grid.pvd`` (``vtu`` format,
+  needs ``meshio``) — for ParaView;
+* ``checkpoint.npz`` — the state after the last checkpointed step;
+* ``status.json`` — ``running`` / ``interrupted`` / ``failed`` / ``complete``;
+* ``summary.json`` — steps, timings and, for cases with ``[analytic]``, the errors.
+
+``cmpm run --resume FOLDER`` rebuilds the problem from ``case.resolved.toml``, restores
+the checkpoint and continues; the results are bit-for-bit those of an uninterrupted run
+(the algorithm is deterministic and kconst is assembled from the initial points).
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import config
+from .analytic.lame import LameCylinder
+from .errors import CmpmInputError
+from .io import write_atomic, write_csv, write_json
+from .measures import rms
+from .points import MaterialPoints
+from .problem import Problem
+from .solver.quasistatic import RunState, StepResult, run
+
+log = logging.getLogger(__name__)
+
+
+class Progress:
+    """A one-line progress bar on stderr; silent when stderr is not a terminal."""
+
+    def __init__(self, total: int, enabled: bool | None = None) -> None:
+        self.total = total
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.t0 = time.perf_counter()
+
+    def update(self, step: int, seconds: float, unknowns: int, residual: float) -> None:
+        """Redraw the bar after ``step``."""
+        if not self.enabled:
+            return
+        width = 24
+        done = int(width * step / self.total)
+        bar = "#" * done + "." * (width - done)
+        sys.stderr.write(
+            f"\r[{bar}] step {step}/{self.total}  {seconds:.2f} s/step  "
+            f"1 solve, {unknowns} unknowns, residual {residual:.1e}"
+        )
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        """End the line."""
+        if self.enabled:
+            sys.stderr.write(f"\n{self.total} steps in {time.perf_counter() - self.t0:.1f} s\n")
+
+
+# -- point tables, VTU, checkpoints -------------------------------------------------------------
+def _field_names(axisymmetric: bool) -> tuple[list[str], list[str], list[str]]:
+    if axisymmetric:
+        return (
+            ["r", "z"],
+            ["sigma_r", "sigma_z", "sigma_theta", "tau_rz"],
+            ["eps_r", "eps_z", "eps_theta", "gamma_rz"],
+        )
+    return (
+        ["x", "y"],
+        ["sigma_xx", "sigma_yy", "sigma_zz", "sigma_xy"],
+        ["eps_xx", "eps_yy", "eps_zz", "gamma_xy"],
+    )
+
+
+def point_table(
+    points: MaterialPoints, cell: np.ndarray, axisymmetric: bool
+) -> tuple[list[str], list[Any]]:
+    """Header and columns of a per-point table."""
+    xy, sig, eps = _field_names(axisymmetric)
+    header = ["point", *xy, *sig, *eps, "volume", "mass", "cell", "material"]
+    cols: list[Any] = [np.arange(points.n), points.position[:, 0], points.position[:, 1]]
+    cols += list(points.stress.T) + list(points.strain.T)
+    cols += [points.volume, points.mass, cell, points.material]
+    for k, v in sorted(points.state.items()):
+        arr = np.asarray(v).reshape(points.n, -1)
+        for j in range(arr.shape[1]):
+            header.append(f"{k}_{j}" if arr.shape[1] > 1 else k)
+            cols.append(arr[:, j])
+    return header, cols
+
+
+def _write_vtu(path: Path, mesh: Any) -> None:
+    import meshio
+
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".vtu", dir=path.parent)
+    os.close(fd)
+    try:
+        meshio.write(tmp, mesh, file_format="vtu")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_vtu_step(
+    out: Path, step: int, problem: Problem, points: MaterialPoints, s: StepResult
+) -> list[str]:
+    """Material points (vertex cells with every field) and grid (nodal Δu) as VTU."""
+    import meshio
+
+    ax = problem.kinematics.axisymmetric
+    header, cols = point_table(
+        points, s.cell if s.cell.size == points.n else np.zeros(points.n), ax
+    )
+    xyz = np.column_stack([points.position, np.zeros(points.n)])
+    data = {
+        h: np.asarray(c, dtype=float)
+        for h, c in zip(header, cols, strict=True)
+        if h not in ("x", "y", "r", "z")
+    }
+    pm = meshio.Mesh(xyz, [("vertex", np.arange(points.n).reshape(-1, 1))], point_data=data)
+    _write_vtu(out / f"points_{step:05d}.vtu", pm)
+    grid = problem.grid
+    kind = "quad" if grid.element.name == "q4" else "quad8"
+    gxyz = np.column_stack([grid.nodes, np.zeros(grid.n_nodes)])
+    du = np.column_stack([s.du, np.zeros(grid.n_nodes)])
+    gm = meshio.Mesh(
+        gxyz, [(kind, grid.cells)], point_data={"du": du, "known": s.known.astype(float)}
+    )
+    _write_vtu(out / f"grid_{step:05d}.vtu", gm)
+    return [f"points_{step:05d}.vtu", f"grid_{step:05d}.vtu"]
+
+
+def write_pvd(out: Path, prefix: str, steps: list[int]) -> None:
+    """A ParaView time series over the step files ``prefix_NNNNN.vtu``."""
+    items = "\n".join(
+        f'    <DataSet timestep="{n}" group="" part="0" file="{prefix}_{n:05d}.vtu"/>'
+        for n in steps
+    )
+    xml = (
+        '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
+        f"{items}\n  </Collection>\n</VTKFile>\n"
+    )
+    write_atomic(out / f"{prefix}.pvd", xml)
+
+
+def save_checkpoint(path: Path, state: RunState) -> None:
+    """Write the state atomically as .npz."""
+    p = state.points
+    arrays: dict[str, Any] = {
+        "step": np.array(state.step),
+        "position": p.position,
+        "volume": p.volume,
+        "stress": p.stress,
+        "strain": p.strain,
+        "material": p.material,
+        "mass": p.mass,
+    }
+    for k, v in p.state.items():
+        arrays[f"state__{k}"] = v
+    for i, m in enumerate(state.surface_markers):
+        arrays[f"surface__{i}"] = m
+    for i, m in enumerate(state.traction_markers):
+        arrays[f"traction__{i}"] = m
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    write_atomic(path, buf.getvalue())
+
+
+def load_checkpoint(path: Path) -> RunState:
+    """Read a checkpoint written by :func:`save_checkpoint`."""
+    with np.load(path) as z:
+        keys = list(z.keys())
+        pts = MaterialPoints(
+            z["position"],
+            z["volume"],
+            z["stress"],
+            z["strain"],
+            z["material"],
+            {k.split("__", 1)[1]: z[k] for k in keys if k.startswith("state__")},
+            z["mass"],
+        )
+        surf = [z[f"surface__{i}"] for i in range(sum(k.startswith("surface__") for k in keys))]
+        trac = [z[f"traction__{i}"] for i in range(sum(k.startswith("traction__") for k in keys))]
+        return RunState(int(z["step"]), pts, surf, trac)
+
+
+# -- analytic comparison ---------------------------------------------------------------
+def analytic_errors(
+    case: dict[str, Any], problem: Problem, steps: list[StepResult], final: MaterialPoints
+) -> dict[str, Any]:
+    """Errors against the case's ``[analytic]`` solution (empty dict when there is none)."""
+    spec = case.get("analytic")
+    if not spec:
+        return {}
+    kind = spec["solution"]
+    mat = case["materials"][0]
+    total = float(np.sum(problem.scale))
+    if kind in ("column", "surcharge"):
+        Y0 = problem.points.position[:, 1]
+        H = case["grid"]["y"][1]
+        if kind == "column":
+            g = abs(problem.gravity[1]) * total
+            scale = mat["density"] * g * H
+            exact = -mat["density"] * g * (H - Y0)
+        else:
+            scale = abs(sum(t.traction[1] for t in problem.tractions)) * total
+            exact = np.full(Y0.shape, -scale)
+        err = (final.stress[:, 1] - exact) / scale
+        return {
+            "solution": kind,
+            "measure": "sigma_yy after the last step / scale",
+            "scale": scale,
+            "rms": rms(err),
+            "max": float(np.max(np.abs(err))),
+        }
+    ri, re = case["grid"]["x"]
+    table = []
+    if kind == "lame_displacement":
+        surf = bool(problem.surfaces)
+        delta = (
+            problem.surfaces[0].increment
+            if surf
+            else next(
+                d.values()[0]
+                for d in problem.displacements
+                if d.component == 0 and np.any(d.values() != 0)
+            )
+        )
+        for s in steps:
+            rb = ri + (s.step - 1) * delta * problem.scale[s.step - 1] if surf else ri
+            lame = LameCylinder(rb, re, mat["E"], mat["nu"])
+            ex = lame.stress_displacement_driven(
+                s.position[:, 0], delta * problem.scale[s.step - 1]
+            )
+            norm = abs(
+                float(
+                    lame.stress_displacement_driven(
+                        np.array([rb]), delta * problem.scale[s.step - 1]
+                    )[0, 0]
+                )
+            )
+            e = (s.dstress[:, 0] - ex[:, 0]) / norm
+            table.append(
+                {"step": s.step, "inner_radius": rb, "rms": rms(e), "max": float(np.max(np.abs(e)))}
+            )
+        return {"solution": kind, "measure": "per-step dsigma_r / |dsigma_r(r_b)|", "steps": table}
+    # lame_pressure: internal pressure from the traction on the left side, outer fixed
+    p = sum(float(t.traction[0]) for t in problem.tractions) * total
+    lame = LameCylinder(ri, re, mat["E"], mat["nu"])
+    A, B = lame.constants_pressure(p, "fixed")
+    err = (final.stress[:, 0] - lame.stress(problem.points.position[:, 0], A, B)[:, 0]) / p
+    return {
+        "solution": kind,
+        "measure": "sigma_r after the last step / p",
+        "rms": rms(err),
+        "max": float(np.max(np.abs(err))),
+    }
+
+
+# -- the run -------------------------------------------------------------------------
+def default_folder(case_path: Path) -> Path:
+    """cmpm-out/<case file stem>."""
+    return Path("cmpm-out") / case_path.stem
+
+
+def run_case(
+    case: dict[str, Any],
+    out: Path,
+    resume: bool = False,
+    progress: bool | None = None,
+    overwrite: bool = False,
+) -> int:
+    """Run a resolved case into ``out``; returns the exit status (0, or 130 if interrupted)."""
+    problem = config.build_problem(case)
+    settings = config.settings(case)
+    state = None
+    if resume:
+        ck = out / "checkpoint.npz"
+        if not ck.exists():
+            raise CmpmInputError("resume folder", str(out), "has no checkpoint.npz to resume from")
+        state = load_checkpoint(ck)
+        if state.step >= problem.n_steps:
+            print(f"{out}: already complete ({state.step} steps)")
+            return 0
+    else:
+        if out.exists() and any(out.iterdir()) and not overwrite:
+            raise CmpmInputError(
+                "output folder",
+                str(out),
+                "exists and is not empty: use --resume, --overwrite or another --out",
+            )
+        out.mkdir(parents=True, exist_ok=True)
+        write_atomic(out / "case.resolved.toml", config.dumps(case))
+    o = case["output"]
+    formats, every, ck_every = o["formats"], o["every"], o["checkpoint_every"]
+    if "vtu" in formats:
+        try:
+            import meshio  # noqa: F401
+        except ImportError:
+            raise CmpmInputError(
+                "output.formats", formats, "vtu needs meshio: pip install 'cmpm[io]'"
+            ) from None
+    bar = Progress(problem.n_steps, progress)
+    done_steps: list[StepResult] = []
+    last_state = {"state": state}
+    t_step = [time.perf_counter()]
+    write_json(
+        out / "status.json", {"status": "running", "completed_steps": state.step if state else 0}
+    )
+
+    def on_step(s: StepResult, st: RunState) -> None:
+        done_steps.append(s)
+        last = s.step == problem.n_steps
+        if s.step % every == 0 or last:
+            header, cols = point_table(st.points, s.cell, problem.kinematics.axisymmetric)
+            write_csv(out / f"points_{s.step:05d}.csv", header, cols)
+            if "vtu" in formats:
+                write_vtu_step(out, s.step, problem, st.points, s)
+        if s.step % ck_every == 0 or last:
+            save_checkpoint(out / "checkpoint.npz", st)
+            last_state["state"] = st
+        now = time.perf_counter()
+        log.info(
+            "step %d: %d unknowns, residual %.2e, %.3f s",
+            s.step,
+            s.n_unknowns,
+            s.residual,
+            now - t_step[0],
+        )
+        bar.update(s.step, now - t_step[0], s.n_unknowns, s.residual)
+        t_step[0] = now
+
+    try:
+        result = run(problem, settings, on_step, state)
+    except KeyboardInterrupt:
+        bar.close()
+        st = last_state["state"]
+        write_json(
+            out / "status.json", {"status": "interrupted", "completed_steps": st.step if st else 0}
+        )
+        print(
+            f"\ninterrupted: results up to step {st.step if st else 0} are in {out}; continue with "
+            f"cmpm run --resume {out}",
+            file=sys.stderr,
+        )
+        return 130
+    except Exception:
+        write_json(out / "status.json", {"status": "failed"})
+        raise
+    bar.close()
+    written = sorted(int(p.stem.split("_")[1]) for p in out.glob("points_*.csv"))
+    if "vtu" in formats:
+        write_pvd(out, "points", written)
+        write_pvd(out, "grid", written)
+    summary = {
+        "status": "complete",
+        "steps": problem.n_steps,
+        "resumed_from": state.step if state else 0,
+        "n_points": problem.points.n,
+        "timings": [{"step": s.step, **s.timings} for s in done_steps],
+        "errors": analytic_errors(case, problem, done_steps, result.points),
+    }
+    write_json(out / "status.json", {"status": "complete", "completed_steps": problem.n_steps})
+    write_json(out / "summary.json", summary)
+    return 0
