@@ -1,0 +1,104 @@
+import copy
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from cmpm import config
+from cmpm.cli import main
+from cmpm.config import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
+
+
+def _raw(name="column"):
+    return tomllib.loads((ROOT / "examples" / f"{name}.toml").read_text())
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
+def test_examples_resolve_and_round_trip(path):
+    case = config.load(path)
+    again = config.loads(config.dumps(case))
+    assert again == case
+    assert case["method"]["cmpm"]["layers"] == 1  # defaults filled in
+    config.build_problem(case)
+
+
+def _error(raw):
+    with pytest.raises(ConfigError) as exc:
+        config.resolve(raw)
+    return str(exc.value)
+
+
+def test_unknown_key_suggests():
+    raw = _raw()
+    raw["method"]["recovry"] = "cmpm"
+    msg = _error(raw)
+    assert "method.recovry" in msg and "did you mean 'recovery'" in msg
+
+
+def test_unknown_section_suggests():
+    raw = _raw()
+    raw["boundaries"] = raw.pop("boundary")
+    assert "did you mean 'boundary'" in _error(raw)
+
+
+@pytest.mark.parametrize(
+    "mutate,path,allowed",
+    [
+        (lambda r: r["materials"][0].update(E=-1.0), "materials[0].E", "(0, inf]"),
+        (lambda r: r["materials"][0].update(nu=0.5), "materials[0].nu", "(-1, 0.5)"),
+        (lambda r: r["materials"][0].update(E="stiff"), "materials[0].E", "must be a number"),
+        (lambda r: r["grid"].update(cells=[1, 0]), "grid.cells[1]", ">= 1"),
+        (lambda r: r["grid"].update(element="q9"), "grid.element", "q4, q8"),
+        (lambda r: r["analysis"].update(steps=0), "analysis.steps", ">= 1"),
+        (lambda r: r["bodies"][0].update(region=[0, 1, 0, 60]), "bodies[0].region", "inside the grid"),
+        (lambda r: r["bodies"][0].update(material="sand"), "bodies[0].material", "must name a material"),
+        (lambda r: r["boundary"][0].update(side="west"), "boundary[0].side", "left, right"),
+        (lambda r: r["loads"].append({"type": "traction", "side": "front", "pressure": 1.0}),
+         "loads[1].side", "left, right, bottom, top"),
+        (lambda r: r["method"].update(basis="bspline"), "method.basis", "standard"),
+        (lambda r: r["output"].update(formats=["vtk"]), "output.formats[0]", "csv, vtu"),
+        (lambda r: r.pop("grid"), "grid", "is required"),
+    ],
+)  # fmt: skip
+def test_bad_values_name_path_value_and_allowed(mutate, path, allowed):
+    raw = _raw()
+    mutate(raw)
+    msg = _error(raw)
+    assert f"invalid {path} =" in msg and allowed in msg
+
+
+def test_toml_syntax_error_names_the_line(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text("[grid]\nx = = [0, 1]\n")
+    with pytest.raises(ConfigError, match="line 2"):
+        config.load(p)
+
+
+def test_cli_user_error_exit_2_no_traceback_no_output(tmp_path, capsys):
+    raw = (
+        (ROOT / "examples" / "column.toml")
+        .read_text()
+        .replace('recovery = "cmpm"', 'recovery = "cmp"')
+    )
+    p = tmp_path / "c.toml"
+    p.write_text(raw)
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "did you mean 'cmpm'" in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_check_prints_the_resolved_case(capsys):
+    assert main(["run", str(ROOT / "examples" / "cylinder.toml"), "--check"]) == 0
+    text = capsys.readouterr().out
+    assert "[method.cmpm]" in text and 'q8 = "serendipity8"' in text
+    assert config.loads(text) == config.load(ROOT / "examples" / "cylinder.toml")
+
+
+def test_copy_of_example_is_valid():
+    raw = copy.deepcopy(_raw("surcharge"))
+    assert config.resolve(raw)["loads"][0]["follow"] is False

@@ -1,0 +1,158 @@
+"""cmpm run: outputs, VTU read-back, kill-and-resume, Ctrl-C, examples, plot."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cmpm import config
+from cmpm.cli import main
+from cmpm.runner import load_checkpoint
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
+def test_every_example_runs_and_meets_its_analytic_solution(path, tmp_path):
+    out = tmp_path / path.stem
+    assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "complete"
+    errors = summary["errors"]
+    if errors["solution"] == "lame_displacement":
+        assert errors["steps"][0]["rms"] < 0.01  # step 1, CMPM
+    elif errors["solution"] == "surcharge":
+        assert errors["rms"] < 1e-10  # kconst, load on the fixed boundary: exact
+    else:
+        assert errors["rms"] < 0.02
+    assert (out / "case.resolved.toml").exists()
+    assert config.load(out / "case.resolved.toml") == config.load(path)
+
+
+def test_vtu_reads_back_with_the_same_fields(tmp_path):
+    meshio = pytest.importorskip("meshio")
+    out = tmp_path / "col"
+    assert (
+        main(["run", str(ROOT / "examples" / "column.toml"), "--out", str(out), "--no-progress"])
+        == 0
+    )
+    m = meshio.read(out / "points_00020.vtu")
+    with open(out / "points_00020.csv") as fh:
+        header = fh.readline().strip().split(",")
+    data = np.loadtxt(out / "points_00020.csv", delimiter=",", skiprows=1)
+    for name in ("sigma_yy", "sigma_xx", "eps_yy", "volume", "mass", "cell", "material"):
+        assert np.allclose(m.point_data[name], data[:, header.index(name)], rtol=1e-10)
+    assert np.allclose(m.points[:, 1], data[:, header.index("y")], rtol=1e-10)
+    g = meshio.read(out / "grid_00020.vtu")
+    assert g.cells[0].type == "quad" and g.point_data["du"].shape[1] == 3
+    pvd = (out / "points.pvd").read_text()
+    assert pvd.count("<DataSet") == 4 and "points_00005.vtu" in pvd
+
+
+def _long_case(tmp_path):
+    text = (ROOT / "examples" / "column.toml").read_text()
+    text = text.replace("steps = 20", "steps = 60").replace("cells = [1, 32]", "cells = [1, 1500]")
+    text = text.replace("every = 5", "every = 10").replace(
+        "checkpoint_every = 5", "checkpoint_every = 1"
+    )
+    text = text.replace('formats = ["csv", "vtu"]', 'formats = ["csv"]')
+    p = tmp_path / "long.toml"
+    p.write_text(text)
+    return p
+
+
+def _final(out):
+    ck = load_checkpoint(out / "checkpoint.npz")
+    return ck
+
+
+def _wait_for_step(out, step, proc, timeout=120):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if proc.poll() is not None:
+            return False
+        ck = out / "checkpoint.npz"
+        if ck.exists():
+            try:
+                if load_checkpoint(ck).step >= step:
+                    return True
+            except Exception:  # noqa: BLE001 - being replaced atomically right now
+                pass
+        time.sleep(0.02)
+    return False
+
+
+def _cmpm(*args):
+    return [sys.executable, "-m", "cmpm.cli", *args]
+
+
+def test_kill_and_resume_is_bit_for_bit(tmp_path):
+    case = _long_case(tmp_path)
+    ref = tmp_path / "ref"
+    assert main(["run", str(case), "--out", str(ref), "--no-progress"]) == 0
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(_cmpm("run", str(case), "--out", str(out), "--no-progress"),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    reached = _wait_for_step(out, 15, proc)
+    proc.kill()
+    proc.wait()
+    assert reached, "the run finished before it could be killed"
+    killed_at = load_checkpoint(out / "checkpoint.npz").step
+    assert 15 <= killed_at < 60
+    assert not (out / "summary.json").exists()  # a killed run does not look complete
+    p = subprocess.run(
+        _cmpm("run", "--resume", str(out), "--no-progress"), capture_output=True, text=True
+    )
+    assert p.returncode == 0, p.stderr
+    a, b = _final(ref), _final(out)
+    assert a.step == b.step == 60
+    for name in ("position", "volume", "stress", "strain", "mass"):
+        assert np.array_equal(getattr(a.points, name), getattr(b.points, name)), name
+    assert (ref / "points_00060.csv").read_bytes() == (out / "points_00060.csv").read_bytes()
+    assert json.loads((out / "summary.json").read_text())["resumed_from"] == killed_at
+
+
+@pytest.mark.skipif(os.name != "posix", reason="SIGINT semantics")
+def test_ctrl_c_stops_cleanly_and_resumes(tmp_path):
+    case = _long_case(tmp_path)
+    out = tmp_path / "int"
+    proc = subprocess.Popen(_cmpm("run", str(case), "--out", str(out), "--no-progress"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    assert _wait_for_step(out, 5, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "--resume" in err
+    status = json.loads((out / "status.json").read_text())
+    assert status["status"] == "interrupted"
+    assert load_checkpoint(out / "checkpoint.npz").step == status["completed_steps"]
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "status.json").read_text())["status"] == "complete"
+
+
+def test_existing_output_folder_is_not_overwritten(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "keep.txt").write_text("x")
+    assert main(["run", str(ROOT / "examples" / "surcharge.toml"), "--out", str(out)]) == 2
+    assert "--resume, --overwrite" in capsys.readouterr().err
+
+
+def test_plot_profile_and_history(tmp_path):
+    out = tmp_path / "s"
+    assert (
+        main(["run", str(ROOT / "examples" / "surcharge.toml"), "--out", str(out), "--no-progress"])
+        == 0
+    )
+    assert main(["plot", str(out), "--field", "sigma_yy"]) == 0
+    assert (out / "profile_sigma_yy_00010.png").stat().st_size > 5000
+    assert main(["plot", str(out), "--field", "sigma_yy", "--history", "3"]) == 0
+    assert (out / "history_sigma_yy_3.png").exists()
+    assert main(["plot", str(out), "--field", "sigma_yz"]) == 2
