@@ -21,3 +21,8 @@ def test_readme_quick_start_is_two_commands_and_ci_runs_the_test_one():
     marker = text.split("<!-- test-command -->", 1)[1]
     assert re.search(r"```bash\n(.*?)\n```", marker, re.S).group(1) == blocks[1]
     assert "test-command" in (ROOT / ".ci" / "run").read_text()
+
+
+def test_readme_python_example_runs():
+    result = doctest.testfile(str(ROOT / "README.md"), module_relative=False)
+    assert result.attempted >= 10 and result.failed == 0
