@@ -53,16 +53,27 @@ def test_unknown_section_suggests():
         (lambda r: r["grid"].update(cells=[1, 0]), "grid.cells[1]", ">= 1"),
         (lambda r: r["grid"].update(element="q9"), "grid.element", "q4, q8"),
         (lambda r: r["analysis"].update(steps=0), "analysis.steps", ">= 1"),
-        (lambda r: r["bodies"][0].update(region=[0, 1, 0, 60]), "bodies[0].region", "inside the grid"),
-        (lambda r: r["bodies"][0].update(material="sand"), "bodies[0].material", "must name a material"),
+        (
+            lambda r: r["bodies"][0].update(region=[0, 1, 0, 60]),
+            "bodies[0].region",
+            "inside the grid",
+        ),
+        (
+            lambda r: r["bodies"][0].update(material="sand"),
+            "bodies[0].material",
+            "must name a material",
+        ),
         (lambda r: r["boundary"][0].update(side="west"), "boundary[0].side", "left, right"),
-        (lambda r: r["loads"].append({"type": "traction", "side": "front", "pressure": 1.0}),
-         "loads[1].side", "left, right, bottom, top"),
+        (
+            lambda r: r["loads"].append({"type": "traction", "side": "front", "pressure": 1.0}),
+            "loads[1].side",
+            "left, right, bottom, top",
+        ),
         (lambda r: r["method"].update(basis="bspline"), "method.basis", "standard"),
         (lambda r: r["output"].update(formats=["vtk"]), "output.formats[0]", "csv, vtu"),
         (lambda r: r.pop("grid"), "grid", "is required"),
     ],
-)  # fmt: skip
+)
 def test_bad_values_name_path_value_and_allowed(mutate, path, allowed):
     raw = _raw()
     mutate(raw)

@@ -15,9 +15,11 @@ BASE = tomllib.loads((ROOT / "examples" / "column.toml").read_text())
 BASE["grid"]["cells"] = [1, 4]
 
 FUZZ = settings(
-    max_examples=150, deadline=None, derandomize=True,
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
-)  # fmt: skip
+)
 
 
 def _paths(d, prefix=()):
@@ -91,17 +93,31 @@ def unknown_key(draw):
 
 OUT_OF_RANGE = [
     (("materials", 0, "E"), st.floats(max_value=0.0, allow_nan=False)),
-    (("materials", 0, "nu"), st.one_of(st.floats(min_value=0.5, allow_nan=False, allow_infinity=False),
-                                       st.floats(max_value=-1.0, allow_nan=False, allow_infinity=False))),
+    (
+        ("materials", 0, "nu"),
+        st.one_of(
+            st.floats(min_value=0.5, allow_nan=False, allow_infinity=False),
+            st.floats(max_value=-1.0, allow_nan=False, allow_infinity=False),
+        ),
+    ),
     (("grid", "cells"), st.lists(st.integers(max_value=0), min_size=2, max_size=2)),
     (("analysis", "steps"), st.integers(max_value=0)),
     (("bodies", 0, "region"), st.just([-5.0, 1.0, 0.0, 50.0])),
     (("grid", "x"), st.just([1.0, 0.0])),
     (("materials", 0, "density"), st.floats(max_value=-1e-3, allow_nan=False)),
-]  # fmt: skip
+]
 
-REQUIRED = [("analysis",), ("grid",), ("materials",), ("bodies",), ("grid", "x"), ("grid", "cells"),
-            ("analysis", "steps"), ("materials", 0, "E"), ("bodies", 0, "material")]  # fmt: skip
+REQUIRED = [
+    ("analysis",),
+    ("grid",),
+    ("materials",),
+    ("bodies",),
+    ("grid", "x"),
+    ("grid", "cells"),
+    ("analysis", "steps"),
+    ("materials", 0, "E"),
+    ("bodies", 0, "material"),
+]
 
 
 @st.composite
@@ -180,8 +196,12 @@ def test_out_of_range_and_missing(raw, tmp_path, capsys):
     _assert_clean_error(_write(raw), tmp_path, capsys)
 
 
-@settings(max_examples=100, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
+@settings(
+    max_examples=100,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
 @given(text=st.text(max_size=200))
 def test_random_text(text, tmp_path, capsys):
     _assert_clean_error(text, tmp_path, capsys)

@@ -83,7 +83,7 @@ def _wait_for_step(out, step, proc, timeout=120):
             try:
                 if load_checkpoint(ck).step >= step:
                     return True
-            except Exception:  # noqa: BLE001 - being replaced atomically right now
+            except Exception:  # being replaced atomically right now
                 pass
         time.sleep(0.02)
     return False
@@ -98,8 +98,11 @@ def test_kill_and_resume_is_bit_for_bit(tmp_path):
     ref = tmp_path / "ref"
     assert main(["run", str(case), "--out", str(ref), "--no-progress"]) == 0
     out = tmp_path / "killed"
-    proc = subprocess.Popen(_cmpm("run", str(case), "--out", str(out), "--no-progress"),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        _cmpm("run", str(case), "--out", str(out), "--no-progress"),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     reached = _wait_for_step(out, 15, proc)
     proc.kill()
     proc.wait()
@@ -123,8 +126,12 @@ def test_kill_and_resume_is_bit_for_bit(tmp_path):
 def test_ctrl_c_stops_cleanly_and_resumes(tmp_path):
     case = _long_case(tmp_path)
     out = tmp_path / "int"
-    proc = subprocess.Popen(_cmpm("run", str(case), "--out", str(out), "--no-progress"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        _cmpm("run", str(case), "--out", str(out), "--no-progress"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     assert _wait_for_step(out, 5, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
