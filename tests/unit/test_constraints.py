@@ -74,7 +74,7 @@ def test_singular_system_is_reported():
 
 def test_solver_names():
     assert resolve_solver("superlu") == "superlu"
-    assert resolve_solver("auto") in ("superlu", "cholmod", "pardiso")
+    assert resolve_solver("auto") in ("superlu", "cholmod", "pardiso", "pyamg")
     with pytest.raises(CmpmInputError, match="did you mean 'superlu'"):
         resolve_solver("superlux")
 
