@@ -142,7 +142,7 @@ def _stiffness_cells(
     weight: FloatArray,
     grid: StructuredGrid,
 ) -> sp.csr_matrix:
-    pat = cell_pattern(grid)
+    cell_pattern(grid)  # build (and cache) the pattern before the timed scatter
     order = np.argsort(inter.cell, kind="stable")
     cell_sorted = inter.cell[order]
     starts = np.flatnonzero(np.r_[True, cell_sorted[1:] != cell_sorted[:-1]])
@@ -161,11 +161,19 @@ def _stiffness_cells(
         Ke = element_matrices(sub, kinematics, position[p], Dp, weight[p]).reshape(p.size, -1)
         Kc[i:j] = np.add.reduceat(Ke, bounds[i:j] - bounds[i], axis=0)
         i = j
+    return assemble_cell_blocks(grid, cells, Kc)
+
+
+def assemble_cell_blocks(
+    grid: StructuredGrid, cells: IntArray, blocks: FloatArray
+) -> sp.csr_matrix:
+    """CSR matrix from per-cell blocks (n_c, (2 n_en)²) of distinct ``cells`` in cell-DOF order."""
+    pat = cell_pattern(grid)
     data = np.zeros(pat.indices.size)
     colour = pat.colour[cells]
     for c in range(4):  # cells of one colour share no DOF: no duplicate in the fancy add
         sel = colour == c
-        data[pat.slot[cells[sel]]] += Kc[sel]
+        data[pat.slot[cells[sel]]] += blocks[sel]
     return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(pat.n_dofs, pat.n_dofs))
 
 

@@ -27,5 +27,5 @@ def strain_at(
     x = np.asarray(x, float).reshape(-1, 2)
     loc = grid.locate(x)
     inter = BASES.get(basis).interactions(grid, x, loc.cell, loc.local)
-    rec = recovery.interactions(grid, inter, x, loc, known)
+    rec = recovery.interactions(grid, inter, x, loc, known)  # type: ignore[attr-defined]
     return kinematics.strain(rec.N, rec.dN, rec.gather(du), x)

@@ -17,6 +17,7 @@ from .points import MaterialPoints
 
 VOLUME_UPDATES = ("det_f", "linear")
 RHS_FORMS = ("incremental", "equilibrium")
+INTEGRATIONS = ("mp", "gauss")
 
 
 @dataclass
@@ -88,6 +89,9 @@ class Settings:
     volume_update : ``det_f`` (V ← V det ΔF) or ``linear`` (V ← V (1 + tr Δε)), spec A12
     rhs : ``incremental`` (r = Δf_ext, default, spec A10) or ``equilibrium``
         (r = f_ext^{n+1} − f_int^n, which corrects the drift of the previous steps)
+    integration : ``mp`` (knon: stiffness at the material points) or ``gauss`` (knon: Gauss
+        mapping, the cells' Gauss points scaled by their fill fraction, spec §5.2); kconst
+        always uses the Gauss points of the initially filled cells
     """
 
     stiffness: str = "kconst"
@@ -97,19 +101,24 @@ class Settings:
     solver: str = "superlu"
     volume_update: str = "det_f"
     rhs: str = "incremental"
+    integration: str = "mp"
 
     def __post_init__(self) -> None:
         if self.volume_update not in VOLUME_UPDATES:
             raise CmpmInputError("volume_update", self.volume_update, f"one of {VOLUME_UPDATES}")
         if self.rhs not in RHS_FORMS:
             raise CmpmInputError("rhs", self.rhs, f"one of {RHS_FORMS}")
+        if self.integration not in INTEGRATIONS:
+            raise CmpmInputError("integration", self.integration, f"one of {INTEGRATIONS}")
         # every name is checked here, before any computation
         from .basis.base import BASES
         from .recovery.base import RECOVERIES
         from .solver.linear import resolve_solver
         from .stiffness import STIFFNESS
 
-        STIFFNESS.get(self.stiffness)
+        if self.stiffness not in ("kconst", "knon"):
+            STIFFNESS.get(self.stiffness)  # the error lists what is registered
+        STIFFNESS.get(self.stiffness_strategy)
         BASES.get(self.basis)
         try:
             RECOVERIES.get(self.recovery, **self.recovery_options)
@@ -120,3 +129,12 @@ class Settings:
                 f"not accepted by {self.recovery!r}: {exc}",
             ) from None
         resolve_solver(self.solver)
+
+    @property
+    def stiffness_strategy(self) -> str:
+        """Registry name of the stiffness used: kconst, knon or knon_gauss."""
+        return (
+            "knon_gauss"
+            if self.stiffness == "knon" and self.integration == "gauss"
+            else self.stiffness
+        )

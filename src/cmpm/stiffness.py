@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._types import BoolArray, FloatArray
-from .assembly import cell_pattern
+from .assembly import assemble_cell_blocks, cell_pattern, element_matrices
 from .assembly import stiffness as assemble_stiffness
 from .basis.base import Basis, Interactions
 from .grid.elements import cell_points
@@ -159,6 +159,63 @@ class KNon:
         cells = np.zeros(grid.n_cells, dtype=bool)
         cells[location.cell] = True
         return K, inter.touched_nodes(grid.n_nodes), cells
+
+
+@STIFFNESS.register("knon_gauss")
+@dataclass
+class KNonGauss:
+    """Gauss mapping (GM, spec §5.2): K = Σ_e α_e K_e^FE over the cells holding points.
+
+    K_e^FE is the element stiffness at the cell's 2×2 Gauss points (as kconst) and
+    α_e = Σ_{p∈e} V_p / V_e the fill fraction of the cell this step (1 for a full cell,
+    where K_e is exactly the kconst matrix).  The stiffness therefore follows the material
+    like knon but is integrated by a quadrature rule, not by the moving points.  With a
+    linear elastic material D_g is the material's D.  (The internal force of the
+    ``equilibrium`` right-hand side stays the material-point sum.)
+    """
+
+    name: str = "knon_gauss"
+    n_gauss: int = 2
+    _blocks: FloatArray | None = field(default=None, repr=False)
+    _cell_volume: FloatArray | None = field(default=None, repr=False)
+
+    def prepare(
+        self,
+        grid: StructuredGrid,
+        points: MaterialPoints,
+        kinematics: Kinematics,
+        material: Material,
+        basis: Basis,
+    ) -> None:
+        """Element stiffness and volume (× r per radian) of every cell, once."""
+        cells = np.arange(grid.n_cells)
+        inter, pos, weight = gauss_interactions(grid, cells, kinematics, basis, self.n_gauss)
+        D = np.asarray(material.tangent(np.zeros((1, 4)), {}))
+        D = D[0] if D.ndim == 3 else D
+        Ke = element_matrices(inter, kinematics, pos, D, weight)  # (n_cells·q, m, m)
+        q = self.n_gauss**2
+        self._blocks = Ke.reshape(grid.n_cells, q, -1).sum(axis=1)
+        self._cell_volume = weight.reshape(grid.n_cells, q).sum(axis=1)
+        cell_pattern(grid)
+
+    def matrix(
+        self,
+        grid: StructuredGrid,
+        points: MaterialPoints,
+        location: Location,
+        inter: Interactions,
+        kinematics: Kinematics,
+        material: Material,
+    ) -> tuple[sp.csr_matrix, BoolArray, BoolArray]:
+        """K = Σ_e α_e K_e with this step's fill fractions."""
+        assert self._blocks is not None and self._cell_volume is not None
+        filled = np.bincount(location.cell, weights=points.volume, minlength=grid.n_cells)
+        cells = np.flatnonzero(filled > 0)
+        alpha = filled[cells] / self._cell_volume[cells]
+        K = assemble_cell_blocks(grid, cells, self._blocks[cells] * alpha[:, None])
+        active = np.zeros(grid.n_cells, dtype=bool)
+        active[cells] = True
+        return K, grid.cell_mask_to_node_mask(active), active
 
 
 def get_stiffness(name: str) -> Stiffness:

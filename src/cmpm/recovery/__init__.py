@@ -2,6 +2,15 @@
 
 from .base import RECOVERIES, Recovery, get_recovery
 from .composite import CompositeRecovery
+from .double_mapping import DoubleMapping, DoubleMappingComposite
 from .standard import StandardRecovery
 
-__all__ = ["RECOVERIES", "CompositeRecovery", "Recovery", "StandardRecovery", "get_recovery"]
+__all__ = [
+    "RECOVERIES",
+    "CompositeRecovery",
+    "DoubleMapping",
+    "DoubleMappingComposite",
+    "Recovery",
+    "StandardRecovery",
+    "get_recovery",
+]

@@ -7,18 +7,48 @@ spec §2.4, Δε_p = B*(x_p) Δu*.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Protocol
 
 from .._types import BoolArray, FloatArray
 from ..basis.base import Interactions
 from ..grid.structured import Location, StructuredGrid
+from ..kinematics import Kinematics
 from ..registry import Registry
+
+
+@dataclass(frozen=True)
+class RecoveryContext:
+    """What a recovery may use to form the strain increments of a step.
+
+    Attributes
+    ----------
+    grid, kinematics : the background grid and analysis type.
+    basis : the basis interactions of the points (what the stiffness used).
+    position : (n, 2) start-of-step positions; volume : (n,) start-of-step volumes.
+    location : cells and local coordinates of the points.
+    known : (n_node,) nodes whose Δu is known this step.
+    du : (n_node, 2) nodal displacement increments.
+    """
+
+    grid: StructuredGrid
+    kinematics: Kinematics
+    basis: Interactions
+    position: FloatArray
+    volume: FloatArray
+    location: Location
+    known: BoolArray
+    du: FloatArray
 
 
 class Recovery(Protocol):
     """A stress-recovery strategy."""
 
     name: str
+
+    def strain(self, ctx: RecoveryContext) -> FloatArray:
+        """Strain increments (n, 4) at the points (spec §2.4 step 5)."""
+        ...
 
     def interactions(
         self,
@@ -39,6 +69,12 @@ class Recovery(Protocol):
         known_nodes : (n_node,) bool, nodes whose Δu is known this step.
         """
         ...
+
+
+def interaction_strain(recovery: object, ctx: RecoveryContext) -> FloatArray:
+    """Δε = B*(x_p) Δu* for a recovery that defines ``interactions`` (standard, cmpm)."""
+    rec = recovery.interactions(ctx.grid, ctx.basis, ctx.position, ctx.location, ctx.known)  # type: ignore[attr-defined]
+    return ctx.kinematics.strain(rec.N, rec.dN, rec.gather(ctx.du), ctx.position)
 
 
 RECOVERIES: Registry[Recovery] = Registry("recovery")

@@ -34,7 +34,7 @@ from ..basis.base import Interactions
 from ..errors import CmpmInputError
 from ..grid.elements import get_element
 from ..grid.structured import Location, StructuredGrid
-from .base import RECOVERIES
+from .base import RECOVERIES, RecoveryContext, interaction_strain
 
 VARIANTS = ("lagrange", "blend")
 Q8_FORMS = ("serendipity8", "quartic17")
@@ -371,6 +371,10 @@ class CompositeRecovery:
             raise CmpmInputError("cmpm q8", self.q8, f"must be one of {', '.join(Q8_FORMS)}")
         if self.variant == "blend" and self.layers != 1:
             raise CmpmInputError("cmpm layers", self.layers, "the blend variant needs layers = 1")
+
+    def strain(self, ctx: RecoveryContext) -> FloatArray:
+        """Δε = B*(x_p) Δu* with this recovery's functions."""
+        return interaction_strain(self, ctx)
 
     def interactions(
         self,

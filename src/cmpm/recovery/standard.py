@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from .._types import BoolArray, FloatArray
 from ..basis.base import Interactions
 from ..grid.structured import Location, StructuredGrid
-from .base import RECOVERIES
+from .base import RECOVERIES, RecoveryContext, interaction_strain
 
 
 @RECOVERIES.register("standard")
@@ -16,6 +16,10 @@ class StandardRecovery:
     """Δε_p = B_e(x_p) Δu_e with the basis functions of the point (spec §2.4 step 5)."""
 
     name: str = "standard"
+
+    def strain(self, ctx: RecoveryContext) -> FloatArray:
+        """Δε = B*(x_p) Δu* with this recovery's functions."""
+        return interaction_strain(self, ctx)
 
     def interactions(
         self,

@@ -24,7 +24,7 @@ from ..grid.structured import StructuredGrid
 from ..loads import SurfaceTraction
 from ..points import MaterialPoints
 from ..problem import Problem, Settings
-from ..recovery.base import RECOVERIES
+from ..recovery.base import RECOVERIES, RecoveryContext
 from ..stiffness import STIFFNESS
 
 
@@ -116,7 +116,7 @@ def run(
     basis = BASES.get(settings.basis)
     basis.supports(grid)
     recovery = RECOVERIES.get(settings.recovery, **settings.recovery_options)
-    stiffness = STIFFNESS.get(settings.stiffness)
+    stiffness = STIFFNESS.get(settings.stiffness_strategy)
     state = state or RunState.initial(problem)
     points = state.points.copy()
     surfaces = [
@@ -154,8 +154,10 @@ def run(
             K, f, fixed, values, active_nodes, C, g, settings.solver, grid.nodes
         )
         clock.lap("solve")
-        rec = recovery.interactions(grid, inter, points.position, loc, sol.known)  # 5. recovery
-        dstrain = kin.strain(rec.N, rec.dN, rec.gather(sol.du), points.position)
+        ctx = RecoveryContext(
+            grid, kin, inter, points.position, points.volume, loc, sol.known, sol.du
+        )
+        dstrain = recovery.strain(ctx)  # 5. recovery
         stress, state = material.update(points.stress, dstrain, points.state)  # 6. stress
         du_p = inter.gather(sol.du)
         if settings.volume_update == "det_f":  # 8. volume (before the positions move)
