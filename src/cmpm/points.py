@@ -34,6 +34,10 @@ class MaterialPoints:
         Extra history variables of the material models.
     mass : (n_mp,) array
         Mass [t] (per radian in axisymmetry), constant in time; gravity acts on it.
+    domain : (n_mp, 2, 2) array
+        The point's domain as two half-side vectors ``domain[p, 0] = r1`` and
+        ``domain[p, 1] = r2`` [m] (corners x_p ± r1 ± r2): GIMP uses their lengths as
+        half-widths, CPDI the parallelogram.  Zero when unknown (standard basis only).
     """
 
     position: FloatArray
@@ -43,6 +47,7 @@ class MaterialPoints:
     material: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
     state: dict[str, FloatArray] = field(default_factory=dict)
     mass: FloatArray = field(default_factory=lambda: np.zeros(0))
+    domain: FloatArray = field(default_factory=lambda: np.zeros((0, 2, 2)))
 
     def __post_init__(self) -> None:
         self.position = np.array(self.position, dtype=float).reshape(-1, 2)
@@ -66,6 +71,8 @@ class MaterialPoints:
         self.mass = np.zeros(n) if mass.size == 0 else mass.reshape(n).copy()
         if self.mass.shape != (n,) or np.any(self.mass < 0) or not np.all(np.isfinite(self.mass)):
             raise CmpmInputError("mass", f"shape {self.mass.shape}", f"need ({n},) finite >= 0")
+        dom = np.asarray(self.domain, dtype=float)
+        self.domain = np.zeros((n, 2, 2)) if dom.size == 0 else np.array(dom).reshape(n, 2, 2)
 
     @property
     def n(self) -> int:
@@ -83,6 +90,7 @@ class MaterialPoints:
             material=self.material.copy(),
             state={k: v.copy() for k, v in self.state.items()},
             mass=self.mass.copy(),
+            domain=self.domain.copy(),
         )
 
     @classmethod
@@ -151,6 +159,10 @@ class MaterialPoints:
         vol = area * kinematics.weight(pos)
         if not (np.isfinite(density) and density >= 0):
             raise CmpmInputError("density", density, "must be a finite number >= 0")
+        dom = np.zeros((pos.shape[0], 2, 2))
+        half = np.repeat(h, local.shape[0], axis=0) / (2.0 * per_cell)  # sub-cell half-sizes
+        dom[:, 0, 0], dom[:, 1, 1] = half[:, 0], half[:, 1]
         return cls(
-            pos, vol, material=np.full(pos.shape[0], material, dtype=np.intp), mass=density * vol
-        )
+            pos, vol, material=np.full(pos.shape[0], material, dtype=np.intp), mass=density * vol,
+            domain=dom,
+        )  # fmt: skip

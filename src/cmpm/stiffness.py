@@ -19,6 +19,7 @@ from ._types import BoolArray, FloatArray
 from .assembly import assemble_cell_blocks, cell_pattern, element_matrices
 from .assembly import stiffness as assemble_stiffness
 from .basis.base import Basis, Interactions
+from .basis.standard import StandardBasis
 from .grid.elements import cell_points
 from .grid.structured import Location, StructuredGrid
 from .kinematics import Kinematics
@@ -76,7 +77,8 @@ def gauss_interactions(
         ]
     )
     weight = np.tile(w, cells.size) * 0.25 * h[:, 0] * h[:, 1] * kinematics.weight(pos)
-    return basis.interactions(grid, pos, cell, loc), pos, weight
+    # FE functions at Gauss points whatever the basis: kconst/GM are FE-type stiffnesses
+    return StandardBasis().interactions(grid, pos, cell, loc), pos, weight
 
 
 @STIFFNESS.register("kconst")

@@ -1,6 +1,18 @@
 """Point-node interaction bases, chosen by name from :data:`BASES`."""
 
 from .base import BASES, Basis, Interactions, get_basis
+from .bspline import BSpline
+from .cpdi import CPDI
+from .gimp import GIMP
 from .standard import StandardBasis
 
-__all__ = ["BASES", "Basis", "Interactions", "StandardBasis", "get_basis"]
+__all__ = [
+    "BASES",
+    "CPDI",
+    "GIMP",
+    "BSpline",
+    "Basis",
+    "Interactions",
+    "StandardBasis",
+    "get_basis",
+]

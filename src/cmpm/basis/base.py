@@ -87,9 +87,19 @@ class Basis(Protocol):
         ...
 
     def interactions(
-        self, grid: StructuredGrid, position: FloatArray, cell: IntArray, local: FloatArray
+        self,
+        grid: StructuredGrid,
+        position: FloatArray,
+        cell: IntArray,
+        local: FloatArray,
+        domain: FloatArray | None = None,
     ) -> Interactions:
-        """Interactions of points at ``position`` located in ``cell`` at ``local`` (ξ, η)."""
+        """Interactions of points at ``position`` located in ``cell`` at ``local`` (ξ, η),
+        with point domains (n, 2, 2) for the bases that need them."""
+        ...
+
+    def update_domain(self, domain: FloatArray, grad: FloatArray) -> FloatArray:
+        """Domains after a step with displacement-increment gradients grad (n, 2, 2)."""
         ...
 
 

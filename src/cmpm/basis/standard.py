@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from .._types import FloatArray, IntArray
 from ..grid.structured import StructuredGrid
 from .base import BASES, Interactions
@@ -24,7 +26,12 @@ class StandardBasis:
         """Every structured Q4/Q8 grid is supported."""
 
     def interactions(
-        self, grid: StructuredGrid, position: FloatArray, cell: IntArray, local: FloatArray
+        self,
+        grid: StructuredGrid,
+        position: FloatArray,
+        cell: IntArray,
+        local: FloatArray,
+        domain: FloatArray | None = None,
     ) -> Interactions:
         """Interactions of n points over the n_en nodes of their cells.
 
@@ -34,6 +41,7 @@ class StandardBasis:
         position : (n, 2) array (unused; the local coordinates carry the position)
         cell : (n,) int array
         local : (n, 2) array of (ξ, η)
+        domain : ignored
         """
         el = grid.element
         N = el.shape(local[:, 0], local[:, 1])
@@ -42,3 +50,7 @@ class StandardBasis:
         dN[:, :, 0] *= 2.0 / h[:, 0:1]
         dN[:, :, 1] *= 2.0 / h[:, 1:2]
         return Interactions(grid.cells[cell], N, dN, cell, cell_nodes=True)
+
+    def update_domain(self, domain: FloatArray, grad: FloatArray) -> FloatArray:
+        """Domains deform with ΔF = I + ∇Δu (kept for output and for switching bases)."""
+        return np.einsum("pij,pkj->pki", np.eye(2)[None] + grad, domain)

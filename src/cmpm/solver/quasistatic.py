@@ -18,6 +18,7 @@ import scipy.sparse as sp
 from .._types import BoolArray, FloatArray, IntArray
 from ..assembly import body_force, internal_force
 from ..basis.base import BASES, Basis, Interactions
+from ..basis.standard import StandardBasis
 from ..constraints import SurfaceDisplacement, solve_constrained
 from ..errors import SolverError
 from ..grid.structured import StructuredGrid
@@ -134,7 +135,7 @@ def run(
         clock = _Clock()
         loc = grid.locate(points.position)  # 1. locate
         clock.lap("locate")
-        inter = basis.interactions(grid, points.position, loc.cell, loc.local)  # 2. basis
+        inter = basis.interactions(grid, points.position, loc.cell, loc.local, points.domain)
         clock.lap("basis")
         K, active_nodes, active_cells = stiffness.matrix(grid, points, loc, inter, kin, material)
         clock.lap("assembly")
@@ -179,6 +180,7 @@ def run(
             points.material,
             state,
             points.mass,
+            basis.update_domain(points.domain, np.einsum("pki,pkj->pij", du_p, inter.dN)),
         )
         marker_start = [m.markers.copy() for m in surfaces]
         marker_du = [r.interpolate(sol.du) for r in rows]
@@ -284,7 +286,8 @@ def _marker_interactions(
     ex = np.where(use_row, bx, loc.ex)
     ey = np.where(use_row, loc.ey, by)
     local = grid.local_coordinates(markers, ex, ey)
-    return basis.interactions(grid, markers, ey * grid.nx + ex, local)
+    # markers carry no domain: the surface is interpolated with the cells' FE functions
+    return StandardBasis().interactions(grid, markers, ey * grid.nx + ex, local)
 
 
 def _surface_constraints(
