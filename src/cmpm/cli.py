@@ -60,6 +60,13 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--element", choices=["q4", "q8"], default="q4")
     c.add_argument("--stiffness", choices=["kconst", "knon"], default="kconst")
     c.add_argument("--recovery", choices=RECOVERIES.names(), default="standard")
+    c.add_argument("--basis", choices=["standard", "gimp", "cpdi", "bspline"], default="standard")
+    c.add_argument(
+        "--integration",
+        choices=["mp", "gauss"],
+        default="mp",
+        help="knon stiffness at the points (mp) or Gauss mapping (gauss)",
+    )
     c.add_argument(
         "--cmpm-layers", type=_int("--cmpm-layers"), default=1,
         help="CMPM neighbour node layers per side on Q4 grids (C^n)",
@@ -225,10 +232,12 @@ def _cmd_cylinder(args: argparse.Namespace) -> int:
         cells_r=args.cells_r, cells_z=args.cells_z, element=args.element, E=args.E, nu=args.nu,
         delta=args.delta, steps=args.steps, stiffness=args.stiffness, recovery=args.recovery,
         bc=args.bc, solver=args.solver, cmpm_layers=args.cmpm_layers,
-        cmpm_variant=args.cmpm_variant, cmpm_q8=args.cmpm_q8,
+        cmpm_variant=args.cmpm_variant, cmpm_q8=args.cmpm_q8, basis=args.basis,
+        integration=args.integration,
     )  # fmt: skip
     print(
-        f"cylinder: {case.element} {case.stiffness} recovery={case.recovery} bc={case.bc} "
+        f"cylinder: {case.element} {case.stiffness} basis={case.basis} recovery={case.recovery} "
+        f"integration={case.integration} bc={case.bc} "
         f"nu={case.nu} cells {case.cells_r}x{case.cells_z}, {case.steps} steps"
     )
     run = run_cylinder(case)

@@ -260,9 +260,9 @@ CMPM = table(
 METHOD = table(
     {
         "stiffness": (choice("kconst", "knon"), "kconst"),
-        "basis": (choice("standard"), "standard"),
-        "recovery": (choice("standard", "cmpm"), "standard"),
-        "integration": (choice("mp"), "mp"),
+        "basis": (choice("standard", "gimp", "cpdi", "bspline"), "standard"),
+        "recovery": (choice("standard", "cmpm", "dm", "dm_cmpm"), "standard"),
+        "integration": (choice("mp", "gauss"), "mp"),
         "rhs": (choice("incremental", "equilibrium"), "incremental"),
         "volume_update": (choice("det_f", "linear"), "det_f"),
         "cmpm": (CMPM, {"layers": 1, "variant": "lagrange", "q8": "serendipity8"}),
@@ -383,6 +383,7 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
         else:
             case[key] = chk(key, {})
     _consistency(case)
+    _method_consistency(case)
     return case
 
 
@@ -449,6 +450,18 @@ def _consistency(case: dict[str, Any]) -> None:
         raise ConfigError(
             "analytic.solution", case["analytic"]["solution"], "the Lamé cylinder is axisymmetric"
         )
+
+
+def _method_consistency(case: dict[str, Any]) -> None:
+    from .basis.base import BASES
+
+    basis = case["method"]["basis"]
+    try:
+        BASES.get(basis).supports(build_grid(case))
+    except CmpmInputError as exc:
+        raise ConfigError(
+            "method.basis", basis, f"{exc.allowed} (grid.element = {case['grid']['element']!r})"
+        ) from None
 
 
 def load(path: str | Path) -> dict[str, Any]:

@@ -52,6 +52,8 @@ class CylinderCase:
     cmpm_q8: str = "serendipity8"
     bc: str = "grid"
     solver: str = "superlu"
+    basis: str = "standard"
+    integration: str = "mp"
 
     def __post_init__(self) -> None:
         require_positive("ri", self.ri)
@@ -67,6 +69,12 @@ class CylinderCase:
         if self.bc not in BCS:
             raise CmpmInputError("bc", self.bc, f"must be one of {', '.join(BCS)}")
         self.settings()  # validates the method names and recovery options
+        from ..basis.base import BASES
+
+        g = StructuredGrid.rectangle(
+            self.ri, self.re, 0.0, 1.0, self.cells_r, self.cells_z, self.element
+        )
+        BASES.get(self.basis).supports(g)
         if self.delta * (self.steps - 1) >= self.re - self.ri:
             raise CmpmInputError(
                 "steps",

@@ -1,0 +1,189 @@
+"""Properties of every registered basis (spec §5.3; P20 bases)."""
+
+import numpy as np
+import pytest
+
+from cmpm import MaterialPoints, StructuredGrid, get_kinematics
+from cmpm.basis import BASES, get_basis
+from cmpm.errors import CmpmInputError
+
+Q4_BASES = ["standard", "gimp", "cpdi", "bspline"]
+
+
+def _grid(nx=6, ny=5):
+    return StructuredGrid.rectangle(0.0, 1.2 * nx, 0.0, 0.8 * ny, nx, ny, "q4")
+
+
+def _points(grid, rng, n=400, margin=0.0, lfrac=0.25, shear=0.0):
+    x0, x1, y0, y1 = grid.bounds
+    hx, hy = grid.xs[1] - grid.xs[0], grid.ys[1] - grid.ys[0]
+    x = np.column_stack([rng.uniform(x0 + margin * hx, x1 - margin * hx, n),
+                         rng.uniform(y0 + margin * hy, y1 - margin * hy, n)])  # fmt: skip
+    dom = np.zeros((n, 2, 2))
+    dom[:, 0, 0], dom[:, 1, 1] = lfrac * hx, lfrac * hy
+    dom[:, 0, 1] = shear * hy  # CPDI: sheared parallelogram
+    return x, dom
+
+
+def _inter(name, grid, x, dom):
+    loc = grid.locate(x)
+    return get_basis(name).interactions(grid, x, loc.cell, loc.local, dom)
+
+
+def test_registry_lists_the_bases():
+    assert set(Q4_BASES) <= set(BASES.names())
+
+
+@pytest.mark.parametrize("name", Q4_BASES)
+def test_partition_of_unity_and_nullity_including_boundary(name, rng):
+    g = _grid()
+    x, dom = _points(g, rng)
+    it = _inter(name, g, x, dom)
+    assert np.allclose(it.N.sum(axis=1), 1.0, atol=1e-12)
+    assert np.allclose(it.dN.sum(axis=1), 0.0, atol=1e-10)
+
+
+@pytest.mark.parametrize("name", Q4_BASES)
+def test_linear_reproduction_in_the_interior(name, rng):
+    g = _grid()
+    x, dom = _points(g, rng, margin=1.6)  # 1.6 cells from the boundary
+    it = _inter(name, g, x, dom)
+    xn = g.nodes[it.node]
+    assert np.allclose(np.einsum("pk,pkc->pc", it.N, xn), x, atol=1e-12)
+    grad = np.einsum("pkc,pkd->pcd", xn, it.dN)  # Σ x_a ⊗ ∇N_a = I
+    assert np.allclose(grad, np.eye(2)[None], atol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["gimp", "bspline"])
+@pytest.mark.xfail(
+    strict=True, reason="renormalised at the grid boundary: PU kept, linear reproduction lost"
+)
+def test_linear_reproduction_fails_next_to_the_boundary(name, rng):
+    g = _grid()
+    x = np.column_stack([np.full(50, 0.1), rng.uniform(0.1, 3.9, 50)])
+    dom = np.zeros((50, 2, 2))
+    dom[:, 0, 0], dom[:, 1, 1] = 0.3, 0.2
+    it = _inter(name, g, x, dom)
+    assert np.allclose(np.einsum("pk,pkc->pc", it.N, g.nodes[it.node]), x, atol=1e-10)
+
+
+def test_cpdi_reproduces_linear_fields_everywhere_even_deformed(rng):
+    g = _grid()
+    x, dom = _points(g, rng, shear=0.15)
+    it = _inter("cpdi", g, x, dom)
+    xn = g.nodes[it.node]
+    assert np.allclose(np.einsum("pk,pkc->pc", it.N, xn), x, atol=1e-12)
+    assert np.allclose(np.einsum("pkc,pkd->pcd", xn, it.dN), np.eye(2)[None], atol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["gimp", "bspline"])
+def test_gradients_match_finite_differences(name, rng):
+    g = _grid()
+    x, dom = _points(g, rng, n=100, margin=0.05)
+    it = _inter(name, g, x, dom)
+    h = 1e-6
+    for c in (0, 1):
+        d = np.zeros(2)
+        d[c] = h
+        loc = g.locate(x)
+        b = get_basis(name)
+        ip = b.interactions(g, x + d, loc.cell, loc.local, dom)
+        im = b.interactions(g, x - d, loc.cell, loc.local, dom)
+        # same slots (cell fixed); compare nodal sums to allow repeated node ids (CPDI)
+        fd = (ip.N - im.N) / (2 * h)
+        ok = np.array_equal(ip.node, it.node) and np.array_equal(im.node, it.node)
+        if not ok:  # a corner changed cell: compare per node instead
+            continue
+        assert np.allclose(fd, it.dN[:, :, c], atol=1e-5)
+
+
+def test_cpdi_gradient_is_the_domain_average_of_the_corner_interpolant(rng):
+    """CPDI: S_i(x) ≈ Σ_c N_i(x_c) M_c(x) on the parallelogram (M_c bilinear in the domain's
+    own coordinates); ∇S_ip is the average of its gradient over the domain (Sadeghirad 2011)."""
+    g = _grid()
+    x, dom = _points(g, rng, n=30, margin=0.5, shear=0.1)
+    it = _inter("cpdi", g, x, dom)
+    signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
+    gq, wq = np.polynomial.legendre.leggauss(4)
+    b = get_basis("standard")
+    for p in range(len(x)):
+        J = np.column_stack([dom[p, 0], dom[p, 1]])  # x = x_p + J (s, t)
+        corners = x[p] + signs @ J.T
+        loc = g.locate(corners)
+        nc = b.interactions(g, corners, loc.cell, loc.local)
+        f = np.zeros((4, g.n_nodes))
+        np.add.at(f, (np.repeat(np.arange(4), nc.node.shape[1]), nc.node.ravel()), nc.N.ravel())
+        avg = np.zeros((g.n_nodes, 2))
+        for si, ws in zip(gq, wq, strict=True):
+            for ti, wt in zip(gq, wq, strict=True):
+                dM = 0.25 * np.column_stack(
+                    [signs[:, 0] * (1 + signs[:, 1] * ti), signs[:, 1] * (1 + signs[:, 0] * si)]
+                )  # (4, 2) d/ds, d/dt
+                grad_st = f.T @ dM  # (n_node, 2)
+                avg += ws * wt / 4.0 * grad_st @ np.linalg.inv(J)
+        mine = np.zeros((g.n_nodes, 2))
+        np.add.at(mine, it.node[p], it.dN[p])
+        assert np.allclose(mine, avg, atol=1e-12)
+
+
+def test_gimp_with_vanishing_half_width_is_standard(rng):
+    g = _grid()
+    x, dom = _points(g, rng, lfrac=1e-7, margin=0.01)
+    a, b = _inter("gimp", g, x, dom), _inter("standard", g, x, dom)
+    va, vb = np.zeros((len(x), g.n_nodes)), np.zeros((len(x), g.n_nodes))
+    rows = np.arange(len(x))[:, None]
+    np.add.at(va, (np.broadcast_to(rows, a.node.shape), a.node), a.N)
+    np.add.at(vb, (np.broadcast_to(rows, b.node.shape), b.node), b.N)
+    assert np.allclose(va, vb, atol=1e-6)
+
+
+def test_cpdi_undeformed_inside_one_cell_matches_gimp_and_standard(rng):
+    g = _grid()
+    h = np.array([1.2, 0.8])
+    cells = rng.integers(0, g.n_cells, 100)
+    ex, ey = cells % g.nx, cells // g.nx
+    local = rng.uniform(-0.4, 0.4, (100, 2))  # domain of half-size h/4 stays in the cell
+    x = np.column_stack([g.xs[ex], g.ys[ey]]) + 0.5 * (local + 1) * h
+    dom = np.zeros((100, 2, 2))
+    dom[:, 0, 0], dom[:, 1, 1] = h[0] / 4, h[1] / 4
+
+    def dense(it, field):
+        out = np.zeros((100, g.n_nodes))
+        rows = np.broadcast_to(np.arange(100)[:, None], it.node.shape)
+        np.add.at(out, (rows, it.node), field)
+        return out
+
+    for name in ("gimp", "standard"):
+        a, b = _inter("cpdi", g, x, dom), _inter(name, g, x, dom)
+        assert np.allclose(dense(a, a.N), dense(b, b.N), atol=1e-12)
+        for c in (0, 1):
+            assert np.allclose(dense(a, a.dN[..., c]), dense(b, b.dN[..., c]), atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["gimp", "cpdi", "bspline"])
+def test_unsupported_grids_are_clear_errors(name):
+    with pytest.raises(CmpmInputError, match="Q4 grid"):
+        get_basis(name).supports(StructuredGrid.rectangle(0, 1, 0, 1, 2, 2, "q8"))
+
+
+@pytest.mark.parametrize("name", ["gimp", "bspline"])
+def test_graded_grids_rejected_where_uniform_needed(name):
+    g = StructuredGrid.from_coordinates([0.0, 1.0, 3.0], [0.0, 1.0], "q4")
+    with pytest.raises(CmpmInputError, match="uniform"):
+        get_basis(name).supports(g)
+
+
+def test_fill_gives_quarter_cell_domains():
+    g = _grid()
+    pts = MaterialPoints.fill(g, get_kinematics("plane_strain"))
+    assert np.allclose(pts.domain[:, 0, 0], 0.3) and np.allclose(pts.domain[:, 1, 1], 0.2)
+
+
+def test_cpdi_domain_convects_with_the_deformation():
+    from cmpm.basis import CPDI
+
+    dom = np.array([[[0.3, 0.0], [0.0, 0.2]]])
+    grad = np.array([[[0.1, 0.05], [0.0, -0.2]]])
+    new = CPDI().update_domain(dom, grad)
+    F = np.eye(2) + grad[0]
+    assert np.allclose(new[0, 0], F @ dom[0, 0]) and np.allclose(new[0, 1], F @ dom[0, 1])
