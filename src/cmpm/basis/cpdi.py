@@ -9,13 +9,13 @@ and V = 4 (r1 × r2):
   ∇S_ip = (1/V) { [N_i(x1) − N_i(x3)] (r1y − r2y, r2x − r1x)
                  + [N_i(x2) − N_i(x4)] (r1y + r2y, −r1x − r2x) },
 
-with N_i the grid's Q4 functions: ∇S_ip is the average over the domain of the gradient of
-the corner interpolant Σ_c N_i(x_c) M_c(x), M_c bilinear in the domain's own coordinates
-(checked by quadrature in the tests).  Each corner contributes the 4 nodes of its cell, so
-the table has 16 slots (nodes may repeat; every sum treats that correctly).  A corner
-outside the grid uses the nearest boundary cell's functions extrapolated, which keeps the partition of unity and
-linear reproduction.  With an undeformed rectangular domain inside one cell, CPDI equals
-GIMP and the standard functions.
+with N_i the grid's Q4 functions: ∇S_ip is the average over the domain of the gradient
+of the corner interpolant Σ_c N_i(x_c) M_c(x), M_c bilinear in the domain's own
+coordinates (checked by quadrature in the tests).  Each corner contributes the 4 nodes of
+its cell, so the table has 16 slots (nodes may repeat; every sum treats that correctly).
+A corner outside the grid uses the nearest boundary cell's functions extrapolated, which
+keeps the partition of unity and linear reproduction.  With an undeformed rectangular
+domain inside one cell, CPDI equals GIMP and the standard functions.
 """
 
 from __future__ import annotations
