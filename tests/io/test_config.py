@@ -69,7 +69,12 @@ def test_unknown_section_suggests():
             "loads[1].side",
             "left, right, bottom, top",
         ),
-        (lambda r: r["method"].update(basis="bspline"), "method.basis", "standard"),
+        (lambda r: r["method"].update(basis="spline"), "method.basis", "did you mean 'bspline'"),
+        (
+            lambda r: (r["method"].update(basis="bspline"), r["grid"].update(element="q8")),
+            "method.basis",
+            "needs a Q4 grid",
+        ),
         (lambda r: r["output"].update(formats=["vtk"]), "output.formats[0]", "csv, vtu"),
         (lambda r: r.pop("grid"), "grid", "is required"),
     ],
