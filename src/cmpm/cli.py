@@ -130,6 +130,12 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
     rc.add_argument("--check", action="store_true", help="validate the case and print it resolved")
     rc.add_argument("--no-progress", action="store_true", help="no progress bar")
+    cp = sub.add_parser(
+        "compare", help="every basis x recovery x integration on the knon cylinder and column"
+    )
+    cp.add_argument("--out", type=Path, default=Path("cmpm-out/compare"), help="output folder")
+    cp.add_argument("--markdown", type=Path, default=None, help="also write the tables here")
+    cp.add_argument("--steps", type=_int("--steps"), default=5, help="cylinder steps")
     pl = sub.add_parser("plot", help="plot a stress profile or a point history from a run folder")
     pl.add_argument("folder", type=Path)
     pl.add_argument("--field", default=None, help="column of points_*.csv (default: first stress)")
@@ -278,6 +284,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_run(args)
         if args.command == "plot":
             return _cmd_plot(args)
+        if args.command == "compare":
+            from .errors import require_int
+            from .study import compare, write
+
+            require_int("steps", args.steps, 1)
+            outcomes = compare(lambda s: print(s, flush=True), args.steps)
+            write(outcomes, args.out, args.markdown)
+            print(f"wrote {args.out / 'compare.md'}")
+            return 0
     except CmpmInputError as exc:
         print(f"cmpm: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR

@@ -521,6 +521,9 @@ normalised like the errors.
   conclusion: "the increase in oscillation comes from an inaccurate stiffness matrix
   evaluation").  With Q8 cells the 2×2 material points make the stiffness of partially
   emptied cells rank-deficient, and the error is large for both recoveries.
+* **Beyond the paper** (`compare.md`): every basis (standard, GIMP, CPDI, B-spline) ×
+  recovery (standard, CMPM, DM, DM-C) × integration (material points, Gauss mapping) on the
+  knon cylinder and the columns, with the best combination named and P20's claim checked.
 * **knon with the grid-node condition** (rows with bc = grid): once the first cell column
   is empty its nodes carry no stiffness, the inner displacement no longer reaches the
   material, and the error tends to 100 % (spec §2.5).  This is why knon runs use the
@@ -550,6 +553,13 @@ def reproduce(
     files += _fig10(out, plt, runs)
     tables, md = _tables(out, runs)
     files += tables
+    say("bases x recoveries x integration (P20 modifications)")
+    from .study import compare
+    from .study import write as write_compare
+
+    outcomes = compare(None, steps)
+    write_compare(outcomes, out)
+    files += ["compare.md", "compare.csv"]
     case = CylinderCase()
     mpa = mp_a_index(case)
     r0 = build_cylinder(case).points.position[mpa, 0]

@@ -84,18 +84,26 @@ class Method:
 
     element: str
     stiffness: str
-    recovery: str  # standard | cmpm | cmpm-q17
+    recovery: str  # standard | cmpm | cmpm-q17 | dm | dm_cmpm
+    basis: str = "standard"
+    integration: str = "mp"
 
     @property
     def label(self) -> str:
-        """e.g. ``q4-kconst-cmpm``."""
-        return f"{self.element}-{self.stiffness}-{self.recovery}"
+        """e.g. ``q4-kconst-cmpm``, ``q4-knon-gimp-cmpm``, ``q4-knon-dm-gauss``."""
+        parts = [self.element, self.stiffness]
+        if self.basis != "standard":
+            parts.append(self.basis)
+        parts.append(self.recovery)
+        if self.integration != "mp":
+            parts.append(self.integration)
+        return "-".join(parts)
 
     def settings(self) -> Settings:
         """Settings of this method."""
-        if self.recovery == "cmpm-q17":
-            return Settings(self.stiffness, recovery="cmpm", recovery_options={"q8": "quartic17"})
-        return Settings(self.stiffness, recovery=self.recovery)
+        rec, q8 = self.rec
+        opts = {"q8": q8} if rec in ("cmpm", "dm_cmpm") else {}
+        return Settings(self.stiffness, self.basis, rec, opts, integration=self.integration)
 
     @property
     def rec(self) -> tuple[str, str]:
@@ -106,11 +114,19 @@ class Method:
 
 
 def all_methods() -> list[Method]:
-    """Element × stiffness × recovery (quartic Q8 sub-regions on Q8 only)."""
+    """Element × stiffness × recovery (quartic Q8 sub-regions on Q8 only), plus, on Q4 with
+    knon, the GIMP/CPDI/B-spline bases, double mapping and Gauss mapping."""
     out = []
     for el in ("q4", "q8"):
         recs = ("standard", "cmpm", "cmpm-q17") if el == "q8" else ("standard", "cmpm")
         out += [Method(el, st, rec) for st in ("kconst", "knon") for rec in recs]
+    out += [Method("q4", "knon", rec) for rec in ("dm", "dm_cmpm")]
+    out += [Method("q4", "knon", rec, integration="gauss") for rec in ("standard", "dm_cmpm")]
+    out += [
+        Method("q4", "knon", rec, basis=b)
+        for b in ("gimp", "cpdi", "bspline")
+        for rec in ("standard", "cmpm", "dm_cmpm")
+    ]
     return out
 
 
@@ -148,6 +164,8 @@ def _cylinder(level: int, m: Method) -> Measure:
         bc="grid" if m.stiffness == "kconst" else "surface",
         recovery=rec,
         cmpm_q8=q8,
+        basis=m.basis,
+        integration=m.integration,
     )
     r = run_cylinder(case)
     s = r.result.steps[-1]
@@ -259,6 +277,8 @@ def _column(load: str, kind: str = "self_weight") -> Callable[[int, Method], Mea
             stiffness=m.stiffness,
             recovery=rec,
             cmpm_q8=q8,
+            basis=m.basis,
+            integration=m.integration,
         )
         r = run_column(case)
         s = r.summary

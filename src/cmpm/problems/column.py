@@ -58,6 +58,8 @@ class ColumnCase:
     cmpm_q8: str = "serendipity8"
     placement: str = "regular"
     rhs: str = "incremental"
+    basis: str = "standard"
+    integration: str = "mp"
     follow: bool = True  # surcharge markers move with the material (False: fixed at y = H)
 
     def __post_init__(self) -> None:
@@ -100,9 +102,16 @@ class ColumnCase:
 
     def settings(self) -> Settings:
         """Method settings."""
-        opts: dict[str, object] = {"q8": self.cmpm_q8} if self.recovery == "cmpm" else {}
+        opts: dict[str, object] = (
+            {"q8": self.cmpm_q8} if self.recovery in ("cmpm", "dm_cmpm") else {}
+        )
         return Settings(
-            stiffness=self.stiffness, recovery=self.recovery, recovery_options=opts, rhs=self.rhs
+            stiffness=self.stiffness,
+            basis=self.basis,
+            recovery=self.recovery,
+            recovery_options=opts,
+            rhs=self.rhs,
+            integration=self.integration,
         )
 
 

@@ -90,12 +90,16 @@ class CylinderCase:
     def settings(self) -> Settings:
         """Method settings of this case."""
         options: dict[str, object] = {}
-        if self.recovery == "cmpm":
+        if self.recovery in ("cmpm", "dm_cmpm"):
             options = {"layers": self.cmpm_layers, "variant": self.cmpm_variant, "q8": self.cmpm_q8}
         return Settings(
-            stiffness=self.stiffness, recovery=self.recovery, recovery_options=options,
+            stiffness=self.stiffness,
+            basis=self.basis,
+            recovery=self.recovery,
+            recovery_options=options,
             solver=self.solver,
-        )  # fmt: skip
+            integration=self.integration,
+        )
 
 
 def build_cylinder(case: CylinderCase) -> Problem:

@@ -137,7 +137,9 @@ def run(
         clock.lap("locate")
         inter = basis.interactions(grid, points.position, loc.cell, loc.local, points.domain)
         clock.lap("basis")
-        K, active_nodes, active_cells = stiffness.matrix(grid, points, loc, inter, kin, material)
+        K, active_nodes, _ = stiffness.matrix(grid, points, loc, inter, kin, material)
+        # markers use the FE functions of a cell only if all its nodes carry stiffness
+        active_cells = np.all(active_nodes[grid.cells], axis=1)
         clock.lap("assembly")
         s = problem.scale[n - 1]  # 4. loads and boundary conditions
         trac = [(t, _marker_interactions(grid, t.markers, active_cells, basis)) for t in tractions]
@@ -265,9 +267,9 @@ def _marker_interactions(
 ) -> Interactions:
     """Basis functions at surface markers (spec §2.5).
 
-    The functions are those of the cell holding the marker when that cell carries stiffness,
-    else of the nearest active cell in the same cell row or column, extrapolated to the
-    marker (a material surface moving off the nodes where it was loaded).
+    The functions are those of the cell holding the marker when all of its nodes carry
+    stiffness, else of the nearest such cell in the same cell row or column, extrapolated to
+    the marker (a material surface moving off the nodes where it was loaded).
     """
     act = active_cells.reshape(grid.ny, grid.nx)
     loc = grid.locate(markers)

@@ -1,0 +1,97 @@
+"""Bases, double mapping and Gauss mapping in the solver: patch tests, DM properties, GM,
+and the generated comparison of every combination (docs/combinations.md)."""
+
+import numpy as np
+import pytest
+
+from cmpm import LinearElastic, MaterialPoints, PrescribedDisplacement, Problem, Settings
+from cmpm import StructuredGrid, get_kinematics, run
+from cmpm.basis import get_basis
+from cmpm.recovery.base import RecoveryContext
+from cmpm.recovery.double_mapping import forward_map
+from cmpm.stiffness import get_stiffness
+from cmpm.study import Combo, compare, markdown
+
+MAT = LinearElastic(1000.0, 0.3)
+
+
+@pytest.mark.parametrize("basis", ["standard", "gimp", "cpdi", "bspline"])
+@pytest.mark.parametrize("recovery", ["standard", "cmpm", "dm", "dm_cmpm"])
+@pytest.mark.parametrize("kin_name", ["plane_strain", "axisymmetric"])
+def test_patch_linear_field_every_basis_and_recovery(basis, recovery, kin_name, rng):
+    """Linear field at every node; points ≥ 1.6 cells from the grid boundary, where every
+    basis reproduces linear fields (the renormalised boundary does not)."""
+    kin = get_kinematics(kin_name)
+    grid = StructuredGrid.rectangle(1.0, 9.0, 0.0, 8.0, 8, 8, "q4")
+    x = np.column_stack([rng.uniform(2.7, 7.3, 60), rng.uniform(1.7, 6.3, 60)])
+    dom = np.zeros((60, 2, 2))
+    dom[:, 0, 0], dom[:, 1, 1] = 0.25, 0.25
+    pts = MaterialPoints(x, 0.25 * kin.weight(x), domain=dom)
+    a = np.array([1e-3, 2e-4]) if kin.axisymmetric else np.array([1e-3, -2e-3])
+    G = np.diag([3e-3, -1e-3]) if kin.axisymmetric else np.array([[3e-3, 1e-3], [-2e-3, 5e-4]])
+    u = a + grid.nodes @ G.T
+    nodes = np.arange(grid.n_nodes)
+    bcs = [PrescribedDisplacement(nodes, 0, u[:, 0]), PrescribedDisplacement(nodes, 1, u[:, 1])]
+    res = run(Problem(grid, pts, kin, MAT, bcs), Settings("knon", basis=basis, recovery=recovery))
+    s = res.steps[0]
+    ux = a[0] + x @ G[0]
+    exact = np.column_stack([np.full(60, G[0, 0]), np.full(60, G[1, 1]),
+                             ux / x[:, 0] if kin.axisymmetric else np.zeros(60),
+                             np.full(60, G[0, 1] + G[1, 0])])  # fmt: skip
+    if recovery.startswith("dm") and kin.axisymmetric:
+        # DM maps the hoop strain u_r/r, which is not linear: exact only for the rest
+        exact, got = exact[:, [0, 1, 3]], s.dstrain[:, [0, 1, 3]]
+    else:
+        got = s.dstrain
+    assert np.allclose(got, exact, atol=1e-12)
+
+
+def _ctx(grid, x, vol):
+    kin = get_kinematics("plane_strain")
+    loc = grid.locate(x)
+    inter = get_basis("standard").interactions(grid, x, loc.cell, loc.local)
+    return RecoveryContext(grid, kin, inter, x, vol, loc, np.ones(grid.n_nodes, bool),
+                           np.zeros((grid.n_nodes, 2)))  # fmt: skip
+
+
+def test_dm_forward_map_exact_for_constants_and_interior_linear_biased_at_boundary():
+    grid = StructuredGrid.rectangle(0.0, 6.0, 0.0, 1.0, 6, 1, "q4")
+    pts = MaterialPoints.fill(grid, get_kinematics("plane_strain"))  # symmetric Gauss layout
+    ctx = _ctx(grid, pts.position, pts.volume)
+    const, valid = forward_map(ctx, np.full((pts.n, 1), 7.0))
+    assert valid.all() and np.allclose(const, 7.0)
+    lin, _ = forward_map(ctx, pts.position[:, :1].copy())
+    xn = grid.nodes[:, 0]
+    interior = (xn > 0) & (xn < 6)
+    assert np.allclose(lin[interior, 0], xn[interior], atol=1e-12)
+    bias = np.abs(lin[~interior, 0] - xn[~interior])
+    assert np.all(bias > 0.1)  # pinned: boundary nodes are biased inwards (spec §5.1)
+
+
+def test_gauss_mapping_equals_kconst_for_full_cells():
+    grid = StructuredGrid.rectangle(0.5, 2.0, 0.0, 1.0, 5, 3, "q4")
+    kin = get_kinematics("axisymmetric")
+    pts = MaterialPoints.fill(grid, kin)
+    kc, kg = get_stiffness("kconst"), get_stiffness("knon_gauss")
+    basis = get_basis("standard")
+    for s in (kc, kg):
+        s.prepare(grid, pts, kin, MAT, basis)
+    loc = grid.locate(pts.position)
+    inter = basis.interactions(grid, pts.position, loc.cell, loc.local)
+    Ka = kc.matrix(grid, pts, loc, inter, kin, MAT)[0]
+    Kb = kg.matrix(grid, pts, loc, inter, kin, MAT)[0]
+    assert abs(Ka - Kb).max() < 1e-10 * abs(Ka).max()
+
+
+def test_comparison_table_names_the_best_and_checks_p20():
+    combos = [Combo("standard", "standard", "mp"), Combo("gimp", "dm_cmpm", "gauss"),
+              Combo("cpdi", "cmpm", "mp")]  # fmt: skip
+    outcomes = compare(steps=3, combos=combos)
+    md = markdown(outcomes)
+    assert "Best on cylinder nu=0.35" in md and "P20's claim" in md and "Verdict:" in md
+    by = {(o.benchmark, o.combo.label): o for o in outcomes}
+    # the modifications reduce the oscillation of standard MPM on the knon cylinder
+    for nu in ("0.35", "0.49"):
+        std = by[(f"cylinder nu={nu}", "standard/standard/mp")].mean_oscillation
+        mod = by[(f"cylinder nu={nu}", "gimp/dm_cmpm/gauss")].mean_oscillation
+        assert mod < std / 2
