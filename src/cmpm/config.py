@@ -268,7 +268,12 @@ METHOD = table(
         "cmpm": (CMPM, {"layers": 1, "variant": "lagrange", "q8": "serendipity8"}),
     }
 )
-SOLVER = table({"linear": (choice("superlu", "auto", "pyamg", "pardiso", "cholmod"), "superlu")})
+SOLVER = table(
+    {
+        "linear": (choice("superlu", "auto", "pyamg", "pardiso", "cholmod"), "superlu"),
+        "tolerance": (number(0.0, 1.0, lo_open=True, hi_open=True), 1e-12),
+    }
+)
 OUTPUT = table(
     {
         "folder": (text, None),
@@ -495,15 +500,17 @@ def build_grid(case: dict[str, Any]) -> StructuredGrid:
 def settings(case: dict[str, Any]) -> Settings:
     """Method settings of a resolved case."""
     m = case["method"]
-    opts = dict(m["cmpm"]) if m["recovery"] == "cmpm" else {}
+    opts = dict(m["cmpm"]) if m["recovery"] in ("cmpm", "dm_cmpm") else {}
     return Settings(
-        m["stiffness"],
-        m["basis"],
-        m["recovery"],
-        opts,
-        case["solver"]["linear"],
-        m["volume_update"],
-        m["rhs"],
+        stiffness=m["stiffness"],
+        basis=m["basis"],
+        recovery=m["recovery"],
+        recovery_options=opts,
+        solver=case["solver"]["linear"],
+        volume_update=m["volume_update"],
+        rhs=m["rhs"],
+        integration=m["integration"],
+        tolerance=case["solver"]["tolerance"],
     )
 
 

@@ -111,6 +111,7 @@ def solve_constrained(
     g: FloatArray | None = None,
     solver: str = "superlu",
     coordinates: FloatArray | None = None,
+    tolerance: float = 1e-12,
 ) -> Solution:
     """Solve K Δu = f with Dirichlet values and linear constraints eliminated exactly.
 
@@ -124,6 +125,7 @@ def solve_constrained(
     solver : linear solver name.
     coordinates : (n_node, 2) node positions; when given, the 2-D rigid-body modes are
         passed to the solver (used by ``pyamg`` as its near-null space).
+    tolerance : relative residual for an iterative solver.
     """
     n = K.shape[0]
     active = np.repeat(np.asarray(active_nodes, bool), 2)
@@ -156,9 +158,9 @@ def solve_constrained(
         if off.nnz and np.any(off.data != 0):
             raise SolverError("a surface constraint involves nodes without stiffness")
         g2 = g - C[:, pi] @ u[pi]
-        uf, res = _solve_with_constraints(Kff, r, C[:, fi], g2, solver, modes)
+        uf, res = _solve_with_constraints(Kff, r, C[:, fi], g2, solver, modes, tolerance)
     else:
-        uf, res = solve_linear(Kff, r, solver, modes)
+        uf, res = solve_linear(Kff, r, solver, modes, tolerance)
     u[fi] = uf
     return Solution(u.reshape(-1, 2), np.asarray(active_nodes, bool).copy(), fi.size, res, ignored)
 
@@ -170,6 +172,7 @@ def _solve_with_constraints(
     g: FloatArray,
     solver: str,
     modes: FloatArray | None = None,
+    tolerance: float = 1e-12,
 ) -> tuple[FloatArray, float]:
     nf = Kff.shape[0]
     m = Cf.shape[0]
@@ -200,5 +203,5 @@ def _solve_with_constraints(
     t0[master] = t
     Kr = (T.T @ Kff @ T).tocsr()
     rr = T.T @ (r - Kff @ t0)
-    v, res = solve_linear(Kr, rr, solver, None if modes is None else modes[keep])
+    v, res = solve_linear(Kr, rr, solver, None if modes is None else modes[keep], tolerance)
     return T @ v + t0, res

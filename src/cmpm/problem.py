@@ -92,6 +92,7 @@ class Settings:
     integration : ``mp`` (knon: stiffness at the material points) or ``gauss`` (knon: Gauss
         mapping, the cells' Gauss points scaled by their fill fraction, spec §5.2); kconst
         always uses the Gauss points of the initially filled cells
+    tolerance : relative residual of an iterative linear solver (``pyamg``)
     """
 
     stiffness: str = "kconst"
@@ -102,12 +103,15 @@ class Settings:
     volume_update: str = "det_f"
     rhs: str = "incremental"
     integration: str = "mp"
+    tolerance: float = 1e-12
 
     def __post_init__(self) -> None:
         if self.volume_update not in VOLUME_UPDATES:
             raise CmpmInputError("volume_update", self.volume_update, f"one of {VOLUME_UPDATES}")
         if self.rhs not in RHS_FORMS:
             raise CmpmInputError("rhs", self.rhs, f"one of {RHS_FORMS}")
+        if not (isinstance(self.tolerance, float | int) and 0.0 < float(self.tolerance) < 1.0):
+            raise CmpmInputError("tolerance", self.tolerance, "must be a number in (0, 1)")
         if self.integration not in INTEGRATIONS:
             raise CmpmInputError("integration", self.integration, f"one of {INTEGRATIONS}")
         # every name is checked here, before any computation

@@ -120,12 +120,13 @@ def all_methods() -> list[Method]:
     for el in ("q4", "q8"):
         recs = ("standard", "cmpm", "cmpm-q17") if el == "q8" else ("standard", "cmpm")
         out += [Method(el, st, rec) for st in ("kconst", "knon") for rec in recs]
-    out += [Method("q4", "knon", rec) for rec in ("dm", "dm_cmpm")]
-    out += [Method("q4", "knon", rec, integration="gauss") for rec in ("standard", "dm_cmpm")]
+    # every other basis × recovery × integration, on Q4 with the knon stiffness
     out += [
-        Method("q4", "knon", rec, basis=b)
-        for b in ("gimp", "cpdi", "bspline")
-        for rec in ("standard", "cmpm", "dm_cmpm")
+        Method("q4", "knon", rec, basis=b, integration=integ)
+        for b in ("standard", "gimp", "cpdi", "bspline")
+        for rec in ("standard", "cmpm", "dm", "dm_cmpm")
+        for integ in ("mp", "gauss")
+        if not (b == "standard" and rec in ("standard", "cmpm") and integ == "mp")
     ]
     return out
 
@@ -536,8 +537,12 @@ def verify(
     if names == ["all"]:
         names = list(BENCHMARKS)
     methods = all_methods()
-    if quick:
-        methods = [m for m in methods if m.element == "q4"]
+    if quick:  # Q4, standard basis and material-point integration
+        methods = [
+            m
+            for m in methods
+            if m.element == "q4" and m.basis == "standard" and m.integration == "mp"
+        ]
     rows = []
     for n in names:
         rows += run_benchmark(n, methods, quick, progress)

@@ -4,8 +4,16 @@ and the generated comparison of every combination (docs/combinations.md)."""
 import numpy as np
 import pytest
 
-from cmpm import LinearElastic, MaterialPoints, PrescribedDisplacement, Problem, Settings
-from cmpm import StructuredGrid, get_kinematics, run
+from cmpm import (
+    LinearElastic,
+    MaterialPoints,
+    PrescribedDisplacement,
+    Problem,
+    Settings,
+    StructuredGrid,
+    get_kinematics,
+    run,
+)
 from cmpm.basis import get_basis
 from cmpm.recovery.base import RecoveryContext
 from cmpm.recovery.double_mapping import forward_map

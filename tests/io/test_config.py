@@ -118,3 +118,14 @@ def test_check_prints_the_resolved_case(capsys):
 def test_copy_of_example_is_valid():
     raw = copy.deepcopy(_raw("surcharge"))
     assert config.resolve(raw)["loads"][0]["follow"] is False
+
+
+def test_method_and_solver_keys_reach_the_settings():
+    raw = _raw()
+    raw["method"].update(basis="cpdi", recovery="dm_cmpm", integration="gauss")
+    raw["method"]["cmpm"] = {"layers": 2}
+    raw["solver"] = {"linear": "pyamg", "tolerance": 1e-10}
+    s = config.settings(config.resolve(raw))
+    assert (s.basis, s.recovery, s.integration, s.solver, s.tolerance) == (
+        "cpdi", "dm_cmpm", "gauss", "pyamg", 1e-10)  # fmt: skip
+    assert s.recovery_options["layers"] == 2 and s.stiffness_strategy == "knon_gauss"

@@ -25,7 +25,9 @@ from ..errors import CmpmInputError, SolverError, did_you_mean
 log = logging.getLogger(__name__)
 
 
-def _superlu(K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None) -> FloatArray:
+def _superlu(
+    K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None, tol: float = 1e-12
+) -> FloatArray:
     # MMD on AᵀA+A is 1.5-2x faster than the default COLAMD for these SPD stiffness
     # matrices (measured on this machine, see benchmarks/step_timing.py)
     try:
@@ -38,26 +40,32 @@ def _superlu(K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None) -
     return np.asarray(lu.solve(f))
 
 
-def _cholmod(K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None) -> FloatArray:
+def _cholmod(
+    K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None, tol: float = 1e-12
+) -> FloatArray:
     from sksparse.cholmod import cholesky  # type: ignore[import-not-found]
 
     return np.asarray(cholesky(K.tocsc())(f))
 
 
-def _pardiso(K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None) -> FloatArray:
+def _pardiso(
+    K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None, tol: float = 1e-12
+) -> FloatArray:
     import pypardiso  # type: ignore[import-not-found]
 
     return np.asarray(pypardiso.spsolve(K.tocsr(), f))
 
 
-def _pyamg(K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None) -> FloatArray:
+def _pyamg(
+    K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None, tol: float = 1e-12
+) -> FloatArray:
     import pyamg  # type: ignore[import-not-found]
 
     # the rigid-body modes as near-null space make smoothed aggregation effective for
     # elasticity (about 2.5x fewer CG iterations than the default constant vector)
     ml = pyamg.smoothed_aggregation_solver(K.tocsr(), B=modes, symmetry="symmetric")
     residuals: list[float] = []
-    x = ml.solve(f, tol=1e-12, accel="cg", maxiter=500, residuals=residuals)
+    x = ml.solve(f, tol=tol, accel="cg", maxiter=1000, residuals=residuals)
     return np.asarray(x)
 
 
@@ -93,7 +101,11 @@ def resolve_solver(name: str) -> str:
 
 
 def solve_linear(
-    K: sp.spmatrix, f: FloatArray, solver: str = "superlu", modes: FloatArray | None = None
+    K: sp.spmatrix,
+    f: FloatArray,
+    solver: str = "superlu",
+    modes: FloatArray | None = None,
+    tolerance: float = 1e-12,
 ) -> tuple[FloatArray, float]:
     """Solve the SPD system K u = f.
 
@@ -103,6 +115,7 @@ def solve_linear(
     f : (m,) right-hand side.
     solver : name from :data:`LINEAR_SOLVERS` or ``"auto"``.
     modes : (m, k) near-null-space vectors (rigid-body modes) for the iterative solver.
+    tolerance : relative residual of the iterative solver (direct solvers ignore it).
 
     Returns
     -------
@@ -113,7 +126,7 @@ def solve_linear(
         return np.zeros(0), 0.0
     name = resolve_solver(solver)
     K = sp.csr_matrix(K)
-    u = LINEAR_SOLVERS[name](K, f, modes)
+    u = LINEAR_SOLVERS[name](K, f, modes, tolerance)
     norm_f = float(np.linalg.norm(f))
     res = float(np.linalg.norm(K @ u - f)) / norm_f if norm_f > 0 else float(np.linalg.norm(K @ u))
     if not np.all(np.isfinite(u)):

@@ -154,7 +154,7 @@ def run(
         C, g, rows = _surface_constraints(grid, surfaces, active_cells, basis, s)
         clock.lap("loads")
         sol = solve_constrained(
-            K, f, fixed, values, active_nodes, C, g, settings.solver, grid.nodes
+            K, f, fixed, values, active_nodes, C, g, settings.solver, grid.nodes, settings.tolerance
         )
         clock.lap("solve")
         ctx = RecoveryContext(
