@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._types import FloatArray
-from ..errors import CmpmInputError
 from .base import RECOVERIES, RecoveryContext, interaction_strain
 from .composite import CompositeRecovery
 from .standard import StandardRecovery
@@ -79,9 +78,12 @@ class DoubleMappingComposite:
         """Δε_p = Σ_i Ñ_i(x_p) Δε_i with the composite Ñ over nodes that received values."""
         nodal, valid = forward_map(ctx, interaction_strain(StandardRecovery(), ctx))
         known = ctx.known & valid
-        if not np.all(known[ctx.grid.cells[ctx.location.cell]]):
-            raise CmpmInputError(
-                "recovery", "dm_cmpm", "a point's own cell has nodes without values"
-            )
         rec = self._cmpm.interactions(ctx.grid, ctx.basis, ctx.position, ctx.location, known)
-        return np.einsum("pk,pkc->pc", rec.N, nodal[rec.node])
+        out = np.einsum("pk,pkc->pc", rec.N, nodal[rec.node])
+        # a point whose own cell has a node that received no value (e.g. a CPDI domain that
+        # has left its cell) falls back to the basis back-map (DM) for that point
+        bad = ~np.all(known[ctx.grid.cells[ctx.location.cell]], axis=1)
+        if bad.any():
+            b = ctx.basis
+            out[bad] = np.einsum("pk,pkc->pc", b.N[bad], nodal[b.node[bad]])
+        return out
