@@ -18,10 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._types import FloatArray, IntArray
-from ..errors import CmpmInputError
 from ..grid.structured import StructuredGrid
 from .base import BASES, Interactions
-from .gimp import tensor_table, uniform_spacing
+from .gimp import node_window, require_uniform_q4, tensor_table, uniform_spacing
 
 
 def bspline2_1d(d: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
@@ -42,9 +41,7 @@ class BSpline:
 
     def supports(self, grid: StructuredGrid) -> None:
         """Uniform Q4 grids only (the splines live on the Q4 node lattice)."""
-        if grid.element.name != "q4":
-            raise CmpmInputError("basis", "bspline", f"needs a Q4 grid, not {grid.element.name}")
-        uniform_spacing(grid, "bspline")
+        require_uniform_q4(grid, "bspline")
 
     def interactions(
         self,
@@ -56,12 +53,9 @@ class BSpline:
     ) -> Interactions:
         """N_i and ∇N_i of the nodes ex−1..ex+2 × ey−1..ey+2 (zero outside the grid)."""
         hx, hy = uniform_spacing(grid, "bspline")
-        ex, ey = cell % grid.nx, cell // grid.nx
-        off = np.arange(-1, 3)
-        ix, iy = ex[:, None] + off, ey[:, None] + off
-        okx, oky = (ix >= 0) & (ix <= grid.nx), (iy >= 0) & (iy <= grid.ny)
-        Sx, dSx = bspline2_1d(position[:, 0:1] - grid.xs[np.clip(ix, 0, grid.nx)], hx)
-        Sy, dSy = bspline2_1d(position[:, 1:2] - grid.ys[np.clip(iy, 0, grid.ny)], hy)
+        ix, iy, okx, oky, dx, dy = node_window(grid, cell, position)
+        Sx, dSx = bspline2_1d(dx, hx)
+        Sy, dSy = bspline2_1d(dy, hy)
         Sx, dSx, Sy, dSy = Sx * okx, dSx * okx, Sy * oky, dSy * oky
         return tensor_table(grid, cell, (Sx, dSx), (Sy, dSy), ix, iy, True)
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._types import FloatArray, IntArray
+from .._types import BoolArray, FloatArray, IntArray
 from ..errors import CmpmInputError
 from ..grid.structured import StructuredGrid
 from .base import BASES, Interactions
@@ -33,6 +33,30 @@ def uniform_spacing(grid: StructuredGrid, what: str) -> tuple[float, float]:
     if not (np.allclose(hx, hx[0], rtol=1e-9) and np.allclose(hy, hy[0], rtol=1e-9)):
         raise CmpmInputError("basis", what, "needs a uniform grid (equal cells in each direction)")
     return float(hx[0]), float(hy[0])
+
+
+def require_uniform_q4(grid: StructuredGrid, name: str) -> tuple[float, float]:
+    """(h_x, h_y) of a uniform Q4 grid; any other grid raises CmpmInputError naming ``name``."""
+    if grid.element.name != "q4":
+        raise CmpmInputError("basis", name, f"needs a Q4 grid, not {grid.element.name}")
+    return uniform_spacing(grid, name)
+
+
+def node_window(
+    grid: StructuredGrid, cell: IntArray, position: FloatArray
+) -> tuple[IntArray, IntArray, BoolArray, BoolArray, FloatArray, FloatArray]:
+    """The 4×4 node window ex−1..ex+2 × ey−1..ey+2 of each point's cell.
+
+    Returns node columns ix and rows iy (n, 4), masks of those inside the grid, and the
+    distances dx = x_p − x_i, dy = y_p − y_j (n, 4) (clipped indices where outside).
+    """
+    ex, ey = cell % grid.nx, cell // grid.nx
+    off = np.arange(-1, 3)
+    ix, iy = ex[:, None] + off, ey[:, None] + off
+    okx, oky = (ix >= 0) & (ix <= grid.nx), (iy >= 0) & (iy <= grid.ny)
+    dx = position[:, 0:1] - grid.xs[np.clip(ix, 0, grid.nx)]
+    dy = position[:, 1:2] - grid.ys[np.clip(iy, 0, grid.ny)]
+    return ix, iy, okx, oky, dx, dy
 
 
 def gimp_1d(d: FloatArray, h: float, lp: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -88,9 +112,7 @@ class GIMP:
 
     def supports(self, grid: StructuredGrid) -> None:
         """Q4 grids with uniform spacing."""
-        if grid.element.name != "q4":
-            raise CmpmInputError("basis", "gimp", f"needs a Q4 grid, not {grid.element.name}")
-        uniform_spacing(grid, "gimp")
+        require_uniform_q4(grid, "gimp")
 
     def interactions(
         self,
@@ -113,12 +135,7 @@ class GIMP:
             or np.any(ly > hy / 2 + 1e-12)
         ):
             raise CmpmInputError("point half-widths", "outside (0, h/2]", "GIMP needs 0 < l <= h/2")
-        ex, ey = cell % grid.nx, cell // grid.nx
-        off = np.arange(-1, 3)
-        ix, iy = ex[:, None] + off, ey[:, None] + off  # (n, 4) node columns / rows
-        okx, oky = (ix >= 0) & (ix <= grid.nx), (iy >= 0) & (iy <= grid.ny)
-        dx = position[:, 0:1] - grid.xs[np.clip(ix, 0, grid.nx)]
-        dy = position[:, 1:2] - grid.ys[np.clip(iy, 0, grid.ny)]
+        ix, iy, okx, oky, dx, dy = node_window(grid, cell, position)
         Sx, dSx = gimp_1d(dx, hx, lx)
         Sy, dSy = gimp_1d(dy, hy, ly)
         Sx, dSx, Sy, dSy = Sx * okx, dSx * okx, Sy * oky, dSy * oky
