@@ -22,6 +22,7 @@ from ..basis.standard import StandardBasis
 from ..constraints import SurfaceDisplacement, solve_constrained
 from ..errors import SolverError
 from ..grid.structured import StructuredGrid
+from ..kinematics import Kinematics
 from ..loads import SurfaceTraction
 from ..points import MaterialPoints
 from ..problem import Problem, Settings
@@ -161,18 +162,9 @@ def run(
             grid, kin, inter, points.position, points.volume, loc, sol.known, sol.du
         )
         dstrain = recovery.strain(ctx)  # 5. recovery
-        stress, state = material.update(points.stress, dstrain, points.state)  # 6. stress
+        stress, mat_state = material.update(points.stress, dstrain, points.state)  # 6. stress
         du_p = inter.gather(sol.du)
-        if settings.volume_update == "det_f":  # 8. volume (before the positions move)
-            ratio = kin.det_increment_gradient(inter.N, inter.dN, du_p, points.position)
-        else:
-            ratio = 1.0 + dstrain[:, 0] + dstrain[:, 1] + dstrain[:, 2]
-        if not np.all(ratio > 0):
-            bad = int(np.count_nonzero(~(ratio > 0)))
-            raise SolverError(
-                f"step {n}: {bad} material point(s) inverted (det ΔF <= 0); the step is too "
-                "large for the discretisation or the stiffness is near-singular"
-            )
+        ratio = _volume_ratio(settings, kin, inter, du_p, points.position, dstrain, n)  # 8.
         start = points.position
         new = MaterialPoints(
             start + inter.interpolate(sol.du),  # 7. position, basis functions (spec A11)
@@ -180,7 +172,7 @@ def run(
             stress,
             points.strain + dstrain,
             points.material,
-            state,
+            mat_state,
             points.mass,
             basis.update_domain(points.domain, np.einsum("pki,pkj->pij", du_p, inter.dN)),
         )
@@ -219,6 +211,29 @@ def run(
 
 
 # -- helpers ------------------------------------------------------------------------------
+def _volume_ratio(
+    settings: Settings,
+    kin: Kinematics,
+    inter: Interactions,
+    du_p: FloatArray,
+    position: FloatArray,
+    dstrain: FloatArray,
+    step: int,
+) -> FloatArray:
+    """V^{n+1}/V^n: det ΔF (with the hoop stretch) or 1 + tr Δε (spec A12); (n,)."""
+    if settings.volume_update == "det_f":
+        ratio = kin.det_increment_gradient(inter.N, inter.dN, du_p, position)
+    else:
+        ratio = 1.0 + dstrain[:, 0] + dstrain[:, 1] + dstrain[:, 2]
+    if not np.all(ratio > 0):
+        bad = int(np.count_nonzero(~(ratio > 0)))
+        raise SolverError(
+            f"step {step}: {bad} material point(s) inverted (det ΔF <= 0); the step is too "
+            "large for the discretisation or the stiffness is near-singular"
+        )
+    return ratio
+
+
 class _Clock:
     def __init__(self) -> None:
         self.t = time.perf_counter()
