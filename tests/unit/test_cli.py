@@ -113,3 +113,24 @@ def test_verify_quick_writes_tables_and_plots(tmp_path, capsys):
 def test_verify_unknown_benchmark_exit_2(capsys):
     assert main(["verify", "colum"]) == 2
     assert "did you mean 'column'" in capsys.readouterr().err
+
+
+def test_cylinder_method_flags_reach_the_run(tmp_path):
+    out = tmp_path / "c"
+    argv = ["cylinder", "--basis", "cpdi", "--recovery", "dm_cmpm", "--integration", "gauss",
+            "--stiffness", "knon", "--bc", "surface", "--cmpm-layers", "2", "--steps", "2",
+            "--out", str(out), "--no-plot"]  # fmt: skip
+    assert main(argv) == 0
+    case = json.loads((out / "summary.json").read_text())["case"]
+    assert (case["basis"], case["recovery"], case["integration"], case["cmpm_layers"]) == (
+        "cpdi", "dm_cmpm", "gauss", 2)  # fmt: skip
+    from cmpm import CylinderCase
+
+    s = CylinderCase(**case).settings()
+    assert s.stiffness_strategy == "knon_gauss" and s.recovery_options["layers"] == 2
+    default = tmp_path / "d"
+    assert main(["cylinder", "--stiffness", "knon", "--bc", "surface", "--steps", "2",
+                 "--out", str(default), "--no-plot"]) == 0  # fmt: skip
+    e1 = json.loads((out / "summary.json").read_text())["errors"][1]["rms"]
+    e0 = json.loads((default / "summary.json").read_text())["errors"][1]["rms"]
+    assert e1 != e0
