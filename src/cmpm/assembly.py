@@ -202,3 +202,35 @@ def body_force(
     """
     b = np.broadcast_to(np.asarray(force_density, float), (inter.n_points, 2))
     return inter.scatter(b * weight[:, None], n_nodes)
+
+
+def gauss_internal_force(
+    grid: StructuredGrid,
+    kinematics: Kinematics,
+    inter: Interactions,
+    cell: IntArray,
+    stress: FloatArray,
+    volume: FloatArray,
+    n_gauss: int = 2,
+) -> FloatArray:
+    """Gauss-mapped internal force (spec §5.2): f_int,e = α_e Σ_g B_gᵀ σ_g w_g det J_g [r_g].
+
+    σ_g = Σ_i N_i(ξ_g) σ_i interpolates the nodal stresses σ_i = Σ_p S_ip V_p σ_p / Σ_p S_ip V_p
+    mapped from the points (volume-weighted, as the double mapping); α_e is the cell's fill
+    fraction.  Returns nodal vectors (n_node, 2).
+    """
+    from .stiffness import gauss_interactions  # local: stiffness imports this module
+
+    w = inter.scatter(volume[:, None], grid.n_nodes)[:, 0]
+    sig_nodes = inter.scatter(stress * volume[:, None], grid.n_nodes)
+    ok = w > 1e-12 * max(float(w.max()), 1e-300)
+    sig_nodes[ok] /= w[ok, None]
+    sig_nodes[~ok] = 0.0
+    filled = np.bincount(cell, weights=volume, minlength=grid.n_cells)
+    cells = np.flatnonzero(filled > 0)
+    gi, pos, weight = gauss_interactions(grid, cells, kinematics, None, n_gauss)  # type: ignore[arg-type]
+    q = n_gauss**2
+    cell_vol = weight.reshape(cells.size, q).sum(axis=1)
+    alpha = np.repeat(filled[cells] / cell_vol, q)
+    sig_g = np.einsum("pk,pkc->pc", gi.N, sig_nodes[gi.node])
+    return internal_force(gi, kinematics, pos, sig_g, weight * alpha, grid.n_nodes)

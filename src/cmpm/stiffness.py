@@ -173,7 +173,7 @@ class KNonGauss:
     where K_e is exactly the kconst matrix).  The stiffness therefore follows the material
     like knon but is integrated by a quadrature rule, not by the moving points.  With a
     linear elastic material D_g is the material's D.  (The internal force of the
-    ``equilibrium`` right-hand side stays the material-point sum.)
+    ``equilibrium`` right-hand side is Gauss-mapped too: ``assembly.gauss_internal_force``.)
     """
 
     name: str = "knon_gauss"

@@ -103,3 +103,39 @@ def test_comparison_table_names_the_best_and_checks_p20():
         std = by[(f"cylinder nu={nu}", "standard/standard/mp")].mean_oscillation
         mod = by[(f"cylinder nu={nu}", "gimp/dm_cmpm/gauss")].mean_oscillation
         assert mod < std / 2
+
+
+def test_gauss_mapped_internal_force_of_a_uniform_stress_is_k_times_u(rng):
+    from cmpm.assembly import gauss_internal_force
+
+    grid = StructuredGrid.rectangle(0.5, 2.0, 0.0, 1.0, 5, 3, "q4")
+    kin = get_kinematics("axisymmetric")
+    pts = MaterialPoints.fill(grid, kin)
+    u = np.column_stack([2e-3 * grid.nodes[:, 0], -1e-3 * grid.nodes[:, 1]])  # homogeneous
+    eps = np.array([2e-3, -1e-3, 2e-3, 0.0])
+    stress = np.tile(eps @ MAT.D.T, (pts.n, 1))
+    loc = grid.locate(pts.position)
+    inter = get_basis("standard").interactions(grid, pts.position, loc.cell, loc.local)
+    f = gauss_internal_force(grid, kin, inter, loc.cell, stress, pts.volume)
+    kc = get_stiffness("kconst")
+    kc.prepare(grid, pts, kin, MAT, get_basis("standard"))
+    K = kc.matrix(grid, pts, loc, inter, kin, MAT)[0]
+    assert np.allclose(f.ravel(), K @ u.ravel(), atol=1e-10 * np.abs(K @ u.ravel()).max())
+
+
+def test_equilibrium_rhs_with_gauss_mapping_on_the_small_load_column():
+    """Pinned: the Gauss-mapped f_int interpolates nodal stresses whose volume-weighted map is
+    biased at the boundary nodes (spec §5.1), so the equilibrium correction costs accuracy:
+    0.7 % against 0.02 % with material-point f_int (docs/bases-and-mappings.md)."""
+    from cmpm.problems.column import ColumnCase, run_column
+
+    kw = {
+        "cells": 16,
+        "load": "small",
+        "stiffness": "knon",
+        "rhs": "equilibrium",
+        "recovery": "cmpm",
+    }
+    gm = run_column(ColumnCase(integration="gauss", **kw)).summary.rms
+    mp = run_column(ColumnCase(integration="mp", **kw)).summary.rms
+    assert mp < 5e-4 and 1e-3 < gm < 1e-2

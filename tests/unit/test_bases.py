@@ -187,3 +187,15 @@ def test_cpdi_domain_convects_with_the_deformation():
     new = CPDI().update_domain(dom, grad)
     F = np.eye(2) + grad[0]
     assert np.allclose(new[0, 0], F @ dom[0, 0]) and np.allclose(new[0, 1], F @ dom[0, 1])
+
+
+def test_domain_bases_refuse_points_without_domains():
+    from cmpm import LinearElastic, Problem, Settings, run
+
+    g = _grid()
+    pts = MaterialPoints(np.array([[0.5, 0.5], [1.5, 1.5]]), np.ones(2))
+    prob = Problem(g, pts, get_kinematics("plane_strain"), LinearElastic(1.0, 0.3))
+    for name in ("gimp", "cpdi"):
+        assert "domain" in get_basis(name).requires
+        with pytest.raises(CmpmInputError, match="needs point domains"):
+            run(prob, Settings("knon", basis=name))

@@ -78,9 +78,15 @@ class Interactions:
 
 
 class Basis(Protocol):
-    """A basis maps point data to interactions on a grid."""
+    """A basis maps point data to interactions on a grid.
+
+    ``requires`` names the point data it needs beyond positions (``"domain"``: the point
+    domains of :class:`~cmpm.points.MaterialPoints`); ``supports`` rejects grids it cannot
+    use.  Both are checked before the first step.
+    """
 
     name: str
+    requires: tuple[str, ...]
 
     def supports(self, grid: StructuredGrid) -> None:
         """Raise CmpmInputError if this basis cannot be used on ``grid``."""

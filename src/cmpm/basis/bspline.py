@@ -38,6 +38,7 @@ class BSpline:
     """Quadratic B-splines on uniform Q4 grids, renormalised at the grid boundary."""
 
     name: str = "bspline"
+    requires: tuple[str, ...] = ()  # point data the basis needs
 
     def supports(self, grid: StructuredGrid) -> None:
         """Uniform Q4 grids only (the splines live on the Q4 node lattice)."""

@@ -38,6 +38,7 @@ class CPDI:
     """CPDI1 with parallelogram domains on Q4 grids."""
 
     name: str = "cpdi"
+    requires: tuple[str, ...] = ("domain",)  # point data the basis needs
 
     def supports(self, grid: StructuredGrid) -> None:
         """Q4 grids (graded allowed)."""

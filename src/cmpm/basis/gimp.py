@@ -109,6 +109,7 @@ class GIMP:
     contiguous: bool = False
     renormalise: bool = True
     name: str = "gimp"
+    requires: tuple[str, ...] = ("domain",)  # point data the basis needs
 
     def supports(self, grid: StructuredGrid) -> None:
         """Q4 grids with uniform spacing."""

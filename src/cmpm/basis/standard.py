@@ -21,6 +21,7 @@ class StandardBasis:
     """
 
     name: str = "standard"
+    requires: tuple[str, ...] = ()  # point data the basis needs
 
     def supports(self, grid: StructuredGrid) -> None:
         """Every structured Q4/Q8 grid is supported."""

@@ -16,11 +16,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._types import BoolArray, FloatArray, IntArray
-from ..assembly import body_force, internal_force
+from ..assembly import body_force, gauss_internal_force, internal_force
 from ..basis.base import BASES, Basis, Interactions
 from ..basis.standard import StandardBasis
 from ..constraints import SurfaceDisplacement, solve_constrained
-from ..errors import SolverError
+from ..errors import CmpmInputError, SolverError
 from ..grid.structured import StructuredGrid
 from ..kinematics import Kinematics
 from ..loads import SurfaceTraction
@@ -117,6 +117,13 @@ def run(
     grid, kin, material = problem.grid, problem.kinematics, problem.material
     basis = BASES.get(settings.basis)
     basis.supports(grid)
+    if "domain" in basis.requires and not np.all(np.abs(np.linalg.det(problem.points.domain)) > 0):
+        raise CmpmInputError(
+            "basis",
+            settings.basis,
+            "needs point domains (MaterialPoints.domain): create the points with "
+            "MaterialPoints.fill or pass domain=(n, 2, 2) half-side vectors",
+        )
     recovery = RECOVERIES.get(settings.recovery, **settings.recovery_options)
     stiffness = STIFFNESS.get(settings.stiffness_strategy)
     state = state or RunState.initial(problem)
@@ -147,9 +154,14 @@ def run(
         f_unit = _external_force(problem, inter, points, trac)
         f = s * f_unit
         if settings.rhs == "equilibrium":  # r = f_ext^{n+1} − f_int^n
-            f_int = internal_force(
-                inter, kin, points.position, points.stress, points.volume, grid.n_nodes
-            )
+            if settings.integration == "gauss":
+                f_int = gauss_internal_force(
+                    grid, kin, inter, loc.cell, points.stress, points.volume
+                )
+            else:
+                f_int = internal_force(
+                    inter, kin, points.position, points.stress, points.volume, grid.n_nodes
+                )
             f = f + float(np.sum(problem.scale[: n - 1])) * f_unit - f_int.ravel()
         fixed, values = _prescribed(problem, s)
         C, g, rows = _surface_constraints(grid, surfaces, active_cells, basis, s)
