@@ -559,6 +559,7 @@ def build_problem(case: dict[str, Any]) -> Problem:
         np.concatenate([p.volume for p in parts]),
         material=np.concatenate([p.material for p in parts]),
         mass=np.concatenate([p.mass for p in parts]),
+        domain=np.concatenate([p.domain for p in parts]),
     )
     disp, surfaces = [], []
     for bc in case["boundary"]:
