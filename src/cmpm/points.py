@@ -48,6 +48,7 @@ class MaterialPoints:
     state: dict[str, FloatArray] = field(default_factory=dict)
     mass: FloatArray = field(default_factory=lambda: np.zeros(0))
     domain: FloatArray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    corners: FloatArray = field(default_factory=lambda: np.zeros((0, 4, 2)))
 
     def __post_init__(self) -> None:
         self.position = np.array(self.position, dtype=float).reshape(-1, 2)
@@ -73,6 +74,11 @@ class MaterialPoints:
             raise CmpmInputError("mass", f"shape {self.mass.shape}", f"need ({n},) finite >= 0")
         dom = np.asarray(self.domain, dtype=float)
         self.domain = np.zeros((n, 2, 2)) if dom.size == 0 else np.array(dom).reshape(n, 2, 2)
+        cor = np.asarray(self.corners, dtype=float)
+        if cor.size == 0:
+            signs = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+            cor = self.position[:, None, :] + signs @ self.domain  # (n, 4, 2): x ± r1 ± r2
+        self.corners = np.array(cor).reshape(n, 4, 2)
 
     @property
     def n(self) -> int:
@@ -91,6 +97,7 @@ class MaterialPoints:
             state={k: v.copy() for k, v in self.state.items()},
             mass=self.mass.copy(),
             domain=self.domain.copy(),
+            corners=self.corners.copy(),
         )
 
     @classmethod

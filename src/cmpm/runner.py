@@ -165,6 +165,8 @@ def save_checkpoint(path: Path, state: RunState) -> None:
         "strain": p.strain,
         "material": p.material,
         "mass": p.mass,
+        "domain": p.domain,
+        "corners": p.corners,
     }
     for k, v in p.state.items():
         arrays[f"state__{k}"] = v
@@ -189,6 +191,8 @@ def load_checkpoint(path: Path) -> RunState:
             z["material"],
             {k.split("__", 1)[1]: z[k] for k in keys if k.startswith("state__")},
             z["mass"],
+            z["domain"],
+            z["corners"],
         )
         surf = [z[f"surface__{i}"] for i in range(sum(k.startswith("surface__") for k in keys))]
         trac = [z[f"traction__{i}"] for i in range(sum(k.startswith("traction__") for k in keys))]

@@ -163,3 +163,20 @@ def test_plot_profile_and_history(tmp_path):
     assert main(["plot", str(out), "--field", "sigma_yy", "--history", "3"]) == 0
     assert (out / "history_sigma_yy_3.png").exists()
     assert main(["plot", str(out), "--field", "sigma_yz"]) == 2
+
+
+def test_checkpoint_round_trips_every_point_field(tmp_path):
+    from cmpm.runner import save_checkpoint
+    from cmpm.solver.quasistatic import RunState
+
+    case = config.load(ROOT / "examples" / "column_cpdi.toml")
+    pts = config.build_problem(case).points
+    pts.state["kappa"] = np.arange(pts.n, dtype=float)
+    pts.domain[:, 0, 1] = 0.01  # sheared, as CPDI domains become
+    st = RunState(3, pts, [np.ones((2, 2))], [])
+    save_checkpoint(tmp_path / "c.npz", st)
+    back = load_checkpoint(tmp_path / "c.npz")
+    assert back.step == 3 and np.array_equal(back.surface_markers[0], np.ones((2, 2)))
+    for name in ("position", "volume", "stress", "strain", "material", "mass", "domain", "corners"):
+        assert np.array_equal(getattr(back.points, name), getattr(pts, name)), name
+    assert np.array_equal(back.points.state["kappa"], pts.state["kappa"])
