@@ -60,7 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--element", choices=["q4", "q8"], default="q4")
     c.add_argument("--stiffness", choices=["kconst", "knon"], default="kconst")
     c.add_argument("--recovery", choices=RECOVERIES.names(), default="standard")
-    c.add_argument("--basis", choices=["standard", "gimp", "cpdi", "bspline"], default="standard")
+    c.add_argument(
+        "--basis", choices=["standard", "gimp", "cpdi", "cpdi2", "bspline"], default="standard"
+    )
     c.add_argument(
         "--integration",
         choices=["mp", "gauss"],

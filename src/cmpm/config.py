@@ -260,7 +260,7 @@ CMPM = table(
 METHOD = table(
     {
         "stiffness": (choice("kconst", "knon"), "kconst"),
-        "basis": (choice("standard", "gimp", "cpdi", "bspline"), "standard"),
+        "basis": (choice("standard", "gimp", "cpdi", "cpdi2", "bspline"), "standard"),
         "recovery": (choice("standard", "cmpm", "dm", "dm_cmpm"), "standard"),
         "integration": (choice("mp", "gauss"), "mp"),
         "rhs": (choice("incremental", "equilibrium"), "incremental"),

@@ -25,7 +25,7 @@ from .measures import oscillation, rms
 from .problems.column import ColumnCase, run_column
 from .problems.cylinder import CylinderCase, run_cylinder
 
-BASES = ("standard", "gimp", "cpdi", "bspline")
+BASES = ("standard", "gimp", "cpdi", "cpdi2", "bspline")
 RECOVERIES = ("standard", "cmpm", "dm", "dm_cmpm")
 INTEGRATIONS = ("mp", "gauss")
 

@@ -123,7 +123,7 @@ def all_methods() -> list[Method]:
     # every other basis × recovery × integration, on Q4 with the knon stiffness
     out += [
         Method("q4", "knon", rec, basis=b, integration=integ)
-        for b in ("standard", "gimp", "cpdi", "bspline")
+        for b in ("standard", "gimp", "cpdi", "cpdi2", "bspline")
         for rec in ("standard", "cmpm", "dm", "dm_cmpm")
         for integ in ("mp", "gauss")
         if not (b == "standard" and rec in ("standard", "cmpm") and integ == "mp")

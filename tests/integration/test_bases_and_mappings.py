@@ -23,7 +23,7 @@ from cmpm.study import Combo, compare, markdown
 MAT = LinearElastic(1000.0, 0.3)
 
 
-@pytest.mark.parametrize("basis", ["standard", "gimp", "cpdi", "bspline"])
+@pytest.mark.parametrize("basis", ["standard", "gimp", "cpdi", "cpdi2", "bspline"])
 @pytest.mark.parametrize("recovery", ["standard", "cmpm", "dm", "dm_cmpm"])
 @pytest.mark.parametrize("kin_name", ["plane_strain", "axisymmetric"])
 def test_patch_linear_field_every_basis_and_recovery(basis, recovery, kin_name, rng):

@@ -199,3 +199,70 @@ def test_domain_bases_refuse_points_without_domains():
         assert "domain" in get_basis(name).requires
         with pytest.raises(CmpmInputError, match="needs point domains"):
             run(prob, Settings("knon", basis=name))
+
+
+def _quads(rng, n=200, jitter=0.06):
+    from cmpm.basis.cpdi import quad_weights
+
+    x = np.column_stack([rng.uniform(0.8, 6.4, n), rng.uniform(0.6, 3.4, n)])
+    base = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * np.array([0.3, 0.2])
+    cor = x[:, None, :] + base[None] + rng.uniform(-jitter, jitter, (n, 4, 2))
+    wf, _, _ = quad_weights(cor)
+    return np.einsum("pc,pck->pk", wf, cor), cor  # points at the centroids
+
+
+def test_cpdi2_partition_of_unity_and_linear_reproduction_on_general_quads(rng):
+    g = _grid()
+    x, cor = _quads(rng)
+    it = _inter("cpdi2", g, x, cor)
+    assert np.allclose(it.N.sum(axis=1), 1.0, atol=1e-13)
+    assert np.allclose(it.dN.sum(axis=1), 0.0, atol=1e-12)
+    xn = g.nodes[it.node]
+    assert np.allclose(np.einsum("pk,pkc->pc", it.N, xn), x, atol=1e-12)
+    assert np.allclose(np.einsum("pkc,pkd->pcd", xn, it.dN), np.eye(2)[None], atol=1e-10)
+
+
+def test_cpdi2_on_parallelograms_equals_cpdi(rng):
+    g = _grid()
+    x, dom = _points(g, rng, n=100, margin=0.3, shear=0.1)
+    signs = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    cor = x[:, None, :] + signs @ dom
+    a, b = _inter("cpdi2", g, x, cor), _inter("cpdi", g, x, dom)
+    assert np.array_equal(a.node, b.node)
+    assert np.allclose(a.N, b.N, atol=1e-14) and np.allclose(a.dN, b.dN, atol=1e-12)
+
+
+def test_cpdi2_quad_weights_integrate_area_and_centroid():
+    from cmpm.basis.cpdi import quad_weights
+
+    cor = np.array([[[0.0, 0.0], [2.0, 0.0], [1.5, 1.0], [0.0, 1.0]]])  # trapezoid, area 1.75
+    wf, wg, V = quad_weights(cor)
+    assert V[0] == pytest.approx(1.75)
+    centroid = np.einsum("pc,pck->pk", wf, cor)[0]
+    # centroid of the trapezoid: x̄ = Σ over triangles
+    t1, t2 = cor[0, [0, 1, 2]], cor[0, [0, 2, 3]]
+
+    def area(t):
+        (ax, ay), (bx, by) = t[1] - t[0], t[2] - t[0]
+        return 0.5 * abs(ax * by - ay * bx)
+
+    a1, a2 = area(t1), area(t2)
+    exact = (a1 * t1.mean(0) + a2 * t2.mean(0)) / (a1 + a2)
+    assert np.allclose(centroid, exact)
+    assert np.allclose(wg.sum(axis=1), 0.0)
+
+
+def test_cpdi2_advects_corners_with_a_linear_field_exactly(rng):
+    from cmpm.basis import CPDI2
+
+    g = _grid()
+    x, cor = _quads(rng, n=20)
+    pts = MaterialPoints(x, np.ones(len(x)), corners=cor)
+    G = np.array([[1e-2, 3e-3], [-2e-3, 5e-3]])
+    du = g.nodes @ G.T
+    new = CPDI2().advect(g, pts, du)
+    assert np.allclose(new.corners, cor + cor @ G.T, atol=1e-14)
+    from cmpm.basis.cpdi import quad_weights
+
+    wf, _, _ = quad_weights(new.corners)
+    assert np.allclose(new.position, np.einsum("pc,pck->pk", wf, new.corners))

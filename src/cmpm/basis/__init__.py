@@ -2,13 +2,14 @@
 
 from .base import BASES, Basis, Interactions, get_basis
 from .bspline import BSpline
-from .cpdi import CPDI
+from .cpdi import CPDI, CPDI2
 from .gimp import GIMP
 from .standard import StandardBasis
 
 __all__ = [
     "BASES",
     "CPDI",
+    "CPDI2",
     "GIMP",
     "BSpline",
     "Basis",

@@ -6,13 +6,16 @@ made it, so adding a basis touches no core file.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from .._types import FloatArray, IntArray
 from ..grid.structured import StructuredGrid
+
+if TYPE_CHECKING:
+    from ..points import MaterialPoints
 from ..registry import Registry
 
 
@@ -107,6 +110,31 @@ class Basis(Protocol):
     def update_domain(self, domain: FloatArray, grad: FloatArray) -> FloatArray:
         """Domains after a step with displacement-increment gradients grad (n, 2, 2)."""
         ...
+
+    def geometry(self, points: MaterialPoints) -> FloatArray:
+        """The point data passed as ``domain`` to :meth:`interactions`."""
+        ...
+
+    def advect(
+        self, grid: StructuredGrid, points: MaterialPoints, du: FloatArray
+    ) -> MaterialPoints:
+        """Final say on the updated points (CPDI2 moves its corners and re-centres)."""
+        ...
+
+
+class DomainMixin:
+    """Default hooks: the domain vectors are the geometry, and the points are final."""
+
+    def geometry(self, points: MaterialPoints) -> FloatArray:
+        """``points.domain`` (n, 2, 2)."""
+        return points.domain
+
+    def advect(
+        self, grid: StructuredGrid, points: MaterialPoints, du: FloatArray
+    ) -> MaterialPoints:
+        """The points with their corners re-derived from the domain: x_p ± r1 ± r2."""
+        signs = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+        return replace(points, corners=points.position[:, None, :] + signs @ points.domain)
 
 
 BASES: Registry[Basis] = Registry("basis")

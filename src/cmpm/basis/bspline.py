@@ -19,7 +19,7 @@ import numpy as np
 
 from .._types import FloatArray, IntArray
 from ..grid.structured import StructuredGrid
-from .base import BASES, Interactions
+from .base import BASES, DomainMixin, Interactions
 from .gimp import node_window, require_uniform_q4, tensor_table, uniform_spacing
 
 
@@ -34,7 +34,7 @@ def bspline2_1d(d: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
 
 @BASES.register("bspline")
 @dataclass(frozen=True)
-class BSpline:
+class BSpline(DomainMixin):
     """Quadratic B-splines on uniform Q4 grids, renormalised at the grid boundary."""
 
     name: str = "bspline"

@@ -24,7 +24,7 @@ import numpy as np
 from .._types import BoolArray, FloatArray, IntArray
 from ..errors import CmpmInputError
 from ..grid.structured import StructuredGrid
-from .base import BASES, Interactions
+from .base import BASES, DomainMixin, Interactions
 
 
 def uniform_spacing(grid: StructuredGrid, what: str) -> tuple[float, float]:
@@ -103,7 +103,7 @@ def tensor_table(
 
 @BASES.register("gimp")
 @dataclass(frozen=True)
-class GIMP:
+class GIMP(DomainMixin):
     """uGIMP (default) or contiguous GIMP on uniform Q4 grids."""
 
     contiguous: bool = False

@@ -8,12 +8,12 @@ import numpy as np
 
 from .._types import FloatArray, IntArray
 from ..grid.structured import StructuredGrid
-from .base import BASES, Interactions
+from .base import BASES, DomainMixin, Interactions
 
 
 @BASES.register("standard")
 @dataclass(frozen=True)
-class StandardBasis:
+class StandardBasis(DomainMixin):
     """N_a(ξ_p) of the Q4/Q8 cell that contains the point (spec §3).
 
     On a rectangular cell ∂N/∂x = (2/h_x) ∂N/∂ξ and ∂N/∂y = (2/h_y) ∂N/∂η (spec §3.3).

@@ -143,7 +143,9 @@ def run(
         clock = _Clock()
         loc = grid.locate(points.position)  # 1. locate
         clock.lap("locate")
-        inter = basis.interactions(grid, points.position, loc.cell, loc.local, points.domain)
+        inter = basis.interactions(
+            grid, points.position, loc.cell, loc.local, basis.geometry(points)
+        )
         clock.lap("basis")
         K, active_nodes, _ = stiffness.matrix(grid, points, loc, inter, kin, material)
         # markers use the FE functions of a cell only if all its nodes carry stiffness
@@ -187,7 +189,9 @@ def run(
             mat_state,
             points.mass,
             basis.update_domain(points.domain, np.einsum("pki,pkj->pij", du_p, inter.dN)),
+            points.corners,
         )
+        new = basis.advect(grid, new, sol.du)  # CPDI2: corners move, x_p is their centroid
         marker_start = [m.markers.copy() for m in surfaces]
         marker_du = [r.interpolate(sol.du) for r in rows]
         for m, d in zip(surfaces, marker_du, strict=True):
