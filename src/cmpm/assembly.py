@@ -228,7 +228,7 @@ def gauss_internal_force(
     sig_nodes[~ok] = 0.0
     filled = np.bincount(cell, weights=volume, minlength=grid.n_cells)
     cells = np.flatnonzero(filled > 0)
-    gi, pos, weight = gauss_interactions(grid, cells, kinematics, None, n_gauss)  # type: ignore[arg-type]
+    gi, pos, weight = gauss_interactions(grid, cells, kinematics, n_gauss)
     q = n_gauss**2
     cell_vol = weight.reshape(cells.size, q).sum(axis=1)
     alpha = np.repeat(filled[cells] / cell_vol, q)

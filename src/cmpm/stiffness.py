@@ -60,8 +60,18 @@ class Stiffness(Protocol):
 STIFFNESS: Registry[Stiffness] = Registry("stiffness")
 
 
+def initial_tangent(material: Material) -> FloatArray:
+    """The (4, 4) tangent of the unstressed material, used by the FE-type stiffnesses.
+
+    A per-point tangent has no meaning at Gauss points; a material that returns one gives
+    its first point's.
+    """
+    D = np.asarray(material.tangent(np.zeros((1, 4)), {}))
+    return D[0] if D.ndim == 3 else D
+
+
 def gauss_interactions(
-    grid: StructuredGrid, cells: np.ndarray, kinematics: Kinematics, basis: Basis, n_gauss: int = 2
+    grid: StructuredGrid, cells: np.ndarray, kinematics: Kinematics, n_gauss: int = 2
 ) -> tuple[Interactions, FloatArray, FloatArray]:
     """Basis interactions, positions (m, 2) and weights w det J (× r) (m,) at Gauss points."""
     local, w = cell_points(n_gauss, "gauss")
@@ -102,10 +112,8 @@ class KConst:
     ) -> None:
         """Assemble K_e = Σ_g Bᵀ D B w_g det J_g [r_g] over the cells holding points at t = 0."""
         filled = np.unique(grid.locate(points.position).cell)
-        inter, pos, weight = gauss_interactions(grid, filled, kinematics, basis, self.n_gauss)
-        D = np.asarray(material.tangent(np.zeros((1, 4)), {}))
-        if D.ndim == 3:  # a per-point tangent has no meaning at Gauss points: take the first
-            D = D[0]
+        inter, pos, weight = gauss_interactions(grid, filled, kinematics, self.n_gauss)
+        D = initial_tangent(material)
         self._K = assemble_stiffness(inter, kinematics, pos, D, weight, grid.n_dofs, grid)
         self._nodes = inter.touched_nodes(grid.n_nodes)
         cells = np.zeros(grid.n_cells, dtype=bool)
@@ -191,9 +199,8 @@ class KNonGauss:
     ) -> None:
         """Element stiffness and volume (× r per radian) of every cell, once."""
         cells = np.arange(grid.n_cells)
-        inter, pos, weight = gauss_interactions(grid, cells, kinematics, basis, self.n_gauss)
-        D = np.asarray(material.tangent(np.zeros((1, 4)), {}))
-        D = D[0] if D.ndim == 3 else D
+        inter, pos, weight = gauss_interactions(grid, cells, kinematics, self.n_gauss)
+        D = initial_tangent(material)
         Ke = element_matrices(inter, kinematics, pos, D, weight)  # (n_cells·q, m, m)
         q = self.n_gauss**2
         self._blocks = Ke.reshape(grid.n_cells, q, -1).sum(axis=1)
