@@ -189,7 +189,7 @@ def internal_force(
     B = kinematics.b_matrix(inter.N, inter.dN, position)  # (n, 4, 2k)
     fe = np.einsum("pik,pi->pk", B, stress) * weight[:, None]  # (n, 2k)
     dofs = inter.dofs().ravel()
-    f = np.bincount(dofs, weights=fe.ravel(), minlength=2 * n_nodes)
+    f = np.bincount(dofs, weights=fe.ravel(), minlength=2 * n_nodes).astype(float)
     return f.reshape(n_nodes, 2)
 
 

@@ -8,13 +8,13 @@ from ._types import BoolArray, FloatArray
 from .basis.base import BASES
 from .grid.structured import StructuredGrid
 from .kinematics import Kinematics
-from .recovery.base import Recovery
+from .recovery.base import InteractionRecovery
 
 
 def strain_at(
     grid: StructuredGrid,
     kinematics: Kinematics,
-    recovery: Recovery,
+    recovery: InteractionRecovery,
     du: FloatArray,
     known: BoolArray,
     x: FloatArray,
@@ -27,5 +27,5 @@ def strain_at(
     x = np.asarray(x, float).reshape(-1, 2)
     loc = grid.locate(x)
     inter = BASES.get(basis).interactions(grid, x, loc.cell, loc.local)
-    rec = recovery.interactions(grid, inter, x, loc, known)  # type: ignore[attr-defined]
+    rec = recovery.interactions(grid, inter, x, loc, known)
     return kinematics.strain(rec.N, rec.dN, rec.gather(du), x)

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ._types import FloatArray
 
@@ -68,7 +69,7 @@ def summarise(
     error: FloatArray,
     volume: FloatArray,
     coordinate: FloatArray,
-    line: FloatArray | None = None,
+    line: NDArray[np.bool_] | None = None,
     displacement_error: float = float("nan"),
 ) -> ErrorSummary:
     """All measures of a relative per-point error.

@@ -209,7 +209,8 @@ def analytic_errors(
         return {}
     kind = spec["solution"]
     mat = case["materials"][0]
-    total = float(np.sum(problem.scale))
+    scale = np.asarray(problem.scale, float)
+    total = float(np.sum(scale))
     if kind in ("column", "surcharge"):
         Y0 = problem.points.position[:, 1]
         H = case["grid"]["y"][1]
@@ -242,16 +243,12 @@ def analytic_errors(
             )
         )
         for s in steps:
-            rb = ri + (s.step - 1) * delta * problem.scale[s.step - 1] if surf else ri
+            rb = ri + (s.step - 1) * delta * scale[s.step - 1] if surf else ri
             lame = LameCylinder(rb, re, mat["E"], mat["nu"])
-            ex = lame.stress_displacement_driven(
-                s.position[:, 0], delta * problem.scale[s.step - 1]
-            )
+            ex = lame.stress_displacement_driven(s.position[:, 0], delta * scale[s.step - 1])
             norm = abs(
                 float(
-                    lame.stress_displacement_driven(
-                        np.array([rb]), delta * problem.scale[s.step - 1]
-                    )[0, 0]
+                    lame.stress_displacement_driven(np.array([rb]), delta * scale[s.step - 1])[0, 0]
                 )
             )
             e = (s.dstress[:, 0] - ex[:, 0]) / norm

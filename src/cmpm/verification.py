@@ -102,7 +102,7 @@ class Method:
     def settings(self) -> Settings:
         """Settings of this method."""
         rec, q8 = self.rec
-        opts = {"q8": q8} if rec in ("cmpm", "dm_cmpm") else {}
+        opts: dict[str, object] = {"q8": q8} if rec in ("cmpm", "dm_cmpm") else {}
         return Settings(self.stiffness, self.basis, rec, opts, integration=self.integration)
 
     @property
@@ -200,7 +200,8 @@ def _cylinder_pressure(level: int, m: Method, p: float = 100.0) -> Measure:
     A, B = lame.constants_pressure(p, "fixed")
     s = res.steps[0]
     e = (s.dstress[:, 0] - lame.stress(s.position[:, 0], A, B)[:, 0]) / p
-    u_err = float(np.max(np.abs(s.du[grid.nodes_on("left"), 0] - lame.displacement(ri, A, B))))
+    u_ri = float(lame.displacement(np.array([ri]), A, B)[0])
+    u_err = float(np.max(np.abs(s.du[grid.nodes_on("left"), 0] - u_ri)))
     line = s.position[:, 1] < 0.5 * h
     return Measure(
         h,
@@ -208,7 +209,7 @@ def _cylinder_pressure(level: int, m: Method, p: float = 100.0) -> Measure:
         max_abs(e),
         l2_volume(e, pts.volume),
         oscillation(e[line], s.position[line, 0]),
-        u_err / abs(lame.displacement(ri, A, B)),
+        u_err / abs(u_ri),
     )
 
 

@@ -88,8 +88,15 @@ class Basis(Protocol):
     use.  Both are checked before the first step.
     """
 
-    name: str
-    requires: tuple[str, ...]
+    @property
+    def name(self) -> str:
+        """Registry name."""
+        ...
+
+    @property
+    def requires(self) -> tuple[str, ...]:
+        """Point data needed beyond positions."""
+        ...
 
     def supports(self, grid: StructuredGrid) -> None:
         """Raise CmpmInputError if this basis cannot be used on ``grid``."""

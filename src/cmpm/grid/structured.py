@@ -147,8 +147,8 @@ class StructuredGrid:
         node_lattice[lat[jj, ii]] = np.column_stack([ii, jj])
         nodes = np.column_stack([lx[node_lattice[:, 0]], ly[node_lattice[:, 1]]])
         # cell connectivity from the lattice offsets of the element's local nodes
-        ex, ey = np.meshgrid(np.arange(nx), np.arange(ny), indexing="xy")
-        ex, ey = ex.ravel(), ey.ravel()
+        EX, EY = np.meshgrid(np.arange(nx), np.arange(ny), indexing="xy")
+        ex, ey = EX.ravel(), EY.ravel()
         off = ((self.element.local_nodes + 1.0) / 2.0 * step).astype(np.intp)  # (n_en, 2)
         ci = step * ex[:, None] + off[None, :, 0]
         cj = step * ey[:, None] + off[None, :, 1]

@@ -16,7 +16,10 @@ from ..registry import Registry
 class Material(Protocol):
     """What the solver needs from a constitutive model."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """Registry name."""
+        ...
 
     def tangent(self, stress: FloatArray, state: dict[str, FloatArray]) -> FloatArray:
         """Tangent stiffness, (4, 4) shared by all points or (n, 4, 4) [kPa]."""

@@ -44,11 +44,21 @@ class RecoveryContext:
 class Recovery(Protocol):
     """A stress-recovery strategy."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """Registry name."""
+        ...
 
     def strain(self, ctx: RecoveryContext) -> FloatArray:
         """Strain increments (n, 4) at the points (spec §2.4 step 5)."""
         ...
+
+
+class InteractionRecovery(Recovery, Protocol):
+    """A recovery defined by point functions (standard, cmpm): Δε = B*(x_p) Δu*.
+
+    Double mapping is a :class:`Recovery` but not an interaction recovery (it is global).
+    """
 
     def interactions(
         self,
@@ -71,9 +81,9 @@ class Recovery(Protocol):
         ...
 
 
-def interaction_strain(recovery: object, ctx: RecoveryContext) -> FloatArray:
+def interaction_strain(recovery: InteractionRecovery, ctx: RecoveryContext) -> FloatArray:
     """Δε = B*(x_p) Δu* for a recovery that defines ``interactions`` (standard, cmpm)."""
-    rec = recovery.interactions(ctx.grid, ctx.basis, ctx.position, ctx.location, ctx.known)  # type: ignore[attr-defined]
+    rec = recovery.interactions(ctx.grid, ctx.basis, ctx.position, ctx.location, ctx.known)
     return ctx.kinematics.strain(rec.N, rec.dN, rec.gather(ctx.du), ctx.position)
 
 
