@@ -50,6 +50,11 @@ the total variation of the signed stress error along one line of points minus it
 change (0 for a monotone error, large for a saw-tooth); "diverged" means a level failed
 (points inverted or left the grid).
 
+The plane-strain cylinder (`cylinder_plane`) is a rectangular slab [0.6, 1.0] × [0.1, 0.5] m
+of the wall with the exact plane-strain Lamé displacement imposed on its boundary: a quarter
+ring is not a rectangle, and the slab (unlike a 1-D radial reduction) tests a genuinely 2-D
+stress field whose principal directions rotate across the cells.
+
 ## The rates to expect, and why
 * **Standard Q4 recovery, 2×2 points**: stress error O(h) (rate 1).  The Gauss points are
   not superconvergent here because the stress varies across the cell (the cylinder) or the
