@@ -180,3 +180,18 @@ def test_checkpoint_round_trips_every_point_field(tmp_path):
     for name in ("position", "volume", "stress", "strain", "material", "mass", "domain", "corners"):
         assert np.array_equal(getattr(back.points, name), getattr(pts, name)), name
     assert np.array_equal(back.points.state["kappa"], pts.state["kappa"])
+
+
+def test_a_failing_run_is_marked_failed_and_never_looks_complete(tmp_path, capsys):
+    text = (ROOT / "examples" / "surcharge.toml").read_text()
+    # no supports at all: the stiffness is singular, the solve fails in step 1
+    head, _, rest = text.partition("[[boundary]]")
+    loads = rest[rest.index("[[loads]]") :]
+    p = tmp_path / "free.toml"
+    p.write_text(head + loads)
+    out = tmp_path / "o"
+    assert main(["run", str(p), "--out", str(out), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "solver failed" in err and "Traceback" not in err
+    assert json.loads((out / "status.json").read_text())["status"] == "failed"
+    assert not (out / "summary.json").exists()

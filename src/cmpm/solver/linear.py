@@ -76,6 +76,8 @@ LINEAR_SOLVERS: dict[str, Callable[..., FloatArray]] = {
     "pardiso": _pardiso,
     "pyamg": _pyamg,
 }
+#: relative residual above which a solve counts as failed (a direct solve gives ~1e-14)
+RESIDUAL_LIMIT = 1e-6
 AUTO_ORDER = ("pardiso", "cholmod", "pyamg", "superlu")
 
 
@@ -131,4 +133,10 @@ def solve_linear(
     res = float(np.linalg.norm(K @ u - f)) / norm_f if norm_f > 0 else float(np.linalg.norm(K @ u))
     if not np.all(np.isfinite(u)):
         raise SolverError(f"solver {name!r} returned non-finite values (singular system?)")
+    if res > max(RESIDUAL_LIMIT, 100.0 * tolerance):
+        raise SolverError(
+            f"solver {name!r} left a relative residual of {res:.2e}: the stiffness is singular "
+            "or nearly so (is the body supported against rigid motion? do some cells hold too "
+            "few points?)"
+        )
     return u, res

@@ -21,7 +21,7 @@ from ..basis.base import BASES, Basis, Interactions
 from ..basis.standard import StandardBasis
 from ..constraints import SurfaceDisplacement, solve_constrained
 from ..errors import CmpmInputError, SolverError
-from ..grid.structured import StructuredGrid
+from ..grid.structured import PointsOutsideGridError, StructuredGrid
 from ..kinematics import Kinematics
 from ..loads import SurfaceTraction
 from ..points import MaterialPoints
@@ -141,7 +141,16 @@ def run(
     results = []
     for n in range(state.step + 1, problem.n_steps + 1):
         clock = _Clock()
-        loc = grid.locate(points.position)  # 1. locate
+        try:
+            loc = grid.locate(points.position)  # 1. locate
+        except PointsOutsideGridError as exc:
+            if n == 1:
+                raise  # the user's initial points: an input error
+            raise SolverError(
+                f"step {n}: {len(exc.indices)} material point(s) left the grid (first #"
+                f"{exc.indices[0]}); enlarge the grid, or check the supports (a body without "
+                "enough supports has a singular stiffness)"
+            ) from None
         clock.lap("locate")
         inter = basis.interactions(
             grid, points.position, loc.cell, loc.local, basis.geometry(points)
