@@ -36,7 +36,6 @@ from .problems.cylinder import (
     build_cylinder,
     crossing_jump,
     mp_a_index,
-    reference_inner_radius,
     run_cylinder,
 )
 from .recovery.base import get_recovery
@@ -578,4 +577,3 @@ def reproduce(
 
 
 __all__ = ["Combo", "all_combos", "reproduce", "run_all"]
-_ = reference_inner_radius  # re-exported for plots of custom cases
