@@ -74,12 +74,7 @@ class CPDI(DomainMixin):
             + _SIGNS[None, :, 0:1] * r1[:, None, :]
             + _SIGNS[None, :, 1:2] * r2[:, None, :]
         )
-        c = corners.reshape(-1, 2)
-        ex = np.clip(np.searchsorted(grid.xs, c[:, 0], side="right") - 1, 0, grid.nx - 1)
-        ey = np.clip(np.searchsorted(grid.ys, c[:, 1], side="right") - 1, 0, grid.ny - 1)
-        loc = grid.local_coordinates(c, ex, ey)  # may lie outside [-1, 1]: extrapolation
-        Nc = grid.element.shape(loc[:, 0], loc[:, 1]).reshape(n, 4, 4)  # (n, corner, node)
-        nodes = grid.cells[ey * grid.nx + ex].reshape(n, 4, 4)
+        nodes, Nc = _corner_functions(grid, corners)  # (n, corner, node), extrapolated outside
         a = np.column_stack([r1[:, 1] - r2[:, 1], r2[:, 0] - r1[:, 0]]) / V[:, None]
         b = np.column_stack([r1[:, 1] + r2[:, 1], -r1[:, 0] - r2[:, 0]]) / V[:, None]
         w = np.stack([a, b, -a, -b], axis=1)  # (n, corner, 2)
