@@ -234,3 +234,55 @@ def gauss_internal_force(
     alpha = np.repeat(filled[cells] / cell_vol, q)
     sig_g = np.einsum("pk,pkc->pc", gi.N, sig_nodes[gi.node])
     return internal_force(gi, kinematics, pos, sig_g, weight * alpha, grid.n_nodes)
+
+
+def petrov_galerkin_stiffness(
+    test: Interactions,
+    trial: Interactions,
+    kinematics: Kinematics,
+    position: FloatArray,
+    D: FloatArray,
+    weight: FloatArray,
+    n_dofs: int,
+) -> sp.csr_matrix:
+    """K = Σ_p B_pᵀ D_p B*_p w_p with different test (B) and trial (B*) functions.
+
+    The tangent of f_int = Σ_p B_pᵀ σ_p(B*_p Δu) w_p when the strain that drives the
+    material comes from other functions than the basis (CMPM's composite strain): a
+    Petrov–Galerkin matrix, not symmetric in general.
+
+    Parameters
+    ----------
+    test : basis interactions (n points, k slots): the rows.
+    trial : strain-operator interactions (n points, k* slots): the columns.
+    kinematics, position, weight : as :func:`stiffness`.
+    D : (4, 4) or (n, 4, 4) tangent.
+    n_dofs : size of the global system.
+
+    Returns
+    -------
+    (n_dofs, n_dofs) CSR matrix.
+    """
+    n = test.n_points
+    m, ms = 2 * test.node.shape[1], 2 * trial.node.shape[1]
+    chunk = max(1, (1 << 22) // (m * ms))  # bounds the (chunk, m, m*) temporaries
+    data, rows, cols = [], [], []
+    for a in range(0, n, chunk):
+        p = slice(a, min(a + chunk, n))
+        B = kinematics.b_matrix(test.N[p], test.dN[p], position[p])
+        Bs = kinematics.b_matrix(trial.N[p], trial.dN[p], position[p])
+        Dp = D if D.ndim == 2 else D[p]
+        spec = "pik,ij,pjl->pkl" if D.ndim == 2 else "pik,pij,pjl->pkl"
+        Ke = np.einsum(spec, B, Dp, Bs, optimize=True) * weight[p, None, None]
+        rd = (2 * test.node[p, :, None] + np.array([0, 1])).reshape(-1, m)
+        cd = (2 * trial.node[p, :, None] + np.array([0, 1])).reshape(-1, ms)
+        nz = Ke != 0.0  # padded slots of the composite table carry zeros
+        data.append(Ke[nz])
+        rows.append(np.broadcast_to(rd[:, :, None], Ke.shape)[nz])
+        cols.append(np.broadcast_to(cd[:, None, :], Ke.shape)[nz])
+    K = sp.coo_matrix(
+        (np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(n_dofs, n_dofs),
+    ).tocsr()
+    K.sum_duplicates()
+    return K

@@ -64,6 +64,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--basis", choices=["standard", "gimp", "cpdi", "cpdi2", "bspline"], default="standard"
     )
     c.add_argument(
+        "--solution",
+        choices=["paper", "newton"],
+        default="paper",
+        help="one linear solve per step on the incremental load (paper, default) or "
+        "Newton equilibrium iterations",
+    )
+    c.add_argument(
         "--integration",
         choices=["mp", "gauss"],
         default="mp",
@@ -241,11 +248,11 @@ def _cmd_cylinder(args: argparse.Namespace) -> int:
         delta=args.delta, steps=args.steps, stiffness=args.stiffness, recovery=args.recovery,
         bc=args.bc, solver=args.solver, cmpm_layers=args.cmpm_layers,
         cmpm_variant=args.cmpm_variant, cmpm_q8=args.cmpm_q8, basis=args.basis,
-        integration=args.integration,
+        integration=args.integration, solution=args.solution,
     )  # fmt: skip
     print(
         f"cylinder: {case.element} {case.stiffness} basis={case.basis} recovery={case.recovery} "
-        f"integration={case.integration} bc={case.bc} "
+        f"integration={case.integration} bc={case.bc} solution={case.solution} "
         f"nu={case.nu} cells {case.cells_r}x{case.cells_z}, {case.steps} steps"
     )
     run = run_cylinder(case)

@@ -214,7 +214,13 @@ MATERIAL_PARAMS: dict[str, dict[str, tuple[Check, Any]]] = {
     "linear_elastic": {
         "E": (number(0.0, lo_open=True), _MISSING),
         "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
-    }
+    },
+    "von_mises": {
+        "E": (number(0.0, lo_open=True), _MISSING),
+        "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
+        "sigma_y": (number(0.0, lo_open=True), _MISSING),
+        "H": (number(0.0), 0.0),
+    },
 }
 BODY = table(
     {
@@ -272,6 +278,14 @@ SOLVER = table(
     {
         "linear": (choice("superlu", "auto", "pyamg", "pardiso", "cholmod"), "superlu"),
         "tolerance": (number(0.0, 1.0, lo_open=True, hi_open=True), 1e-12),
+        "mode": (choice("newton", "paper"), "newton"),
+        "tangent": (choice("consistent", "elastic"), "consistent"),
+        "refresh": (choice("iteration", "step"), "iteration"),
+        "max_iterations": (integer(1), 25),
+        "residual_tolerance": (number(0.0, 1.0, lo_open=True, hi_open=True), 1e-9),
+        "correction_tolerance": (number(0.0, 1.0, lo_open=True, hi_open=True), 1e-12),
+        "line_search": (boolean, True),
+        "max_cutbacks": (integer(0), 5),
     }
 )
 OUTPUT = table(
@@ -457,8 +471,31 @@ def _consistency(case: dict[str, Any]) -> None:
         )
 
 
+#: where a Settings field lives in a case file
+_SETTING_KEYS = {
+    "solution": "solver.mode",
+    "recovery": "method.recovery",
+    "integration": "method.integration",
+    "rhs": "method.rhs",
+}
+
+
 def _method_consistency(case: dict[str, Any]) -> None:
     from .basis.base import BASES
+
+    try:
+        settings(case)
+    except CmpmInputError as exc:
+        path = _SETTING_KEYS.get(exc.field, f"solver.{exc.field}")
+        raise ConfigError(path, exc.value, exc.allowed) from None
+    nonlinear = [m["name"] for m in case["materials"] if m["type"] != "linear_elastic"]
+    if case["solver"]["mode"] == "paper" and nonlinear:
+        raise ConfigError(
+            "solver.mode",
+            "paper",
+            "one linear solve per step is exact only for linear elasticity; material(s) "
+            f"{', '.join(nonlinear)} need mode = 'newton'",
+        )
 
     basis = case["method"]["basis"]
     try:
@@ -511,7 +548,21 @@ def settings(case: dict[str, Any]) -> Settings:
         rhs=m["rhs"],
         integration=m["integration"],
         tolerance=case["solver"]["tolerance"],
+        solution=case["solver"]["mode"],
+        **{k: case["solver"][k] for k in NEWTON_KEYS},
     )
+
+
+#: [solver] keys that are Newton settings, named as in :class:`~cmpm.problem.Settings`
+NEWTON_KEYS = (
+    "tangent",
+    "refresh",
+    "max_iterations",
+    "residual_tolerance",
+    "correction_tolerance",
+    "line_search",
+    "max_cutbacks",
+)
 
 
 def build_problem(case: dict[str, Any]) -> Problem:
@@ -528,17 +579,10 @@ def build_problem(case: dict[str, Any]) -> Problem:
         return np.asarray(v, float) if item.get("per_step") else np.asarray(v, float) / total
 
     mats = {m["name"]: i for i, m in enumerate(case["materials"])}
-    if len(case["materials"]) > 1:
-        kinds = {(m["type"], m.get("E"), m.get("nu")) for m in case["materials"]}
-        if len(kinds) > 1:
-            raise ConfigError(
-                "materials",
-                [m["name"] for m in case["materials"]],
-                "several different materials are not supported yet: use one",
-            )
-    m0 = case["materials"][0]
-    params = {k: v for k, v in m0.items() if k not in ("name", "type", "density")}
-    material = MATERIALS.get(m0["type"], **params)
+    materials = [
+        MATERIALS.get(m["type"], **{k: v for k, v in m.items() if k not in MATERIAL_BASE})
+        for m in case["materials"]
+    ]  # one per [[materials]] entry, in order: the points' material ids index this list
     parts = []
     for b in case["bodies"]:
         x0, x1, y0, y1 = b["region"]
@@ -616,7 +660,7 @@ def build_problem(case: dict[str, Any]) -> Problem:
         grid,
         points,
         kin,
-        material,
+        materials,
         disp,
         surfaces,
         loads,

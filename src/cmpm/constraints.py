@@ -101,6 +101,168 @@ class Solution:
     ignored_prescribed: int
 
 
+class StepConstraints:
+    """The kinematic conditions of one step, built once and used by every iteration.
+
+    Free DOFs are the active DOFs that are neither prescribed nor eliminated as masters of
+    a surface constraint.  A correction δu is T v + t₀ on the free DOFs (t₀ and the
+    prescribed values only at the first, *inhomogeneous* iteration of a step; later
+    corrections are homogeneous), so the reduced system is Tᵀ K_ff T v = Tᵀ (r_f − K_fp u_p
+    − K_ff t₀) at the first iteration and Tᵀ K_ff T v = Tᵀ r_f after.
+
+    Parameters
+    ----------
+    n_dofs : size of the global system.
+    fixed_dofs, fixed_values : prescribed DOFs and their increments (later ones win).
+    active_nodes : (n_node,) bool, nodes carrying stiffness.
+    C, g : (m, n_dof) constraint matrix and (m,) values of the surface conditions.
+    """
+
+    def __init__(
+        self,
+        n_dofs: int,
+        fixed_dofs: IntArray,
+        fixed_values: FloatArray,
+        active_nodes: BoolArray,
+        C: sp.csr_matrix | None = None,
+        g: FloatArray | None = None,
+    ) -> None:
+        self.n_dofs = n = n_dofs
+        self.active_nodes = np.asarray(active_nodes, bool).copy()
+        active = np.repeat(self.active_nodes, 2)
+        u = np.zeros(n)
+        fixed = np.zeros(n, dtype=bool)
+        fixed_dofs = np.asarray(fixed_dofs, dtype=np.intp)
+        fixed[fixed_dofs] = True
+        u[fixed_dofs] = fixed_values
+        self.ignored_prescribed = int(np.count_nonzero(fixed & ~active))
+        fixed &= active
+        u[~active] = 0.0
+        self.free = np.flatnonzero(active & ~fixed)
+        self.fixed = np.flatnonzero(fixed)
+        self.fixed_values = u[self.fixed]
+        self.T: sp.csr_matrix | None = None
+        self.t0 = np.zeros(self.free.size)
+        self.keep = np.ones(self.free.size, dtype=bool)
+        self.C: sp.csr_matrix | None = None
+        self.n_constraints = 0
+        if C is not None and C.shape[0] > 0:
+            assert g is not None
+            C = sp.csr_matrix(C)
+            off = C[:, np.flatnonzero(~active)]
+            if off.nnz and np.any(off.data != 0):
+                raise SolverError("a surface constraint involves nodes without stiffness")
+            self.C = C
+            self.n_constraints = C.shape[0]
+            g2 = g - C[:, self.fixed] @ self.fixed_values
+            self._eliminate(C[:, self.free], g2)
+
+    def _eliminate(self, Cf: sp.csr_matrix, g: FloatArray) -> None:
+        nf = self.free.size
+        m = Cf.shape[0]
+        cols = np.unique(Cf.nonzero()[1])
+        Cd = Cf[:, cols].toarray()  # (m, n_c): only the few DOFs the constraints touch
+        _, R, piv = sla.qr(Cd, pivoting=True, mode="economic")
+        diag = np.abs(np.diag(R))
+        if diag.size < m or diag[-1] <= 1e-12 * max(diag[0], 1e-300):
+            raise SolverError("surface constraints are linearly dependent or empty")
+        master = cols[piv[:m]]
+        other = cols[piv[m:]]
+        Cm = Cd[:, piv[:m]]
+        A = np.linalg.solve(Cm, Cd[:, piv[m:]])  # u_m = t - A u_other
+        t = np.linalg.solve(Cm, g)
+        keep = np.ones(nf, dtype=bool)
+        keep[master] = False
+        v_index = -np.ones(nf, dtype=np.intp)
+        v_index[keep] = np.arange(np.count_nonzero(keep))
+        ki = np.flatnonzero(keep)
+        rows = [ki, np.repeat(master, other.size)]
+        colv = [v_index[ki], np.tile(v_index[other], m)]
+        vals = [np.ones(ki.size), -A.ravel()]
+        self.T = sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(colv))),
+            shape=(nf, ki.size),
+        )
+        self.t0[master] = t
+        self.keep = keep
+        self.master = master
+        self.master_matrix = Cm
+
+    @property
+    def n_unknowns(self) -> int:
+        """Size of the reduced system."""
+        return self.free.size if self.T is None else int(self.T.shape[1])
+
+    @property
+    def inhomogeneous(self) -> bool:
+        """Whether the first correction of the step carries non-zero prescribed values."""
+        return bool(np.any(self.fixed_values != 0) or np.any(self.t0 != 0))
+
+    def reduce_matrix(self, K: sp.csr_matrix) -> sp.csr_matrix:
+        """Tᵀ K_ff T (K_ff without surface constraints)."""
+        Kff = K[self.free][:, self.free]
+        return Kff if self.T is None else (self.T.T @ Kff @ self.T).tocsr()
+
+    def reduce_vector(
+        self, r: FloatArray, K: sp.csr_matrix | None = None, first: bool = False
+    ) -> FloatArray:
+        """Reduced right-hand side of the residual ``r`` (n_dof,).
+
+        ``first``: the inhomogeneous form Tᵀ (r_f − K_fp u_p − K_ff t₀), which needs K.
+        """
+        rf = r[self.free]
+        if first:
+            assert K is not None
+            Kf = K[self.free]
+            rf = rf - Kf[:, self.fixed] @ self.fixed_values
+            if self.T is not None:
+                rf = rf - Kf[:, self.free] @ self.t0
+        return rf if self.T is None else self.T.T @ rf
+
+    def expand(self, v: FloatArray, first: bool = False) -> FloatArray:
+        """The full correction (n_dof,) of a reduced solution ``v``."""
+        du = np.zeros(self.n_dofs)
+        uf = v if self.T is None else self.T @ v
+        if first:
+            du[self.fixed] = self.fixed_values
+            if self.T is not None:
+                uf = uf + self.t0
+        du[self.free] = uf
+        return du
+
+    def residual_norm(self, r: FloatArray) -> float:
+        """‖Tᵀ r_f‖: the out-of-balance force the free DOFs still feel."""
+        return float(np.linalg.norm(self.reduce_vector(r)))
+
+    def reactions(self, r: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Reactions of a residual r = f_ext − f_int (n_dof,).
+
+        Returns
+        -------
+        R : (n_dof,) force the prescribed-DOF supports exert on the body (f_int − f_ext at
+            the prescribed DOFs, zero elsewhere) [kN or kN/rad].
+        multipliers : (m,) force each surface constraint exerts at its marker, in its
+            component: the λ with C_fᵀ λ = f_int − f_ext on the free DOFs, from the master
+            rows (exact once the reduced residual vanishes).
+        """
+        R = np.zeros(self.n_dofs)
+        R[self.fixed] = -r[self.fixed]
+        if self.T is None:
+            return R, np.zeros(0)
+        lam = np.linalg.solve(self.master_matrix.T, -r[self.free][self.master])
+        return R, lam
+
+    def rigid_modes(self, coordinates: FloatArray) -> FloatArray:
+        """The 2-D rigid-body modes (n_unknowns, 3) on the reduced unknowns (for pyamg)."""
+        xy = np.asarray(coordinates, float)
+        rigid = np.zeros((self.n_dofs, 3))
+        rigid[0::2, 0] = 1.0
+        rigid[1::2, 1] = 1.0
+        rigid[0::2, 2], rigid[1::2, 2] = -xy[:, 1], xy[:, 0]
+        modes = rigid[self.free]
+        return modes if self.T is None else modes[self.keep]
+
+
 def solve_constrained(
     K: sp.csr_matrix,
     f: FloatArray,
@@ -113,7 +275,7 @@ def solve_constrained(
     coordinates: FloatArray | None = None,
     tolerance: float = 1e-12,
 ) -> Solution:
-    """Solve K Δu = f with Dirichlet values and linear constraints eliminated exactly.
+    """Solve K Δu = f once with Dirichlet values and linear constraints eliminated exactly.
 
     Parameters
     ----------
@@ -127,81 +289,14 @@ def solve_constrained(
         passed to the solver (used by ``pyamg`` as its near-null space).
     tolerance : relative residual for an iterative solver.
     """
-    n = K.shape[0]
-    active = np.repeat(np.asarray(active_nodes, bool), 2)
-    u = np.zeros(n)
-    fixed = np.zeros(n, dtype=bool)
-    fixed_dofs = np.asarray(fixed_dofs, dtype=np.intp)
-    fixed[fixed_dofs] = True
-    u[fixed_dofs] = fixed_values
-    ignored = int(np.count_nonzero(fixed & ~active))
-    fixed &= active
-    u[~active] = 0.0
-    free = active & ~fixed
-    fi = np.flatnonzero(free)
-    pi = np.flatnonzero(fixed)
-    Kf = K[fi]
-    Kff = Kf[:, fi]
-    r = f[fi] - Kf[:, pi] @ u[pi]
+    con = StepConstraints(K.shape[0], fixed_dofs, fixed_values, active_nodes, C, g)
     modes = None
     if coordinates is not None and solver == "pyamg":
-        xy = np.asarray(coordinates, float)
-        rigid = np.zeros((n, 3))
-        rigid[0::2, 0] = 1.0
-        rigid[1::2, 1] = 1.0
-        rigid[0::2, 2], rigid[1::2, 2] = -xy[:, 1], xy[:, 0]
-        modes = rigid[fi]
-    if C is not None and C.shape[0] > 0:
-        assert g is not None
-        C = sp.csr_matrix(C)
-        off = C[:, np.flatnonzero(~active)]
-        if off.nnz and np.any(off.data != 0):
-            raise SolverError("a surface constraint involves nodes without stiffness")
-        g2 = g - C[:, pi] @ u[pi]
-        uf, res = _solve_with_constraints(Kff, r, C[:, fi], g2, solver, modes, tolerance)
-    else:
-        uf, res = solve_linear(Kff, r, solver, modes, tolerance)
-    u[fi] = uf
-    return Solution(u.reshape(-1, 2), np.asarray(active_nodes, bool).copy(), fi.size, res, ignored)
-
-
-def _solve_with_constraints(
-    Kff: sp.csr_matrix,
-    r: FloatArray,
-    Cf: sp.csr_matrix,
-    g: FloatArray,
-    solver: str,
-    modes: FloatArray | None = None,
-    tolerance: float = 1e-12,
-) -> tuple[FloatArray, float]:
-    nf = Kff.shape[0]
-    m = Cf.shape[0]
-    cols = np.unique(Cf.nonzero()[1])
-    Cd = Cf[:, cols].toarray()  # (m, n_c): only the few DOFs the constraints touch
-    _, R, piv = sla.qr(Cd, pivoting=True, mode="economic")
-    diag = np.abs(np.diag(R))
-    if diag.size < m or diag[-1] <= 1e-12 * max(diag[0], 1e-300):
-        raise SolverError("surface constraints are linearly dependent or empty")
-    master = cols[piv[:m]]
-    other = cols[piv[m:]]
-    Cm = Cd[:, piv[:m]]
-    A = np.linalg.solve(Cm, Cd[:, piv[m:]])  # u_m = t - A u_other
-    t = np.linalg.solve(Cm, g)
-    keep = np.ones(nf, dtype=bool)
-    keep[master] = False
-    v_index = -np.ones(nf, dtype=np.intp)
-    v_index[keep] = np.arange(np.count_nonzero(keep))
-    ki = np.flatnonzero(keep)
-    rows = [ki, np.repeat(master, other.size)]
-    colv = [v_index[ki], np.tile(v_index[other], m)]
-    vals = [np.ones(ki.size), -A.ravel()]
-    T = sp.csr_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(colv))),
-        shape=(nf, ki.size),
+        modes = con.rigid_modes(coordinates)
+    v, res = solve_linear(
+        con.reduce_matrix(K), con.reduce_vector(f, K, first=True), solver, modes, tolerance
     )
-    t0 = np.zeros(nf)
-    t0[master] = t
-    Kr = (T.T @ Kff @ T).tocsr()
-    rr = T.T @ (r - Kff @ t0)
-    v, res = solve_linear(Kr, rr, solver, None if modes is None else modes[keep], tolerance)
-    return T @ v + t0, res
+    du = con.expand(v, first=True)
+    return Solution(
+        du.reshape(-1, 2), con.active_nodes.copy(), con.free.size, res, con.ignored_prescribed
+    )

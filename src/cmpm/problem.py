@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -12,10 +13,15 @@ from .errors import CmpmInputError, require_int
 from .grid.structured import StructuredGrid
 from .kinematics import Kinematics
 from .loads import NodalLoad, SurfaceTraction
-from .materials.base import Material
+from .materials.base import Material, MaterialSet, as_material_set
 from .points import MaterialPoints
 
 VOLUME_UPDATES = ("det_f", "linear")
+SOLUTIONS = ("newton", "paper")
+TANGENTS = ("consistent", "elastic")
+REFRESH = ("iteration", "step")
+#: recoveries that can be the strain operator of a Newton step (interaction recoveries)
+STRAIN_OPERATORS = ("standard", "cmpm")
 RHS_FORMS = ("incremental", "equilibrium")
 INTEGRATIONS = ("mp", "gauss")
 
@@ -26,8 +32,10 @@ class Problem:
 
     Attributes
     ----------
-    grid, points, kinematics, material
-        Background grid, initial material points, analysis type, constitutive model.
+    grid, points, kinematics
+        Background grid, initial material points, analysis type.
+    material : a Material, or a list of them indexed by the points' material ids
+        (``MaterialPoints.material``); kept as given, :attr:`materials` is the set.
     displacements : list of PrescribedDisplacement
         Conditions on grid nodes, Δu per step.
     surfaces : list of SurfaceDisplacement
@@ -49,7 +57,7 @@ class Problem:
     grid: StructuredGrid
     points: MaterialPoints
     kinematics: Kinematics
-    material: Material
+    material: Material | Sequence[Material] | MaterialSet
     displacements: list[PrescribedDisplacement] = field(default_factory=list)
     surfaces: list[SurfaceDisplacement] = field(default_factory=list)
     loads: list[NodalLoad] = field(default_factory=list)
@@ -60,6 +68,8 @@ class Problem:
     scale: FloatArray | None = None
 
     def __post_init__(self) -> None:
+        self.materials = as_material_set(self.material)
+        self.materials.check_ids(self.points.material)
         self.n_steps = require_int("steps", self.n_steps, 1)
         if self.scale is None:
             self.scale = np.ones(self.n_steps)
@@ -81,9 +91,16 @@ class Settings:
 
     Attributes
     ----------
-    stiffness : ``kconst`` | ``knon``
+    solution : ``newton`` (default: Newton–Raphson equilibrium iterations every step) or
+        ``paper`` (one linear solve per step with the incremental right-hand side, as
+        González Acosta et al. 2017; linear-elastic materials only)
+    stiffness : ``kconst`` | ``knon``.  Under Newton, ``knon`` integrates the tangent at the
+        material points; ``kconst`` keeps the FE stiffness of the initially filled cells
+        as a fixed (initial-stiffness) tangent: modified Newton, factorised once per step
     basis : basis name (``standard``)
-    recovery : recovery name (``standard`` | ``cmpm``)
+    recovery : the strain that drives the material: ``standard`` (the basis's, symmetric
+        tangent) or ``cmpm`` (composite strain, Petrov–Galerkin tangent); in paper mode
+        also ``dm`` and ``dm_cmpm``
     recovery_options : keyword options of the recovery (cmpm: ``layers``, ``variant``, ``q8``)
     solver : linear solver name (``superlu`` | ``auto`` | ...)
     volume_update : ``det_f`` (V ← V det ΔF) or ``linear`` (V ← V (1 + tr Δε)), spec A12
@@ -93,6 +110,17 @@ class Settings:
         mapping, the cells' Gauss points scaled by their fill fraction, spec §5.2); kconst
         always uses the Gauss points of the initially filled cells
     tolerance : relative residual of an iterative linear solver (``pyamg``)
+    tangent : Newton: ``consistent`` (the algorithmic tangent of the material) or
+        ``elastic`` (D_e at the points)
+    refresh : Newton: re-form the tangent every ``iteration`` (full Newton) or once per
+        ``step`` (modified Newton, one factorisation per step)
+    max_iterations : Newton iterations per step before the increment is cut
+    residual_tolerance : convergence when ‖reduced residual‖ / (‖f_ext‖ + ‖reactions‖)
+        falls to this
+    correction_tolerance : or when ‖δu‖ / ‖Δu‖ falls to this (round-off floor), from the
+        second iteration on
+    line_search : backtracking line search on the residual norm
+    max_cutbacks : times a step's increment may be halved before the run fails
     """
 
     stiffness: str = "kconst"
@@ -104,8 +132,54 @@ class Settings:
     rhs: str = "incremental"
     integration: str = "mp"
     tolerance: float = 1e-12
+    solution: str = "newton"
+    tangent: str = "consistent"
+    refresh: str = "iteration"
+    max_iterations: int = 25
+    residual_tolerance: float = 1e-9
+    correction_tolerance: float = 1e-12
+    line_search: bool = True
+    max_cutbacks: int = 5
 
     def __post_init__(self) -> None:
+        for name, allowed in (
+            ("solution", SOLUTIONS),
+            ("tangent", TANGENTS),
+            ("refresh", REFRESH),
+        ):
+            if getattr(self, name) not in allowed:
+                raise CmpmInputError(name, getattr(self, name), f"one of {allowed}")
+        require_int("max_iterations", self.max_iterations, 1)
+        require_int("max_cutbacks", self.max_cutbacks, 0)
+        for name in ("residual_tolerance", "correction_tolerance"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, float | int) and 0.0 < v < 1.0):
+                raise CmpmInputError(name, v, "must be a number in (0, 1)")
+        if not isinstance(self.line_search, bool):
+            raise CmpmInputError("line_search", self.line_search, "must be true or false")
+        if self.solution == "newton":
+            if self.rhs != "incremental":
+                raise CmpmInputError(
+                    "rhs",
+                    self.rhs,
+                    "applies to solution = 'paper' only (Newton always iterates on f_ext - f_int)",
+                )
+            if self.recovery not in STRAIN_OPERATORS:
+                raise CmpmInputError(
+                    "recovery",
+                    self.recovery,
+                    "cannot drive the material under Newton: double mapping changes the "
+                    "discrete equilibrium and has no consistent tangent (it stagnates); use "
+                    f"one of {', '.join(STRAIN_OPERATORS)}, or the paper solution mode",
+                )
+            if self.integration == "gauss":
+                raise CmpmInputError(
+                    "integration",
+                    self.integration,
+                    "Gauss mapping is not available under Newton: its stiffness is not the "
+                    "derivative of its internal force (Newton stagnates); use integration = "
+                    "'mp', or the paper solution mode",
+                )
         if self.volume_update not in VOLUME_UPDATES:
             raise CmpmInputError("volume_update", self.volume_update, f"one of {VOLUME_UPDATES}")
         if self.rhs not in RHS_FORMS:

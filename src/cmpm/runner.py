@@ -30,12 +30,13 @@ import numpy as np
 
 from . import config
 from .analytic.lame import LameCylinder
+from .config import COMPONENTS
 from .errors import CmpmInputError
 from .io import write_atomic, write_csv, write_json
 from .measures import rms
 from .points import MaterialPoints
 from .problem import Problem
-from .solver.quasistatic import RunState, StepResult, run
+from .solver.quasistatic import RunState, StepResult, steps
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +49,9 @@ class Progress:
         self.enabled = sys.stderr.isatty() if enabled is None else enabled
         self.t0 = time.perf_counter()
 
-    def update(self, step: int, seconds: float, unknowns: int, residual: float) -> None:
+    def update(
+        self, step: int, seconds: float, unknowns: int, residual: float, iterations: int = 1
+    ) -> None:
         """Redraw the bar after ``step``."""
         if not self.enabled:
             return
@@ -57,7 +60,8 @@ class Progress:
         bar = "#" * done + "." * (width - done)
         sys.stderr.write(
             f"\r[{bar}] step {step}/{self.total}  {seconds:.2f} s/step  "
-            f"1 solve, {unknowns} unknowns, residual {residual:.1e}"
+            f"{iterations} iteration{'s' if iterations != 1 else ''}, {unknowns} unknowns, "
+            f"residual {residual:.1e}"
         )
         sys.stderr.flush()
 
@@ -83,12 +87,18 @@ def _field_names(axisymmetric: bool) -> tuple[list[str], list[str], list[str]]:
 
 
 def point_table(
-    points: MaterialPoints, cell: np.ndarray, axisymmetric: bool
+    points: MaterialPoints,
+    cell: np.ndarray,
+    axisymmetric: bool,
+    displacement: np.ndarray | None = None,
 ) -> tuple[list[str], list[Any]]:
-    """Header and columns of a per-point table."""
+    """Header and columns of a per-point table (``displacement``: (n, 2) totals)."""
     xy, sig, eps = _field_names(axisymmetric)
     header = ["point", *xy, *sig, *eps, "volume", "mass", "cell", "material"]
     cols: list[Any] = [np.arange(points.n), points.position[:, 0], points.position[:, 1]]
+    if displacement is not None:
+        header[3:3] = [f"u_{xy[0]}", f"u_{xy[1]}"]
+        cols += [displacement[:, 0], displacement[:, 1]]
     cols += list(points.stress.T) + list(points.strain.T)
     cols += [points.volume, points.mass, cell, points.material]
     for k, v in sorted(points.state.items()):
@@ -120,14 +130,19 @@ def write_vtu_step(
 
     ax = problem.kinematics.axisymmetric
     header, cols = point_table(
-        points, s.cell if s.cell.size == points.n else np.zeros(points.n), ax
+        points,
+        s.cell if s.cell.size == points.n else np.zeros(points.n),
+        ax,
+        points.position - problem.points.position,
     )
     xyz = np.column_stack([points.position, np.zeros(points.n)])
     data = {
         h: np.asarray(c, dtype=float)
         for h, c in zip(header, cols, strict=True)
-        if h not in ("x", "y", "r", "z")
+        if h not in ("x", "y", "r", "z", "u_x", "u_y", "u_r", "u_z")
     }
+    u = np.column_stack([points.position - problem.points.position, np.zeros(points.n)])
+    data["displacement"] = u
     pm = meshio.Mesh(xyz, [("vertex", np.arange(points.n).reshape(-1, 1))], point_data=data)
     _write_vtu(out / f"points_{step:05d}.vtu", pm)
     grid = problem.grid
@@ -159,6 +174,7 @@ def save_checkpoint(path: Path, state: RunState) -> None:
     p = state.points
     arrays: dict[str, Any] = {
         "step": np.array(state.step),
+        "load_factor": np.array(state.load_factor),
         "position": p.position,
         "volume": p.volume,
         "stress": p.stress,
@@ -196,7 +212,14 @@ def load_checkpoint(path: Path) -> RunState:
         )
         surf = [z[f"surface__{i}"] for i in range(sum(k.startswith("surface__") for k in keys))]
         trac = [z[f"traction__{i}"] for i in range(sum(k.startswith("traction__") for k in keys))]
-        return RunState(int(z["step"]), pts, surf, trac)
+        if "load_factor" not in keys:
+            raise CmpmInputError(
+                "checkpoint",
+                str(path),
+                "has no load factor (written by an older cmpm): start the run again",
+            )
+        lam = float(z["load_factor"])
+        return RunState(int(z["step"]), pts, surf, trac, lam)
 
 
 # -- analytic comparison ---------------------------------------------------------------
@@ -269,6 +292,72 @@ def analytic_errors(
     }
 
 
+# -- reactions -------------------------------------------------------------------------
+REACTION_HEADER = ["step", "boundary", "type", "side", "Fx", "Fy", "ux_mean", "uy_mean"]
+
+
+def boundary_groups(case: dict[str, Any], problem: Problem) -> list[dict[str, Any]]:
+    """One entry per case-file [[boundary]]: its nodes, or its surface index, and its
+    prescribed increment per unit step factor (component, value)."""
+    grid = problem.grid
+    groups, surface = [], 0
+    disp = iter(problem.displacements)
+    for i, bc in enumerate(case["boundary"]):
+        g: dict[str, Any] = {"index": i, "type": bc["type"], "side": bc.get("side", "nodes")}
+        if bc["type"] == "surface":
+            g["surface"] = surface
+            g["increment"] = (
+                COMPONENTS.index(bc["component"]),
+                problem.surfaces[surface].increment,
+            )
+            surface += 1
+        else:
+            g["nodes"] = grid.nodes_on(bc["side"]) if "side" in bc else np.asarray(bc["nodes"])
+            n_pd = len(bc["components"]) if bc["type"] == "fixed" else 1
+            pds = [next(disp) for _ in range(n_pd)]
+            g["increment"] = (pds[0].component, float(np.mean(pds[0].values())))
+        g["u"] = np.zeros(2)
+        groups.append(g)
+    return groups
+
+
+def reaction_table(groups: list[dict[str, Any]], s: StepResult) -> list[tuple[Any, ...]]:
+    """Rows (step, boundary, type, side, Fx, Fy, ux_mean, uy_mean) of one step.
+
+    F is the force the boundary exerts on the body (summed over its nodes, or over the
+    markers of a surface condition; a node shared by two boundaries counts in both); u is
+    the mean prescribed displacement reached.  Paper mode forms no equilibrium: no rows.
+    """
+    if s.reactions is None:
+        return []
+    rows = []
+    scale = s.load_factor  # prescribed increments scale with the step factors, like loads
+    for g in groups:
+        comp, inc = g["increment"]
+        u = np.zeros(2)
+        u[comp] = inc * scale
+        if "surface" in g:
+            F = np.zeros(2)
+            assert s.surface_reactions is not None
+            F[comp] = float(np.sum(s.surface_reactions[g["surface"]]))
+        else:
+            F = s.reactions[g["nodes"]].sum(axis=0)
+        rows.append((s.step, g["index"], g["type"], g["side"], F[0], F[1], u[0], u[1]))
+    return rows
+
+
+def read_reactions(path: Path, up_to: int) -> list[tuple[Any, ...]]:
+    """Rows of an earlier reactions.csv for steps <= ``up_to`` (a resumed run)."""
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines()[1:]:
+        f = line.split(",")
+        if int(f[0]) <= up_to:
+            rows.append((int(f[0]), int(f[1]), f[2], f[3], *map(float, f[4:])))
+    return rows
+
+
 # -- the run -------------------------------------------------------------------------
 def default_folder(case_path: Path) -> Path:
     """cmpm-out/<case file stem>."""
@@ -314,18 +403,38 @@ def run_case(
             ) from None
     bar = Progress(problem.n_steps, progress)
     done_steps: list[StepResult] = []
-    last_state = {"state": state}
+    timings: list[dict[str, float]] = []
+    last_state: dict[str, RunState | None] = {"state": state}
     t_step = [time.perf_counter()]
     write_json(
         out / "status.json", {"status": "running", "completed_steps": state.step if state else 0}
     )
 
+    keep_steps = bool(case.get("analytic")) and case["analytic"]["solution"] == "lame_displacement"
+    groups = boundary_groups(case, problem)
+    reaction_rows = read_reactions(out / "reactions.csv", state.step) if state else []
+    newton_log: list[dict[str, Any]] = []
+
     def on_step(s: StepResult, st: RunState) -> None:
-        done_steps.append(s)
+        if keep_steps:  # the per-step Lamé comparison needs every step's increments
+            done_steps.append(s)
+        timings.append({"step": s.step, **s.timings})
+        newton_log.append(
+            {"step": s.step, "load_factor": s.load_factor, "iterations": s.iterations,
+             "substeps": s.substeps, "residuals": s.history}
+        )  # fmt: skip
+        reaction_rows.extend(reaction_table(groups, s))
         last = s.step == problem.n_steps
         if s.step % every == 0 or last:
-            header, cols = point_table(st.points, s.cell, problem.kinematics.axisymmetric)
+            header, cols = point_table(
+                st.points, s.cell, problem.kinematics.axisymmetric,
+                st.points.position - problem.points.position,
+            )  # fmt: skip
             write_csv(out / f"points_{s.step:05d}.csv", header, cols)
+            if reaction_rows:
+                write_csv(
+                    out / "reactions.csv", REACTION_HEADER, list(zip(*reaction_rows, strict=True))
+                )
             if "vtu" in formats:
                 write_vtu_step(out, s.step, problem, st.points, s)
         if s.step % ck_every == 0 or last:
@@ -333,33 +442,42 @@ def run_case(
             last_state["state"] = st
         now = time.perf_counter()
         log.info(
-            "step %d: %d unknowns, residual %.2e, %.3f s",
+            "step %d: %d iterations, %d unknowns, residual %.2e, %.3f s",
             s.step,
+            s.iterations,
             s.n_unknowns,
             s.residual,
             now - t_step[0],
         )
-        bar.update(s.step, now - t_step[0], s.n_unknowns, s.residual)
+        bar.update(s.step, now - t_step[0], s.n_unknowns, s.residual, s.iterations)
         t_step[0] = now
+        last_state["final"] = st
 
     try:
-        result = run(problem, settings, on_step, state)
+        for s, st in steps(problem, settings, state):  # streamed: nothing accumulates
+            on_step(s, st)
     except KeyboardInterrupt:
         bar.close()
-        st = last_state["state"]
+        cp = last_state["state"]
         write_json(
-            out / "status.json", {"status": "interrupted", "completed_steps": st.step if st else 0}
+            out / "status.json", {"status": "interrupted", "completed_steps": cp.step if cp else 0}
         )
         print(
-            f"\ninterrupted: results up to step {st.step if st else 0} are in {out}; continue with "
+            f"\ninterrupted: results up to step {cp.step if cp else 0} are in {out}; continue with "
             f"cmpm run --resume {out}",
             file=sys.stderr,
         )
         return 130
-    except Exception:
-        write_json(out / "status.json", {"status": "failed"})
+    except Exception as exc:
+        cp = last_state["state"]
+        write_json(
+            out / "status.json",
+            {"status": "failed", "message": str(exc), "completed_steps": cp.step if cp else 0},
+        )
         raise
     bar.close()
+    final = last_state.get("final") or state
+    assert final is not None
     written = sorted(int(p.stem.split("_")[1]) for p in out.glob("points_*.csv"))
     if "vtu" in formats:
         write_pvd(out, "points", written)
@@ -369,8 +487,9 @@ def run_case(
         "steps": problem.n_steps,
         "resumed_from": state.step if state else 0,
         "n_points": problem.points.n,
-        "timings": [{"step": s.step, **s.timings} for s in done_steps],
-        "errors": analytic_errors(case, problem, done_steps, result.points),
+        "newton": newton_log,
+        "timings": timings,
+        "errors": analytic_errors(case, problem, done_steps, final.points),
     }
     write_json(out / "status.json", {"status": "complete", "completed_steps": problem.n_steps})
     write_json(out / "summary.json", summary)

@@ -15,7 +15,7 @@ from typing import Protocol
 import numpy as np
 import scipy.sparse as sp
 
-from ._types import BoolArray, FloatArray
+from ._types import BoolArray, FloatArray, IntArray
 from .assembly import assemble_cell_blocks, cell_pattern, element_matrices
 from .assembly import stiffness as assemble_stiffness
 from .basis.base import Basis, Interactions
@@ -23,7 +23,7 @@ from .basis.standard import StandardBasis
 from .grid.elements import cell_points
 from .grid.structured import Location, StructuredGrid
 from .kinematics import Kinematics
-from .materials.base import Material
+from .materials.base import Material, MaterialSet, as_material_set
 from .points import MaterialPoints
 from .registry import Registry
 
@@ -38,7 +38,7 @@ class Stiffness(Protocol):
         grid: StructuredGrid,
         points: MaterialPoints,
         kinematics: Kinematics,
-        material: Material,
+        materials: MaterialSet | Material,
         basis: Basis,
     ) -> None:
         """Called once before the first step with the initial points."""
@@ -51,7 +51,7 @@ class Stiffness(Protocol):
         location: Location,
         inter: Interactions,
         kinematics: Kinematics,
-        material: Material,
+        materials: MaterialSet | Material,
     ) -> tuple[sp.csr_matrix, BoolArray, BoolArray]:
         """(K, active_nodes (n_node,), active_cells (n_cell,)) for this step."""
         ...
@@ -60,14 +60,30 @@ class Stiffness(Protocol):
 STIFFNESS: Registry[Stiffness] = Registry("stiffness")
 
 
-def initial_tangent(material: Material) -> FloatArray:
-    """The (4, 4) tangent of the unstressed material, used by the FE-type stiffnesses.
+def cell_elastic_tangents(
+    grid: StructuredGrid, cells: IntArray, points: MaterialPoints, materials: MaterialSet | Material
+) -> FloatArray:
+    """Elastic matrices for the FE-type stiffnesses: (4, 4) or (len(cells), 4, 4).
 
-    A per-point tangent has no meaning at Gauss points; a material that returns one gives
-    its first point's.
+    With one material its D_e.  With several, each cell gets the volume average of the
+    elastic matrices of the points it holds (exact for a cell of one material; a cell with
+    no point gets the first material's).
     """
-    D = np.asarray(material.tangent(np.zeros((1, 4)), {}))
-    return D[0] if D.ndim == 3 else D
+    materials = as_material_set(materials)
+    if len(materials) == 1:
+        return materials.elastic_tangents(points.material)
+    D_p = materials.elastic_tangents(points.material)  # (n, 4, 4)
+    cell = grid.locate(points.position).cell
+    w = np.bincount(cell, weights=points.volume, minlength=grid.n_cells)
+    D_c = np.zeros((grid.n_cells, 16))
+    for k in range(16):  # the 16 entries of D, not the points
+        D_c[:, k] = np.bincount(
+            cell, weights=points.volume * D_p.reshape(-1, 16)[:, k], minlength=grid.n_cells
+        )
+    empty = w <= 0
+    D_c[~empty] /= w[~empty, None]
+    D_c[empty] = materials.materials[0].elastic_tangent().ravel()
+    return D_c[cells].reshape(-1, 4, 4)
 
 
 def gauss_interactions(
@@ -107,13 +123,15 @@ class KConst:
         grid: StructuredGrid,
         points: MaterialPoints,
         kinematics: Kinematics,
-        material: Material,
+        materials: MaterialSet | Material,
         basis: Basis,
     ) -> None:
         """Assemble K_e = Σ_g Bᵀ D B w_g det J_g [r_g] over the cells holding points at t = 0."""
         filled = np.unique(grid.locate(points.position).cell)
         inter, pos, weight = gauss_interactions(grid, filled, kinematics, self.n_gauss)
-        D = initial_tangent(material)
+        D = cell_elastic_tangents(grid, filled, points, materials)
+        if D.ndim == 3:
+            D = np.repeat(D, self.n_gauss**2, axis=0)
         self._K = assemble_stiffness(inter, kinematics, pos, D, weight, grid.n_dofs, grid)
         self._nodes = inter.touched_nodes(grid.n_nodes)
         cells = np.zeros(grid.n_cells, dtype=bool)
@@ -127,7 +145,7 @@ class KConst:
         location: Location,
         inter: Interactions,
         kinematics: Kinematics,
-        material: Material,
+        materials: MaterialSet | Material,
     ) -> tuple[sp.csr_matrix, BoolArray, BoolArray]:
         """The stiffness assembled in :meth:`prepare`."""
         assert self._K is not None and self._nodes is not None and self._cells is not None
@@ -146,7 +164,7 @@ class KNon:
         grid: StructuredGrid,
         points: MaterialPoints,
         kinematics: Kinematics,
-        material: Material,
+        materials: MaterialSet | Material,
         basis: Basis,
     ) -> None:
         """Build the grid's CSR pattern once (the grid is fixed in space)."""
@@ -159,10 +177,10 @@ class KNon:
         location: Location,
         inter: Interactions,
         kinematics: Kinematics,
-        material: Material,
+        materials: MaterialSet | Material,
     ) -> tuple[sp.csr_matrix, BoolArray, BoolArray]:
         """K = Σ_p B_pᵀ D_p B_p V_p; active nodes are those the points touch."""
-        D = material.tangent(points.stress, points.state)
+        D = as_material_set(materials).elastic_tangents(points.material)
         K = assemble_stiffness(
             inter, kinematics, points.position, D, points.volume, grid.n_dofs, grid
         )
@@ -194,13 +212,15 @@ class KNonGauss:
         grid: StructuredGrid,
         points: MaterialPoints,
         kinematics: Kinematics,
-        material: Material,
+        materials: MaterialSet | Material,
         basis: Basis,
     ) -> None:
         """Element stiffness and volume (× r per radian) of every cell, once."""
         cells = np.arange(grid.n_cells)
         inter, pos, weight = gauss_interactions(grid, cells, kinematics, self.n_gauss)
-        D = initial_tangent(material)
+        D = cell_elastic_tangents(grid, cells, points, materials)
+        if D.ndim == 3:
+            D = np.repeat(D, self.n_gauss**2, axis=0)
         Ke = element_matrices(inter, kinematics, pos, D, weight)  # (n_cells·q, m, m)
         q = self.n_gauss**2
         self._blocks = Ke.reshape(grid.n_cells, q, -1).sum(axis=1)
@@ -214,7 +234,7 @@ class KNonGauss:
         location: Location,
         inter: Interactions,
         kinematics: Kinematics,
-        material: Material,
+        materials: MaterialSet | Material,
     ) -> tuple[sp.csr_matrix, BoolArray, BoolArray]:
         """K = Σ_e α_e K_e with this step's fill fractions."""
         assert self._blocks is not None and self._cell_volume is not None

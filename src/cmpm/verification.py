@@ -108,7 +108,9 @@ class Method:
         """Settings of this method."""
         rec, q8 = self.rec
         opts: dict[str, object] = {"q8": q8} if rec in ("cmpm", "dm_cmpm") else {}
-        return Settings(self.stiffness, self.basis, rec, opts, integration=self.integration)
+        return Settings(
+            self.stiffness, self.basis, rec, opts, integration=self.integration, solution="paper"
+        )
 
     @property
     def rec(self) -> tuple[str, str]:

@@ -24,9 +24,13 @@ MAT = LinearElastic(1000.0, 0.3)
 
 
 @pytest.mark.parametrize("basis", ["standard", "gimp", "cpdi", "cpdi2", "bspline"])
-@pytest.mark.parametrize("recovery", ["standard", "cmpm", "dm", "dm_cmpm"])
+@pytest.mark.parametrize(
+    ("recovery", "solution"),
+    [("standard", "paper"), ("cmpm", "paper"), ("dm", "paper"), ("dm_cmpm", "paper"),
+     ("standard", "newton"), ("cmpm", "newton")],
+)  # fmt: skip
 @pytest.mark.parametrize("kin_name", ["plane_strain", "axisymmetric"])
-def test_patch_linear_field_every_basis_and_recovery(basis, recovery, kin_name, rng):
+def test_patch_linear_field_every_basis_and_recovery(basis, recovery, solution, kin_name, rng):
     """Linear field at every node; points ≥ 1.6 cells from the grid boundary, where every
     basis reproduces linear fields (the renormalised boundary does not)."""
     kin = get_kinematics(kin_name)
@@ -40,7 +44,10 @@ def test_patch_linear_field_every_basis_and_recovery(basis, recovery, kin_name, 
     u = a + grid.nodes @ G.T
     nodes = np.arange(grid.n_nodes)
     bcs = [PrescribedDisplacement(nodes, 0, u[:, 0]), PrescribedDisplacement(nodes, 1, u[:, 1])]
-    res = run(Problem(grid, pts, kin, MAT, bcs), Settings("knon", basis=basis, recovery=recovery))
+    res = run(
+        Problem(grid, pts, kin, MAT, bcs),
+        Settings("knon", basis=basis, recovery=recovery, solution=solution),
+    )
     s = res.steps[0]
     ux = a[0] + x @ G[0]
     exact = np.column_stack([np.full(60, G[0, 0]), np.full(60, G[1, 1]),

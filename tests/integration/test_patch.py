@@ -51,7 +51,7 @@ def _field(kin_name, rng, homogeneous):
 
 def _run_patch(
     element, kin_name, stiffness, points, rng, nx, ny, homogeneous, prescribe="boundary",
-    recovery="standard",
+    recovery="standard", solution="paper",
 ):  # fmt: skip
     kin = get_kinematics(kin_name)
     grid = StructuredGrid.rectangle(0.5, 2.0, 0.0, 1.2, nx, ny, element)  # non-square cells
@@ -66,7 +66,10 @@ def _run_patch(
         nodes = np.arange(grid.n_nodes)
     bcs = [PrescribedDisplacement(np.array([i]), c, u[i, c]) for i in nodes for c in (0, 1)]
     problem = Problem(grid, pts, kin, MAT, bcs, n_steps=1)
-    res = run(problem, Settings(stiffness=stiffness, recovery=recovery))
+    # under Newton the Q8 composite strain must use every node (quartic17)
+    opts = {"q8": "quartic17"} if recovery == "cmpm" and solution == "newton" else {}
+    res = run(problem, Settings(stiffness, recovery=recovery, recovery_options=opts,
+                                solution=solution))  # fmt: skip
     s = res.steps[0]
     x = s.position
     ux = a[0] + x @ G[0]
@@ -94,30 +97,39 @@ KINS = ["plane_strain", "axisymmetric"]
 
 
 RECOVERIES = ["standard", "cmpm"]
+SOLUTIONS = ["paper", "newton"]
 
 
 @pytest.mark.parametrize("recovery", RECOVERIES)
 @pytest.mark.parametrize("element", ELEMENTS)
 @pytest.mark.parametrize("kin", KINS)
 @pytest.mark.parametrize("stiffness", ["kconst", "knon"])
-def test_single_cell_patch_random_points(element, kin, stiffness, recovery, rng):
+@pytest.mark.parametrize("solution", SOLUTIONS)
+def test_single_cell_patch_random_points(element, kin, stiffness, recovery, solution, rng):
     """1×1 grid: every node is a boundary node; MPs anywhere inside the cell."""
-    _run_patch(element, kin, stiffness, _random_points, rng, 1, 1, False, recovery=recovery)
+    _run_patch(element, kin, stiffness, _random_points, rng, 1, 1, False, recovery=recovery,
+               solution=solution)  # fmt: skip
 
 
 @pytest.mark.parametrize("recovery", RECOVERIES)
 @pytest.mark.parametrize("element", ELEMENTS)
 @pytest.mark.parametrize("kin", KINS)
 @pytest.mark.parametrize("stiffness", ["kconst", "knon"])
-def test_multi_cell_field_on_all_nodes_random_points(element, kin, stiffness, recovery, rng):
-    _run_patch(element, kin, stiffness, _random_points, rng, 3, 2, False, "all", recovery)
+@pytest.mark.parametrize("solution", SOLUTIONS)
+def test_multi_cell_field_on_all_nodes_random_points(
+    element, kin, stiffness, recovery, solution, rng
+):
+    _run_patch(element, kin, stiffness, _random_points, rng, 3, 2, False, "all", recovery,
+               solution)  # fmt: skip
 
 
 @pytest.mark.parametrize("recovery", RECOVERIES)
 @pytest.mark.parametrize("element", ELEMENTS)
 @pytest.mark.parametrize("kin", KINS)
 def test_kconst_free_interior_random_points(element, kin, recovery, rng):
-    """FE stiffness: interior nodes solve to the exact field, MPs anywhere.
+    """FE stiffness: interior nodes solve to the exact field, MPs anywhere (paper mode:
+    under Newton the equilibrium is the material-point-integrated one, kconst only its
+    tangent, and MP integration with random points fails the patch test, see below).
 
     Axisymmetric: the homogeneous field u_r = b r (u_r = a + b r with a != 0 is not an
     elastic equilibrium state, so interior nodes would rightly not reproduce it).
@@ -128,11 +140,14 @@ def test_kconst_free_interior_random_points(element, kin, recovery, rng):
 @pytest.mark.parametrize("recovery", RECOVERIES)
 @pytest.mark.parametrize("element", ELEMENTS)
 @pytest.mark.parametrize("kin", KINS)
-def test_knon_free_interior_gauss_points(element, kin, recovery, rng):
-    _run_patch(element, kin, "knon", _gauss, rng, 4, 3, True, recovery=recovery)
+@pytest.mark.parametrize("solution", SOLUTIONS)
+def test_knon_free_interior_gauss_points(element, kin, recovery, solution, rng):
+    _run_patch(element, kin, "knon", _gauss, rng, 4, 3, True, recovery=recovery,
+               solution=solution)  # fmt: skip
 
 
 @pytest.mark.xfail(strict=True, reason="MP integration with random points is inconsistent (P20)")
 @pytest.mark.parametrize("element", ELEMENTS)
 def test_knon_free_interior_random_points_fails(element, rng):
-    _run_patch(element, "plane_strain", "knon", _random_points, rng, 3, 3, homogeneous=True)
+    _run_patch(element, "plane_strain", "knon", _random_points, rng, 3, 3, homogeneous=True,
+               solution="newton")  # fmt: skip

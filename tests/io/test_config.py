@@ -124,7 +124,7 @@ def test_method_and_solver_keys_reach_the_settings():
     raw = _raw()
     raw["method"].update(basis="cpdi", recovery="dm_cmpm", integration="gauss")
     raw["method"]["cmpm"] = {"layers": 2}
-    raw["solver"] = {"linear": "pyamg", "tolerance": 1e-10}
+    raw["solver"] = {"linear": "pyamg", "tolerance": 1e-10, "mode": "paper"}
     s = config.settings(config.resolve(raw))
     assert (s.basis, s.recovery, s.integration, s.solver, s.tolerance) == (
         "cpdi", "dm_cmpm", "gauss", "pyamg", 1e-10)  # fmt: skip

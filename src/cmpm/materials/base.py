@@ -1,15 +1,23 @@
-"""Material protocol and registry.
+"""Material protocol, registry, and the material set that dispatches by material id.
 
-A material maps a strain increment (n, 4) to a stress update, vectorised over points, and
-provides the tangent (4, 4) or (n, 4, 4) used in the stiffness.  It never knows the
-analysis type: stresses and strains use the 4-slot order of :mod:`cmpm.voigt`.
+A material maps the committed stress and state of a set of points and a strain increment
+to the new stress, the new state and the algorithmic tangent, in one pure call,
+vectorised over points.  It never knows the analysis type: stresses and strains use the
+4-slot order of :mod:`cmpm.voigt` (engineering shear strain, tension positive).
+
+Every Newton iteration calls ``update`` again from the *committed* state with the step's
+total strain increment, so a material never needs to undo anything.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, Protocol
 
-from .._types import FloatArray
+import numpy as np
+
+from .._types import FloatArray, IntArray
+from ..errors import CmpmInputError
 from ..registry import Registry
 
 
@@ -21,14 +29,32 @@ class Material(Protocol):
         """Registry name."""
         ...
 
-    def tangent(self, stress: FloatArray, state: dict[str, FloatArray]) -> FloatArray:
-        """Tangent stiffness, (4, 4) shared by all points or (n, 4, 4) [kPa]."""
+    @property
+    def symmetric_tangent(self) -> bool:
+        """Whether the algorithmic tangent is symmetric (associated flow, elasticity)."""
+        ...
+
+    @property
+    def linear(self) -> bool:
+        """Whether the response is linear elastic (Δσ = D Δε for every increment)."""
+        ...
+
+    def elastic_tangent(self) -> FloatArray:
+        """The (4, 4) elastic matrix D_e [kPa]."""
+        ...
+
+    def initial_state(self, n: int) -> dict[str, FloatArray]:
+        """History variables of ``n`` virgin points: name -> (n, ...) arrays."""
         ...
 
     def update(
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
-    ) -> tuple[FloatArray, dict[str, FloatArray]]:
-        """New stress (n, 4) [kPa] and state for strain increments (n, 4); pure function."""
+    ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
+        """(σ_n (n, 4), Δε (n, 4), state_n) -> (σ (n, 4), state, D_alg) [kPa].
+
+        Pure: the inputs are not modified.  D_alg = ∂σ/∂Δε, the algorithmic (consistent)
+        tangent of the update, (n, 4, 4) or (4, 4) when shared by every point.
+        """
         ...
 
 
@@ -39,3 +65,125 @@ def get_material(name: str, **params: object) -> Material:
     """Build a material by registry name with its parameters (validated)."""
     mat: Material = MATERIALS.get(name, **params)
     return mat
+
+
+class MaterialSet:
+    """Several materials in one problem, dispatched by each point's material id.
+
+    Point ``p`` uses ``materials[points.material[p]]``.  State variables are full-length
+    (n_mp, ...) arrays keyed by name; each material reads and writes only the rows of its
+    own points (other rows keep their initial value), so two materials of one type share
+    columns in the output.  Two materials declaring one name with different shapes are
+    refused.
+
+    Parameters
+    ----------
+    materials : the materials, in material-id order.
+    """
+
+    def __init__(self, materials: Sequence[Material]) -> None:
+        if len(materials) == 0:
+            raise CmpmInputError("materials", "[]", "give at least one material")
+        self.materials = list(materials)
+        shapes: dict[str, tuple[tuple[int, ...], int]] = {}
+        for i, m in enumerate(self.materials):
+            for key, v in m.initial_state(1).items():
+                shape = np.asarray(v).shape[1:]
+                if key in shapes and shapes[key][0] != shape:
+                    raise CmpmInputError(
+                        f"materials[{i}] state {key!r}",
+                        shape,
+                        f"materials[{shapes[key][1]}] declares it with shape {shapes[key][0]}",
+                    )
+                shapes.setdefault(key, (shape, i))
+
+    def __len__(self) -> int:
+        return len(self.materials)
+
+    @property
+    def linear(self) -> bool:
+        """Whether every material is linear elastic."""
+        return all(m.linear for m in self.materials)
+
+    @property
+    def symmetric_tangent(self) -> bool:
+        """Whether every material has a symmetric tangent."""
+        return all(m.symmetric_tangent for m in self.materials)
+
+    def check_ids(self, ids: IntArray) -> None:
+        """Refuse material ids outside 0 .. len - 1."""
+        ids = np.asarray(ids)
+        bad = np.flatnonzero((ids < 0) | (ids >= len(self.materials)))
+        if bad.size:
+            raise CmpmInputError(
+                "material point material id",
+                int(ids[bad[0]]),
+                f"must be 0..{len(self.materials) - 1} ({bad.size} point(s), first #{bad[0]})",
+            )
+
+    def elastic_tangents(self, ids: IntArray) -> FloatArray:
+        """Per-point elastic matrices (n, 4, 4), or (4, 4) when there is one material."""
+        if len(self.materials) == 1:
+            return self.materials[0].elastic_tangent()
+        table = np.stack([m.elastic_tangent() for m in self.materials])
+        return table[np.asarray(ids)]
+
+    def initial_state(self, ids: IntArray) -> dict[str, FloatArray]:
+        """Full-length virgin state of points with material ``ids`` (n,)."""
+        ids = np.asarray(ids)
+        out: dict[str, FloatArray] = {}
+        for i, m in enumerate(self.materials):
+            sel = np.flatnonzero(ids == i)
+            for key, v in m.initial_state(sel.size).items():
+                v = np.asarray(v, float)
+                if key not in out:
+                    out[key] = np.zeros((ids.size, *v.shape[1:]))
+                out[key][sel] = v
+        return out
+
+    def complete_state(self, ids: IntArray, state: dict[str, FloatArray]) -> dict[str, FloatArray]:
+        """``state`` with every variable the materials need (missing ones: virgin values)."""
+        full = self.initial_state(ids)
+        full.update(state)
+        return full
+
+    def update(
+        self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray], ids: IntArray
+    ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
+        """The :meth:`Material.update` of every point's own material.
+
+        D_alg is (n, 4, 4), or (4, 4) when one material gives one shared tangent.
+        """
+        if len(self.materials) == 1:
+            sig, st, D = self.materials[0].update(stress, dstrain, state)
+            return sig, {**state, **st}, np.asarray(D, float)
+        n = stress.shape[0]
+        sig = np.empty_like(stress)
+        D = np.empty((n, 4, 4))
+        new = {k: v.copy() for k, v in state.items()}
+        ids = np.asarray(ids)
+        for i, m in enumerate(self.materials):  # loop over materials, not points
+            sel = np.flatnonzero(ids == i)
+            if sel.size == 0:
+                continue
+            mine = {k: v[sel] for k, v in state.items() if k in m.initial_state(0)}
+            s_i, st_i, D_i = m.update(stress[sel], dstrain[sel], mine)
+            sig[sel] = s_i
+            D[sel] = _per_point(D_i, sel.size)
+            for k, v in st_i.items():
+                new[k][sel] = v
+        return sig, new, D
+
+
+def _per_point(D: FloatArray, n: int) -> FloatArray:
+    D = np.asarray(D, float)
+    return np.broadcast_to(D, (n, 4, 4)) if D.ndim == 2 else D
+
+
+def as_material_set(material: Material | Sequence[Material] | MaterialSet) -> MaterialSet:
+    """A :class:`MaterialSet` from one material, a list of them, or a set."""
+    if isinstance(material, MaterialSet):
+        return material
+    if isinstance(material, list | tuple):
+        return MaterialSet(material)
+    return MaterialSet([material])  # type: ignore[list-item]

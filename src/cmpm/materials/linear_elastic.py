@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -27,6 +28,8 @@ class LinearElastic:
     E: float
     nu: float
     name: str = "linear_elastic"
+    symmetric_tangent: ClassVar[bool] = True
+    linear: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         require_positive("E", self.E)
@@ -53,12 +56,17 @@ class LinearElastic:
         D[3, 3] = mu
         return D
 
-    def tangent(self, stress: FloatArray, state: dict[str, FloatArray]) -> FloatArray:
+    def elastic_tangent(self) -> FloatArray:
         """The constant (4, 4) elastic matrix."""
         return self.D
 
+    def initial_state(self, n: int) -> dict[str, FloatArray]:
+        """No history variables."""
+        return {}
+
     def update(
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
-    ) -> tuple[FloatArray, dict[str, FloatArray]]:
-        """σ + D Δε, shape (n, 4); the state is returned unchanged."""
-        return stress + dstrain @ self.D.T, state
+    ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
+        """σ + D Δε (n, 4), the state unchanged, and the tangent D (4, 4)."""
+        D = self.D
+        return stress + dstrain @ D.T, state, D

@@ -112,6 +112,7 @@ class ColumnCase:
             recovery_options=opts,
             rhs=self.rhs,
             integration=self.integration,
+            solution="paper",
         )
 
 

@@ -52,6 +52,7 @@ class CylinderCase:
     cmpm_q8: str = "serendipity8"
     bc: str = "grid"
     solver: str = "superlu"
+    solution: str = "paper"
     basis: str = "standard"
     integration: str = "mp"
 
@@ -99,6 +100,7 @@ class CylinderCase:
             recovery_options=options,
             solver=self.solver,
             integration=self.integration,
+            solution=self.solution,
         )
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib.util
 import logging
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -25,52 +26,81 @@ from ..errors import CmpmInputError, SolverError, did_you_mean
 log = logging.getLogger(__name__)
 
 
-def _superlu(
-    K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None, tol: float = 1e-12
-) -> FloatArray:
+class Factorization:
+    """A factorised (or preconditioned) matrix: ``solve(f)`` may be called many times.
+
+    Attributes
+    ----------
+    name : the solver actually used.
+    symmetric : whether the matrix was declared symmetric.
+    shape : the matrix shape.
+    """
+
+    def __init__(self, K: sp.csr_matrix, name: str, symmetric: bool, apply: Callable[..., Any]):
+        self.K = K
+        self.name = name
+        self.symmetric = symmetric
+        self.shape = K.shape
+        self._apply = apply
+
+    def solve(self, f: FloatArray) -> tuple[FloatArray, float]:
+        """u with K u = f and the relative residual ‖K u − f‖ / ‖f‖ (checked, see module)."""
+        u = np.asarray(self._apply(f))
+        norm_f = float(np.linalg.norm(f))
+        r = float(np.linalg.norm(self.K @ u - f))
+        res = r / norm_f if norm_f > 0 else r
+        if not np.all(np.isfinite(u)):
+            raise SolverError(f"solver {self.name!r} returned non-finite values (singular system?)")
+        return u, res
+
+
+def _superlu(K: sp.csr_matrix, symmetric: bool, modes: FloatArray | None, tol: float) -> Any:
     # MMD on AᵀA+A is 1.5-2x faster than the default COLAMD for these SPD stiffness
-    # matrices (measured on this machine, see benchmarks/step_timing.py)
+    # matrices (measured on this machine, see benchmarks/step_timing.py); a non-symmetric
+    # (Petrov-Galerkin or non-associated) tangent keeps SuperLU's default COLAMD
     try:
-        lu = spla.splu(K.tocsc(), permc_spec="MMD_AT_PLUS_A")
+        lu = spla.splu(K.tocsc(), permc_spec="MMD_AT_PLUS_A" if symmetric else "COLAMD")
     except RuntimeError as exc:
         raise SolverError(
             f"stiffness matrix is singular ({exc}); check that the body is restrained "
             "(boundary conditions) and that every active node carries stiffness"
         ) from None
-    return np.asarray(lu.solve(f))
+    return lu.solve
 
 
-def _cholmod(
-    K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None, tol: float = 1e-12
-) -> FloatArray:
+def _cholmod(K: sp.csr_matrix, symmetric: bool, modes: FloatArray | None, tol: float) -> Any:
     from sksparse.cholmod import cholesky  # type: ignore[import-not-found]
 
-    return np.asarray(cholesky(K.tocsc())(f))
+    return cholesky(K.tocsc())
 
 
-def _pardiso(
-    K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None, tol: float = 1e-12
-) -> FloatArray:
+def _pardiso(K: sp.csr_matrix, symmetric: bool, modes: FloatArray | None, tol: float) -> Any:
     import pypardiso  # type: ignore[import-not-found]
 
-    return np.asarray(pypardiso.spsolve(K.tocsr(), f))
+    A = K.tocsr()
+    return lambda f: pypardiso.spsolve(A, f)
 
 
-def _pyamg(
-    K: sp.csr_matrix, f: FloatArray, modes: FloatArray | None = None, tol: float = 1e-12
-) -> FloatArray:
+def _pyamg(K: sp.csr_matrix, symmetric: bool, modes: FloatArray | None, tol: float) -> Any:
     import pyamg  # type: ignore[import-not-found]
 
     # the rigid-body modes as near-null space make smoothed aggregation effective for
-    # elasticity (about 2.5x fewer CG iterations than the default constant vector)
-    ml = pyamg.smoothed_aggregation_solver(K.tocsr(), B=modes, symmetry="symmetric")
-    residuals: list[float] = []
-    x = ml.solve(f, tol=tol, accel="cg", maxiter=1000, residuals=residuals)
-    return np.asarray(x)
+    # elasticity (about 2.5x fewer CG iterations than the default constant vector); CG
+    # needs a symmetric matrix, GMRES takes the others
+    ml = pyamg.smoothed_aggregation_solver(
+        K.tocsr(), B=modes, symmetry="symmetric" if symmetric else "nonsymmetric"
+    )
+    accel = "cg" if symmetric else "gmres"
+
+    def apply(f: FloatArray) -> FloatArray:
+        residuals: list[float] = []
+        return np.asarray(ml.solve(f, tol=tol, accel=accel, maxiter=1000, residuals=residuals))
+
+    return apply
 
 
 _MODULE = {"superlu": "scipy", "cholmod": "sksparse", "pardiso": "pypardiso", "pyamg": "pyamg"}
-LINEAR_SOLVERS: dict[str, Callable[..., FloatArray]] = {
+LINEAR_SOLVERS: dict[str, Callable[..., Any]] = {
     "superlu": _superlu,
     "cholmod": _cholmod,
     "pardiso": _pardiso,
@@ -102,22 +132,56 @@ def resolve_solver(name: str) -> str:
     return name
 
 
+#: solvers that need a symmetric matrix (Cholesky, CG)
+SYMMETRIC_ONLY = ("cholmod",)
+
+
+def factorize(
+    K: sp.spmatrix,
+    solver: str = "superlu",
+    symmetric: bool = True,
+    modes: FloatArray | None = None,
+    tolerance: float = 1e-12,
+) -> Factorization:
+    """Factorise K once for many right-hand sides.
+
+    Parameters
+    ----------
+    K : (m, m) sparse matrix.
+    solver : name from :data:`LINEAR_SOLVERS` or ``"auto"``.
+    symmetric : whether K is symmetric.  A non-symmetric K is never given to Cholesky or
+        CG: ``cholmod`` falls back to SuperLU (with a log message), ``pyamg`` uses GMRES,
+        ``pardiso`` is the general solver in both cases.
+    modes : (m, k) near-null-space vectors (rigid-body modes) for ``pyamg``.
+    tolerance : relative residual of the iterative solver (direct solvers ignore it).
+    """
+    name = resolve_solver(solver)
+    if not symmetric and name in SYMMETRIC_ONLY:
+        log.info("solver %r needs a symmetric matrix: using superlu for this one", name)
+        name = "superlu"
+    A = sp.csr_matrix(K)
+    return Factorization(A, name, symmetric, LINEAR_SOLVERS[name](A, symmetric, modes, tolerance))
+
+
+def check_residual(name: str, res: float, tolerance: float) -> None:
+    """Refuse a solve whose relative residual exceeds :data:`RESIDUAL_LIMIT`."""
+    if res > max(RESIDUAL_LIMIT, 100.0 * tolerance):
+        raise SolverError(
+            f"solver {name!r} left a relative residual of {res:.2e}: the stiffness is singular "
+            "or nearly so (is the body supported against rigid motion? do some cells hold too "
+            "few points?)"
+        )
+
+
 def solve_linear(
     K: sp.spmatrix,
     f: FloatArray,
     solver: str = "superlu",
     modes: FloatArray | None = None,
     tolerance: float = 1e-12,
+    symmetric: bool = True,
 ) -> tuple[FloatArray, float]:
-    """Solve the SPD system K u = f.
-
-    Parameters
-    ----------
-    K : (m, m) sparse matrix.
-    f : (m,) right-hand side.
-    solver : name from :data:`LINEAR_SOLVERS` or ``"auto"``.
-    modes : (m, k) near-null-space vectors (rigid-body modes) for the iterative solver.
-    tolerance : relative residual of the iterative solver (direct solvers ignore it).
+    """Solve K u = f once (see :func:`factorize`).
 
     Returns
     -------
@@ -126,17 +190,7 @@ def solve_linear(
     """
     if K.shape[0] == 0:
         return np.zeros(0), 0.0
-    name = resolve_solver(solver)
-    K = sp.csr_matrix(K)
-    u = LINEAR_SOLVERS[name](K, f, modes, tolerance)
-    norm_f = float(np.linalg.norm(f))
-    res = float(np.linalg.norm(K @ u - f)) / norm_f if norm_f > 0 else float(np.linalg.norm(K @ u))
-    if not np.all(np.isfinite(u)):
-        raise SolverError(f"solver {name!r} returned non-finite values (singular system?)")
-    if res > max(RESIDUAL_LIMIT, 100.0 * tolerance):
-        raise SolverError(
-            f"solver {name!r} left a relative residual of {res:.2e}: the stiffness is singular "
-            "or nearly so (is the body supported against rigid motion? do some cells hold too "
-            "few points?)"
-        )
+    fac = factorize(K, solver, symmetric, modes, tolerance)
+    u, res = fac.solve(f)
+    check_residual(fac.name, res, tolerance)
     return u, res

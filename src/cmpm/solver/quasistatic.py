@@ -1,33 +1,48 @@
-"""The quasi-static implicit MPM step (spec §2.4), readable on one page.
+"""The quasi-static implicit MPM driver, readable on one page.
 
-Each step: locate points → basis interactions → stiffness (kconst cached | knon) → loads
-and constraints → one constrained sparse solve → recovery functions → strain increment
-and stress update at the points → position and volume update with the basis functions.
-The grid keeps no state between steps.
+For each step n (a load or displacement increment, factor s = ``problem.scale[n-1]``),
+from the committed state:
+
+1. locate the points, form the basis interactions and the strain operator's;
+2. the external force at load factor λ + s, the prescribed increments, the surface
+   conditions, eliminated by one :class:`~cmpm.constraints.StepConstraints`;
+3. Newton (:mod:`cmpm.solver.newton`): r = f_ext − f_int, tangent, solve, line search,
+   until the residual is small; without convergence the increment is halved and redone
+   from the committed state (``max_cutbacks`` times), then the run fails;
+4. commit: positions, volumes, domains, markers, stresses, state, λ.
+
+``Settings(solution="paper")`` replaces 2-3 by one linear solve per step on the
+incremental right-hand side (González Acosta et al. 2017), for linear elasticity only.
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field, replace
 
 import numpy as np
-import scipy.sparse as sp
 
 from .._types import BoolArray, FloatArray, IntArray
-from ..assembly import body_force, gauss_internal_force, internal_force
-from ..basis.base import BASES, Basis, Interactions
-from ..basis.standard import StandardBasis
-from ..constraints import SurfaceDisplacement, solve_constrained
+from ..assembly import gauss_internal_force, internal_force
+from ..basis.base import Interactions
+from ..constraints import StepConstraints, solve_constrained
 from ..errors import CmpmInputError, SolverError
-from ..grid.structured import PointsOutsideGridError, StructuredGrid
-from ..kinematics import Kinematics
-from ..loads import SurfaceTraction
 from ..points import MaterialPoints
 from ..problem import Problem, Settings
-from ..recovery.base import RECOVERIES, RecoveryContext
-from ..stiffness import STIFFNESS
+from ..recovery.base import RecoveryContext
+from .newton import IncrementSystem, NotConverged, solve_increment
+from .step import (
+    Clock,
+    Method,
+    PointsInvertedError,
+    begin_step,
+    external_force,
+    marker_interactions,
+    move_markers,
+    new_points,
+    prescribed,
+    surface_constraints,
+)
 
 
 @dataclass
@@ -42,8 +57,17 @@ class StepResult:
     dstrain, dstress : (n_mp, 4) increments of the step.
     stress : (n_mp, 4) stress at the end of the step [kPa].
     du : (n_node, 2) nodal displacement increments [m]; known : (n_node,) bool.
+    n_unknowns : free DOFs of the (last) system; residual : Newton's final relative
+        residual (paper mode: the linear solve's).
     surfaces : per SurfaceDisplacement, (m, 2) marker positions at the start of the step,
         and ``surface_du`` the interpolated increments there.
+    load_factor : λ reached (Σ of the step factors so far).
+    iterations : Newton iterations (all sub-steps); 1 in paper mode.
+    history : relative residual after every iteration.
+    substeps : increments the step was done in (> 1 after cut-backs).
+    reactions : (n_node, 2) forces the prescribed-DOF supports exert on the body at the
+        end of the step [kN, kN/rad]; ``surface_reactions`` per SurfaceDisplacement the
+        (m,) marker forces.  None in paper mode (no equilibrium is formed).
     timings : seconds per phase.
     """
 
@@ -61,6 +85,12 @@ class StepResult:
     surfaces: list[FloatArray] = field(default_factory=list)
     surface_du: list[FloatArray] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
+    load_factor: float = 0.0
+    iterations: int = 1
+    history: list[float] = field(default_factory=list)
+    substeps: int = 1
+    reactions: FloatArray | None = None
+    surface_reactions: list[FloatArray] | None = None
 
 
 @dataclass
@@ -83,22 +113,50 @@ class RunState:
     points : the material points after that step.
     surface_markers, traction_markers : current marker positions (m_i, 2) of the problem's
         surface conditions and tractions, in order.
+    load_factor : λ reached: the external load is λ × the problem's load pattern.
     """
 
     step: int
     points: MaterialPoints
     surface_markers: list[FloatArray]
     traction_markers: list[FloatArray]
+    load_factor: float = 0.0
 
     @classmethod
     def initial(cls, problem: Problem) -> RunState:
-        """The state before the first step."""
+        """The state before the first step (material state variables at virgin values)."""
+        points = problem.points.copy()
+        points.state = problem.materials.complete_state(points.material, points.state)
         return cls(
             0,
-            problem.points.copy(),
+            points,
             [s.markers.copy() for s in problem.surfaces],
             [t.markers.copy() for t in problem.tractions],
         )
+
+
+def steps(
+    problem: Problem, settings: Settings | None = None, state: RunState | None = None
+) -> Iterator[tuple[StepResult, RunState]]:
+    """Run the steps of ``problem`` one at a time (from ``state`` when resuming).
+
+    Yields each committed step's result and the state reached, so a caller can write
+    output and checkpoints without keeping every step in memory.  kconst is always
+    assembled from the problem's *initial* points, so a resumed run is bit-for-bit the
+    uninterrupted one.
+    """
+    settings = settings or Settings()
+    method = Method.prepare(problem, settings)
+    state = state or RunState.initial(problem)
+    for n in range(state.step + 1, problem.n_steps + 1):
+        assert problem.scale is not None
+        s = float(problem.scale[n - 1])
+        if settings.solution == "paper":
+            res, state = paper_step(problem, method, state, n, s)
+        else:
+            res, state = newton_step(problem, method, state, n, s, settings.max_cutbacks)
+        state = replace(state, step=n)
+        yield res, state
 
 
 def run(
@@ -107,248 +165,178 @@ def run(
     on_step: Callable[[StepResult, RunState], None] | None = None,
     state: RunState | None = None,
 ) -> Result:
-    """Run the steps of ``problem`` (from ``state`` when resuming).
+    """Run every step of ``problem`` and keep their results (see :func:`steps`).
 
-    ``on_step(result, state)`` is called after each committed step with the state reached,
-    so a caller can write output and checkpoints.  kconst is always assembled from the
-    problem's *initial* points, so a resumed run is bit-for-bit the uninterrupted one.
+    ``on_step(result, state)`` is called after each committed step.
     """
     settings = settings or Settings()
-    grid, kin, material = problem.grid, problem.kinematics, problem.material
-    basis = BASES.get(settings.basis)
-    basis.supports(grid)
-    if "domain" in basis.requires and not np.all(np.abs(np.linalg.det(problem.points.domain)) > 0):
-        raise CmpmInputError(
-            "basis",
-            settings.basis,
-            "needs point domains (MaterialPoints.domain): create the points with "
-            "MaterialPoints.fill or pass domain=(n, 2, 2) half-side vectors",
-        )
-    recovery = RECOVERIES.get(settings.recovery, **settings.recovery_options)
-    stiffness = STIFFNESS.get(settings.stiffness_strategy)
-    state = state or RunState.initial(problem)
-    points = state.points.copy()
-    surfaces = [
-        SurfaceDisplacement(m.copy(), s.component, s.increment)
-        for s, m in zip(problem.surfaces, state.surface_markers, strict=True)
-    ]
-    tractions = [
-        SurfaceTraction(m.copy(), t.weights.copy(), t.traction.copy(), t.follow)
-        for t, m in zip(problem.tractions, state.traction_markers, strict=True)
-    ]
-    stiffness.prepare(grid, problem.points, kin, material, basis)
-    assert problem.scale is not None
-    results = []
-    for n in range(state.step + 1, problem.n_steps + 1):
-        clock = _Clock()
-        try:
-            loc = grid.locate(points.position)  # 1. locate
-        except PointsOutsideGridError as exc:
-            if n == 1:
-                raise  # the user's initial points: an input error
-            raise SolverError(
-                f"step {n}: {len(exc.indices)} material point(s) left the grid (first #"
-                f"{exc.indices[0]}); enlarge the grid, or check the supports (a body without "
-                "enough supports has a singular stiffness)"
-            ) from None
-        clock.lap("locate")
-        inter = basis.interactions(
-            grid, points.position, loc.cell, loc.local, basis.geometry(points)
-        )
-        clock.lap("basis")
-        K, active_nodes, _ = stiffness.matrix(grid, points, loc, inter, kin, material)
-        # markers use the FE functions of a cell only if all its nodes carry stiffness
-        active_cells = np.all(active_nodes[grid.cells], axis=1)
-        clock.lap("assembly")
-        s = problem.scale[n - 1]  # 4. loads and boundary conditions
-        trac = [(t, _marker_interactions(grid, t.markers, active_cells, basis)) for t in tractions]
-        f_unit = _external_force(problem, inter, points, trac)
-        f = s * f_unit
-        if settings.rhs == "equilibrium":  # r = f_ext^{n+1} − f_int^n
-            if settings.integration == "gauss":
-                f_int = gauss_internal_force(
-                    grid, kin, inter, loc.cell, points.stress, points.volume
-                )
-            else:
-                f_int = internal_force(
-                    inter, kin, points.position, points.stress, points.volume, grid.n_nodes
-                )
-            f = f + float(np.sum(problem.scale[: n - 1])) * f_unit - f_int.ravel()
-        fixed, values = _prescribed(problem, s)
-        C, g, rows = _surface_constraints(grid, surfaces, active_cells, basis, s)
-        clock.lap("loads")
-        sol = solve_constrained(
-            K, f, fixed, values, active_nodes, C, g, settings.solver, grid.nodes, settings.tolerance
-        )
-        clock.lap("solve")
-        ctx = RecoveryContext(
-            grid, kin, inter, points.position, points.volume, loc, sol.known, sol.du
-        )
-        dstrain = recovery.strain(ctx)  # 5. recovery
-        stress, mat_state = material.update(points.stress, dstrain, points.state)  # 6. stress
-        du_p = inter.gather(sol.du)
-        ratio = _volume_ratio(settings, kin, inter, du_p, points.position, dstrain, n)  # 8.
-        start = points.position
-        new = MaterialPoints(
-            start + inter.interpolate(sol.du),  # 7. position, basis functions (spec A11)
-            points.volume * ratio,
-            stress,
-            points.strain + dstrain,
-            points.material,
-            mat_state,
-            points.mass,
-            basis.update_domain(points.domain, np.einsum("pki,pkj->pij", du_p, inter.dN)),
-            points.corners,
-        )
-        new = basis.advect(grid, new, sol.du)  # CPDI2: corners move, x_p is their centroid
-        marker_start = [m.markers.copy() for m in surfaces]
-        marker_du = [r.interpolate(sol.du) for r in rows]
-        for m, d in zip(surfaces, marker_du, strict=True):
-            m.markers = m.markers + d
-        for t, tint in trac:  # traction markers follow the material too (unless fixed)
-            if t.follow:
-                t.markers = t.markers + tint.interpolate(sol.du)
-        clock.lap("recovery_update")
-        res = StepResult(
-            n,
-            start,
-            loc.cell,
-            dstrain,
-            stress - points.stress,
-            stress,
-            sol.du,
-            sol.known,
-            sol.n_unknowns,
-            sol.residual,
-            sol.ignored_prescribed,
-            marker_start,
-            marker_du,
-            clock.laps,
-        )
-        points = new  # commit
+    results, last = [], state
+    for res, last in steps(problem, settings, state):
         results.append(res)
-        state = RunState(
-            n, points, [m.markers.copy() for m in surfaces], [t.markers.copy() for t in tractions]
-        )
         if on_step is not None:
-            on_step(res, state)
-    return Result(results, points, settings, state)
+            on_step(res, last)
+    final = last.points if last is not None else problem.points.copy()
+    return Result(results, final, settings, last)
 
 
-# -- helpers ------------------------------------------------------------------------------
-def _volume_ratio(
-    settings: Settings,
-    kin: Kinematics,
-    inter: Interactions,
-    du_p: FloatArray,
-    position: FloatArray,
-    dstrain: FloatArray,
-    step: int,
-) -> FloatArray:
-    """V^{n+1}/V^n: det ΔF (with the hoop stretch) or 1 + tr Δε (spec A12); (n,)."""
-    if settings.volume_update == "det_f":
-        ratio = kin.det_increment_gradient(inter.N, inter.dN, du_p, position)
+# -- Newton ---------------------------------------------------------------------------------
+def newton_step(
+    problem: Problem, method: Method, state: RunState, n: int, s: float, cuts: int
+) -> tuple[StepResult, RunState]:
+    """One step by Newton iterations; halves the increment up to ``cuts`` times."""
+    try:
+        return newton_increment(problem, method, state, n, s)
+    except (NotConverged, PointsInvertedError) as exc:
+        if cuts == 0:
+            lam = state.load_factor + s
+            raise SolverError(
+                f"step {n}: no equilibrium at load factor {lam:.6g} (increment {s:.3g} after "
+                f"{method.settings.max_cutbacks} cut-backs): {exc}"
+            ) from None
+    first, mid = newton_step(problem, method, state, n, 0.5 * s, cuts - 1)
+    second, end = newton_step(problem, method, mid, n, 0.5 * s, cuts - 1)
+    return _join(first, second), end
+
+
+def newton_increment(
+    problem: Problem, method: Method, state: RunState, n: int, s: float
+) -> tuple[StepResult, RunState]:
+    """One increment of factor ``s`` to equilibrium, committed (raises NotConverged)."""
+    grid, kin, points = problem.grid, problem.kinematics, state.points
+    clock = Clock()
+    setup = begin_step(problem, method, points, state.surface_markers, state.traction_markers, n)
+    inter, loc = setup.basis, setup.location
+    fixed_K = None
+    if method.settings.stiffness == "kconst":  # the initial FE stiffness, a fixed tangent
+        fixed_K, active_nodes, _ = method.stiffness.matrix(
+            grid, points, loc, inter, kin, method.materials
+        )
     else:
-        ratio = 1.0 + dstrain[:, 0] + dstrain[:, 1] + dstrain[:, 2]
-    if not np.all(ratio > 0):
-        bad = int(np.count_nonzero(~(ratio > 0)))
-        raise SolverError(
-            f"step {step}: {bad} material point(s) inverted (det ΔF <= 0); the step is too "
-            "large for the discretisation or the stiffness is near-singular"
-        )
-    return ratio
+        active_nodes = inter.touched_nodes(grid.n_nodes)
+    active_cells = np.all(active_nodes[grid.cells], axis=1)
+    strain = method.strain_operator.interactions(grid, inter, points.position, loc, active_nodes)
+    clock.lap("basis")
+    trac = [(t, marker_interactions(grid, t.markers, active_cells)) for t in setup.tractions]
+    lam = state.load_factor + s
+    f_ext = lam * external_force(problem, inter, points, trac)
+    dofs, values = prescribed(problem, s)
+    C, g, rows = surface_constraints(grid, setup.surfaces, active_cells, s)
+    con = StepConstraints(grid.n_dofs, dofs, values, active_nodes, C, g)
+    _check_strain_operator(method, strain, con, n)
+    clock.lap("loads")
+    system = IncrementSystem(grid, kin, method, points, inter, strain, f_ext, fixed_K)
+    eq = solve_increment(system, con, f"step {n}, load factor {lam:.6g}")
+    clock.lap("newton")
+    t = eq.trial
+    du = t.du.reshape(-1, 2)
+    new = new_points(method, grid, kin, points, inter, du, t.dstrain, t.stress, t.state, n)
+    start, incr, trac_new = move_markers(setup.surfaces, rows, trac, du)
+    clock.lap("update")
+    split = np.cumsum([m.shape[0] for m in start])[:-1]
+    res = StepResult(
+        n, points.position, loc.cell, t.dstrain, t.stress - points.stress, t.stress, du,
+        active_nodes.copy(), con.n_unknowns, eq.history[-1], con.ignored_prescribed, start,
+        incr, clock.laps, lam, eq.iterations, eq.history, 1, eq.reactions,
+        np.split(eq.multipliers, split) if start else [],
+    )  # fmt: skip
+    end = RunState(
+        state.step, new, [m + d for m, d in zip(start, incr, strict=True)], trac_new, lam
+    )
+    return res, end
 
 
-class _Clock:
-    def __init__(self) -> None:
-        self.t = time.perf_counter()
-        self.laps: dict[str, float] = {}
-
-    def lap(self, name: str) -> None:
-        now = time.perf_counter()
-        self.laps[name] = self.laps.get(name, 0.0) + now - self.t
-        self.t = now
-
-
-def _external_force(
-    problem: Problem,
-    inter: Interactions,
-    points: MaterialPoints,
-    tractions: list[tuple[SurfaceTraction, Interactions]],
-) -> FloatArray:
-    """Unscaled load increment (n_dof,): body force, gravity, nodal loads, tractions."""
-    n_nodes = problem.grid.n_nodes
-    f = np.zeros((n_nodes, 2))
-    if np.any(problem.body_force):
-        f += body_force(inter, problem.body_force, points.volume, n_nodes)
-    if np.any(problem.gravity):
-        f += body_force(inter, problem.gravity, points.mass, n_nodes)  # m_p g, mass conserved
-    for load in problem.loads:
-        np.add.at(f[:, load.component], np.asarray(load.nodes, dtype=np.intp), load.increment)
-    for trac, tint in tractions:
-        w = trac.weights * problem.kinematics.weight(trac.markers)  # × r per radian
-        f += tint.scatter(np.outer(w, trac.traction), n_nodes)
-    return f.ravel()
+def _check_strain_operator(
+    method: Method, strain: Interactions, con: StepConstraints, step: int
+) -> None:
+    """Refuse a strain operator that leaves free DOFs out of every strain (singular K)."""
+    used = strain.touched_nodes(con.active_nodes.size)
+    free_nodes = np.unique(con.free // 2)
+    left = free_nodes[~used[free_nodes]]
+    if left.size == 0:
+        return
+    st = method.settings
+    hint = (
+        "; the 8-node sub-region form never uses mid-side nodes: set the cmpm q8 option to "
+        "'quartic17'"
+        if st.recovery == "cmpm" and st.recovery_options.get("q8", "serendipity8") == "serendipity8"
+        else ""
+    )
+    msg = (
+        f"leaves {left.size} node(s) with free DOFs (first #{left[0]}) out of every strain, so the "
+        f"tangent is singular and the strain cannot drive the material{hint}"
+    )
+    if step == 1:
+        raise CmpmInputError("recovery", st.recovery, msg)
+    raise SolverError(f"step {step}: recovery {st.recovery!r} {msg}")
 
 
-def _prescribed(problem: Problem, s: float) -> tuple[IntArray, FloatArray]:
-    dofs, vals = [], []
-    for bc in problem.displacements:
-        nodes = np.asarray(bc.nodes, dtype=np.intp)
-        dofs.append(2 * nodes + bc.component)
-        vals.append(s * bc.values())
-    if not dofs:
-        return np.zeros(0, dtype=np.intp), np.zeros(0)
-    return np.concatenate(dofs), np.concatenate(vals)
+def _join(a: StepResult, b: StepResult) -> StepResult:
+    """One step result from two consecutive sub-steps."""
+    timings = {k: a.timings.get(k, 0.0) + b.timings.get(k, 0.0) for k in {*a.timings, *b.timings}}
+    return replace(
+        b,
+        position=a.position,
+        cell=a.cell,
+        dstrain=a.dstrain + b.dstrain,
+        dstress=a.dstress + b.dstress,
+        du=a.du + b.du,
+        known=a.known & b.known,
+        surfaces=a.surfaces,
+        surface_du=[x + y for x, y in zip(a.surface_du, b.surface_du, strict=True)],
+        timings=timings,
+        iterations=a.iterations + b.iterations,
+        history=a.history + b.history,
+        substeps=a.substeps + b.substeps,
+    )
 
 
-def _marker_interactions(
-    grid: StructuredGrid, markers: FloatArray, active_cells: BoolArray, basis: Basis
-) -> Interactions:
-    """Basis functions at surface markers (spec §2.5).
-
-    The functions are those of the cell holding the marker when all of its nodes carry
-    stiffness, else of the nearest such cell in the same cell row or column, extrapolated to
-    the marker (a material surface moving off the nodes where it was loaded).
-    """
-    act = active_cells.reshape(grid.ny, grid.nx)
-    loc = grid.locate(markers)
-    dist_x = np.abs(np.arange(grid.nx)[None, :] - loc.ex[:, None]).astype(float)
-    dist_x[~act[loc.ey]] = np.inf  # (m, nx) along the marker's row
-    dist_y = np.abs(np.arange(grid.ny)[None, :] - loc.ey[:, None]).astype(float)
-    dist_y[~act[:, loc.ex].T] = np.inf  # (m, ny) along the marker's column
-    bx, by = np.argmin(dist_x, axis=1), np.argmin(dist_y, axis=1)
-    dx, dy = dist_x[np.arange(len(bx)), bx], dist_y[np.arange(len(by)), by]
-    if np.any(~np.isfinite(np.minimum(dx, dy))):
-        raise SolverError(
-            "a surface marker has no cell with material in its row or column; "
-            "the loaded surface has left the material"
-        )
-    use_row = dx <= dy
-    ex = np.where(use_row, bx, loc.ex)
-    ey = np.where(use_row, loc.ey, by)
-    local = grid.local_coordinates(markers, ex, ey)
-    # markers carry no domain: the surface is interpolated with the cells' FE functions
-    return StandardBasis().interactions(grid, markers, ey * grid.nx + ex, local)
-
-
-def _surface_constraints(
-    grid: StructuredGrid,
-    surfaces: list[SurfaceDisplacement],
-    active_cells: BoolArray,
-    basis: Basis,
-    s: float,
-) -> tuple[sp.csr_matrix | None, FloatArray | None, list[Interactions]]:
-    """Rows Σ_a N_a(x_m) Δu_{c,a} = δ for every surface marker (spec §2.5)."""
-    if not surfaces:
-        return None, None, []
-    blocks, g, inters = [], [], []
-    for surf in surfaces:
-        inter = _marker_interactions(grid, surf.markers, active_cells, basis)
-        m = surf.markers.shape[0]
-        rows = np.repeat(np.arange(m), inter.node.shape[1])
-        cols = (2 * inter.node + surf.component).ravel()
-        blocks.append(sp.csr_matrix((inter.N.ravel(), (rows, cols)), shape=(m, grid.n_dofs)))
-        g.append(np.full(m, s * surf.increment))
-        inters.append(inter)
-    return sp.vstack(blocks).tocsr(), np.concatenate(g), inters
+# -- the paper's one-solve step ---------------------------------------------------------------
+def paper_step(
+    problem: Problem, method: Method, state: RunState, n: int, s: float
+) -> tuple[StepResult, RunState]:
+    """One linear solve on the incremental right-hand side (linear elasticity)."""
+    grid, kin, settings, points = problem.grid, problem.kinematics, method.settings, state.points
+    clock = Clock()
+    setup = begin_step(problem, method, points, state.surface_markers, state.traction_markers, n)
+    loc, inter = setup.location, setup.basis
+    clock.lap("locate")
+    K, active_nodes, _ = method.stiffness.matrix(grid, points, loc, inter, kin, method.materials)
+    # markers use the FE functions of a cell only if all its nodes carry stiffness
+    active_cells = np.all(active_nodes[grid.cells], axis=1)
+    clock.lap("assembly")
+    trac = [(t, marker_interactions(grid, t.markers, active_cells)) for t in setup.tractions]
+    f_unit = external_force(problem, inter, points, trac)
+    f = s * f_unit
+    if settings.rhs == "equilibrium":  # r = f_ext^{n+1} − f_int^n
+        if settings.integration == "gauss":
+            f_int = gauss_internal_force(grid, kin, inter, loc.cell, points.stress, points.volume)
+        else:
+            f_int = internal_force(
+                inter, kin, points.position, points.stress, points.volume, grid.n_nodes
+            )
+        assert problem.scale is not None
+        f = f + float(np.sum(problem.scale[: n - 1])) * f_unit - f_int.ravel()
+    dofs, values = prescribed(problem, s)
+    C, g, rows = surface_constraints(grid, setup.surfaces, active_cells, s)
+    clock.lap("loads")
+    sol = solve_constrained(
+        K, f, dofs, values, active_nodes, C, g, settings.solver, grid.nodes, settings.tolerance
+    )
+    clock.lap("solve")
+    ctx = RecoveryContext(grid, kin, inter, points.position, points.volume, loc, sol.known, sol.du)
+    dstrain = method.recovery.strain(ctx)
+    stress, mat_state, _ = method.materials.update(
+        points.stress, dstrain, points.state, points.material
+    )
+    new = new_points(method, grid, kin, points, inter, sol.du, dstrain, stress, mat_state, n)
+    start, incr, trac_new = move_markers(setup.surfaces, rows, trac, sol.du)
+    clock.lap("recovery_update")
+    lam = state.load_factor + s
+    res = StepResult(
+        n, points.position, loc.cell, dstrain, stress - points.stress, stress, sol.du, sol.known,
+        sol.n_unknowns, sol.residual, sol.ignored_prescribed, start, incr, clock.laps, lam,
+    )  # fmt: skip
+    end = RunState(
+        state.step, new, [m + d for m, d in zip(start, incr, strict=True)], trac_new, lam
+    )
+    return res, end

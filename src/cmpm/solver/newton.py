@@ -1,0 +1,241 @@
+"""Newton–Raphson equilibrium iterations of one load increment.
+
+The residual is r(Δu) = f_ext^{n+1} − f_int(Δu) with
+
+  Δε_p = B*_p Δu                         (the strain operator: basis or CMPM composite)
+  σ_p, state_p, D_p = update(σ_p^n, Δε_p, state_p^n)   (always from the committed state)
+  f_int = Σ_p B_pᵀ σ_p V_p^n             (material-point integration, start-of-step
+                                          positions and volumes)
+
+and the consistent tangent K = ∂f_int/∂Δu = Σ_p B_pᵀ D_p B*_p V_p (Petrov–Galerkin when
+B* ≠ B).  Each iteration solves the reduced system of
+:class:`~cmpm.constraints.StepConstraints` (inhomogeneous at the first iteration), then a
+backtracking line search on the reduced residual norm.  Convergence: ‖Tᵀ r_f‖ /
+(‖f_ext‖ + ‖reactions‖) below the residual tolerance, or (from the second iteration) the
+correction ‖δu‖ / ‖Δu‖ below the correction tolerance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from .._types import FloatArray
+from ..assembly import internal_force, petrov_galerkin_stiffness
+from ..assembly import stiffness as assemble_stiffness
+from ..basis.base import Interactions
+from ..constraints import StepConstraints
+from ..errors import SolverError
+from ..grid.structured import StructuredGrid
+from ..kinematics import Kinematics
+from ..points import MaterialPoints
+from .linear import Factorization, check_residual, factorize
+from .step import Method
+
+#: Armijo constant and halvings of the backtracking line search
+ARMIJO = 1e-4
+MAX_HALVINGS = 8
+
+
+class NotConverged(SolverError):
+    """Newton did not converge within the iteration limit (the increment may be cut)."""
+
+    def __init__(self, message: str, history: list[float]) -> None:
+        super().__init__(message)
+        self.history = history
+
+
+@dataclass
+class Trial:
+    """The response of the points to a trial increment Δu (nothing is committed)."""
+
+    du: FloatArray  # (n_dof,)
+    dstrain: FloatArray  # (n, 4)
+    stress: FloatArray  # (n, 4)
+    state: dict[str, FloatArray]
+    D: FloatArray  # (4, 4) or (n, 4, 4)
+    f_int: FloatArray  # (n_dof,)
+    residual: FloatArray  # (n_dof,) f_ext − f_int
+
+
+@dataclass
+class Equilibrium:
+    """A converged increment."""
+
+    trial: Trial
+    iterations: int
+    history: list[float]
+    reactions: FloatArray  # (n_node, 2)
+    multipliers: FloatArray  # (m,)
+    linear_residual: float = 0.0
+    factorizations: int = 0
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class IncrementSystem:
+    """One increment's discretisation: residual and tangent at fixed geometry."""
+
+    grid: StructuredGrid
+    kinematics: Kinematics
+    method: Method
+    points: MaterialPoints  # committed state at the start of the increment
+    basis: Interactions  # test functions B (and the integration of f_int)
+    strain: Interactions  # trial functions B* of the strain operator
+    f_ext: FloatArray  # (n_dof,) total external force at the end of the increment
+    fixed_tangent: sp.csr_matrix | None = None  # kconst under Newton
+
+    @property
+    def petrov_galerkin(self) -> bool:
+        """Whether B* differs from B."""
+        return self.strain is not self.basis
+
+    @property
+    def symmetric(self) -> bool:
+        """Whether the tangent is symmetric."""
+        if self.fixed_tangent is not None:
+            return True
+        elastic = self.method.settings.tangent == "elastic"
+        return not self.petrov_galerkin and (elastic or self.method.materials.symmetric_tangent)
+
+    def evaluate(self, du: FloatArray) -> Trial:
+        """Strain, stress update from the committed state, internal force and residual."""
+        p, kin = self.points, self.kinematics
+        nodal = du.reshape(-1, 2)
+        dstrain = kin.strain(self.strain.N, self.strain.dN, self.strain.gather(nodal), p.position)
+        stress, state, D = self.method.materials.update(p.stress, dstrain, p.state, p.material)
+        f_int = internal_force(
+            self.basis, kin, p.position, stress, p.volume, self.grid.n_nodes
+        ).ravel()
+        return Trial(du, dstrain, stress, state, D, f_int, self.f_ext - f_int)
+
+    def tangent(self, trial: Trial) -> sp.csr_matrix:
+        """K = Σ_p B_pᵀ D_p B*_p V_p with the consistent or elastic D (or the fixed K)."""
+        if self.fixed_tangent is not None:
+            return self.fixed_tangent
+        p = self.points
+        D = (
+            trial.D
+            if self.method.settings.tangent == "consistent"
+            else self.method.materials.elastic_tangents(p.material)
+        )
+        if self.petrov_galerkin:
+            return petrov_galerkin_stiffness(
+                self.basis, self.strain, self.kinematics, p.position, D, p.volume,
+                self.grid.n_dofs,
+            )  # fmt: skip
+        return assemble_stiffness(
+            self.basis, self.kinematics, p.position, D, p.volume, self.grid.n_dofs, self.grid
+        )
+
+
+def relative_residual(system: IncrementSystem, con: StepConstraints, trial: Trial) -> float:
+    """‖Tᵀ r_f‖ / (‖f_ext‖ + ‖reactions‖ + ‖multipliers‖) (falls back to ‖f_int‖)."""
+    R, lam = con.reactions(trial.residual)
+    scale = float(np.linalg.norm(system.f_ext) + np.linalg.norm(R) + np.linalg.norm(lam))
+    if scale == 0.0:
+        scale = float(np.linalg.norm(trial.f_int))
+    norm = con.residual_norm(trial.residual)
+    return norm / scale if scale > 0 else norm
+
+
+def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -> Equilibrium:
+    """Iterate to equilibrium from Δu = 0; raises :class:`NotConverged`.
+
+    ``label`` names the increment in messages (step, load factor).
+    """
+    st = system.method.settings
+    trial = system.evaluate(np.zeros(system.grid.n_dofs))
+    history: list[float] = []
+    K: sp.csr_matrix | None = None
+    fac: Factorization | None = None
+    factorizations = 0
+    lin_res = 0.0
+    if not con.inhomogeneous:
+        res0 = relative_residual(system, con, trial)
+        if res0 <= st.residual_tolerance:  # already in equilibrium (a K0 state, a rest)
+            return _done(system, con, trial, 0, [res0], lin_res, 0)
+    for it in range(1, st.max_iterations + 1):
+        first = it == 1
+        refresh = st.refresh == "iteration" and system.fixed_tangent is None
+        if fac is None or refresh:
+            K = system.tangent(trial)
+            fac = _factor(system, con, K)
+            factorizations += 1
+        assert K is not None
+        rhs = con.reduce_vector(trial.residual, K, first)
+        v, lin_res = fac.solve(rhs)
+        check_residual(fac.name, lin_res, st.tolerance)
+        d = con.expand(v, first)
+        alpha, new = 1.0, system.evaluate(trial.du + d)
+        if st.line_search and not first:  # the first correction carries the prescribed values
+            alpha, new = _line_search(system, con, trial, d, new)
+        corr = alpha * float(np.linalg.norm(d)) / max(float(np.linalg.norm(new.du)), 1e-300)
+        trial = new
+        res = relative_residual(system, con, trial)
+        history.append(res)
+        if not np.isfinite(res):
+            break
+        if res <= st.residual_tolerance or (it >= 2 and corr <= st.correction_tolerance):
+            return _done(system, con, trial, it, history, lin_res, factorizations)
+    raise NotConverged(
+        f"{label}: Newton did not converge in {st.max_iterations} iterations; relative "
+        f"residuals {', '.join(f'{h:.2e}' for h in history)}",
+        history,
+    )
+
+
+def _factor(system: IncrementSystem, con: StepConstraints, K: sp.csr_matrix) -> Factorization:
+    """Factorise the reduced tangent; a fixed tangent's factor is reused across steps."""
+    st = system.method.settings
+    modes = con.rigid_modes(system.grid.nodes) if st.solver == "pyamg" else None
+    if system.fixed_tangent is None or con.T is not None:
+        return factorize(con.reduce_matrix(K), st.solver, system.symmetric, modes, st.tolerance)
+    cache = system.method.cache
+    key = con.free.tobytes()
+    if cache.get("fixed_key") != key:
+        cache["fixed_key"] = key
+        cache["fixed_factor"] = factorize(
+            con.reduce_matrix(K), st.solver, True, modes, st.tolerance
+        )
+    fac = cache["fixed_factor"]
+    assert isinstance(fac, Factorization)
+    return fac
+
+
+def _line_search(
+    system: IncrementSystem,
+    con: StepConstraints,
+    trial: Trial,
+    d: FloatArray,
+    full: Trial,
+) -> tuple[float, Trial]:
+    """Backtracking on φ(α) = ‖Tᵀ r_f(Δu + α d)‖: the first α with φ ≤ (1 − c α) φ(0),
+    else the best α tried."""
+    phi0 = con.residual_norm(trial.residual)
+    alpha, cand = 1.0, full
+    best = (con.residual_norm(full.residual), 1.0, full)
+    for _ in range(MAX_HALVINGS):
+        phi = con.residual_norm(cand.residual)
+        if np.isfinite(phi) and phi <= (1.0 - ARMIJO * alpha) * phi0:
+            return alpha, cand
+        if np.isfinite(phi) and phi < best[0]:
+            best = (phi, alpha, cand)
+        alpha *= 0.5
+        cand = system.evaluate(trial.du + alpha * d)
+    return best[1], best[2]
+
+
+def _done(
+    system: IncrementSystem,
+    con: StepConstraints,
+    trial: Trial,
+    iterations: int,
+    history: list[float],
+    lin_res: float,
+    factorizations: int,
+) -> Equilibrium:
+    R, lam = con.reactions(trial.residual)
+    return Equilibrium(trial, iterations, history, R.reshape(-1, 2), lam, lin_res, factorizations)

@@ -1,0 +1,298 @@
+"""What every step shares, whatever the solution mode: the resolved method, the set-up of
+a step (locate, interactions, loads, conditions) and the commit of its result.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from .._types import BoolArray, FloatArray, IntArray
+from ..assembly import body_force
+from ..basis.base import BASES, Basis, Interactions
+from ..basis.standard import StandardBasis
+from ..constraints import SurfaceDisplacement
+from ..errors import CmpmInputError, SolverError
+from ..grid.structured import Location, PointsOutsideGridError, StructuredGrid
+from ..kinematics import Kinematics
+from ..loads import SurfaceTraction
+from ..materials.base import MaterialSet
+from ..points import MaterialPoints
+from ..problem import Problem, Settings
+from ..recovery.base import RECOVERIES, InteractionRecovery, Recovery
+from ..stiffness import STIFFNESS, Stiffness
+
+
+@dataclass
+class Method:
+    """The strategies of a run, resolved and checked once before the first step."""
+
+    settings: Settings
+    basis: Basis
+    recovery: Recovery
+    stiffness: Stiffness
+    materials: MaterialSet
+    cache: dict[str, object] = field(default_factory=dict)
+
+    @classmethod
+    def prepare(cls, problem: Problem, settings: Settings) -> Method:
+        """Resolve the names of ``settings`` for ``problem`` and refuse what cannot run."""
+        grid = problem.grid
+        basis = BASES.get(settings.basis)
+        basis.supports(grid)
+        if "domain" in basis.requires and not np.all(
+            np.abs(np.linalg.det(problem.points.domain)) > 0
+        ):
+            raise CmpmInputError(
+                "basis",
+                settings.basis,
+                "needs point domains (MaterialPoints.domain): create the points with "
+                "MaterialPoints.fill or pass domain=(n, 2, 2) half-side vectors",
+            )
+        materials = problem.materials
+        if settings.solution == "paper" and not materials.linear:
+            names = sorted({m.name for m in materials.materials if not m.linear})
+            raise CmpmInputError(
+                "solution",
+                "paper",
+                "one linear solve per step is exact only for linear elasticity; material(s) "
+                f"{', '.join(names)} need solution = 'newton'",
+            )
+        method = cls(
+            settings,
+            basis,
+            RECOVERIES.get(settings.recovery, **settings.recovery_options),
+            STIFFNESS.get(settings.stiffness_strategy),
+            materials,
+        )
+        method.stiffness.prepare(grid, problem.points, problem.kinematics, materials, basis)
+        return method
+
+    @property
+    def strain_operator(self) -> InteractionRecovery:
+        """The recovery whose functions give the strain that drives the material (Newton)."""
+        return self.recovery  # type: ignore[return-value]
+
+
+@dataclass
+class StepSetup:
+    """The configuration a step starts from (fixed during its iterations)."""
+
+    location: Location
+    basis: Interactions
+    surfaces: list[SurfaceDisplacement]
+    tractions: list[SurfaceTraction]
+
+
+def begin_step(
+    problem: Problem,
+    method: Method,
+    points: MaterialPoints,
+    surface_markers: list[FloatArray],
+    traction_markers: list[FloatArray],
+    step: int,
+) -> StepSetup:
+    """Locate the points and form their basis interactions (steps 1-2)."""
+    grid = problem.grid
+    try:
+        loc = grid.locate(points.position)
+    except PointsOutsideGridError as exc:
+        if step == 1:
+            raise  # the user's initial points: an input error
+        raise SolverError(
+            f"step {step}: {len(exc.indices)} material point(s) left the grid (first #"
+            f"{exc.indices[0]}); enlarge the grid, or check the supports (a body without "
+            "enough supports has a singular stiffness)"
+        ) from None
+    inter = method.basis.interactions(
+        grid, points.position, loc.cell, loc.local, method.basis.geometry(points)
+    )
+    surfaces = [
+        SurfaceDisplacement(m.copy(), s.component, s.increment)
+        for s, m in zip(problem.surfaces, surface_markers, strict=True)
+    ]
+    tractions = [
+        SurfaceTraction(m.copy(), t.weights.copy(), t.traction.copy(), t.follow)
+        for t, m in zip(problem.tractions, traction_markers, strict=True)
+    ]
+    return StepSetup(loc, inter, surfaces, tractions)
+
+
+def new_points(
+    method: Method,
+    grid: StructuredGrid,
+    kinematics: Kinematics,
+    points: MaterialPoints,
+    inter: Interactions,
+    du: FloatArray,
+    dstrain: FloatArray,
+    stress: FloatArray,
+    state: dict[str, FloatArray],
+    step: int,
+) -> MaterialPoints:
+    """The points after a step with nodal increments ``du`` (n_node, 2) (steps 7-9).
+
+    Positions move with the basis functions (spec A11), volumes by det ΔF or 1 + tr Δε,
+    domains with ΔF, CPDI2 corners with the nodal motion.
+    """
+    du_p = inter.gather(du)
+    ratio = volume_ratio(method.settings, kinematics, inter, du_p, points.position, dstrain, step)
+    new = MaterialPoints(
+        points.position + inter.interpolate(du),
+        points.volume * ratio,
+        stress,
+        points.strain + dstrain,
+        points.material,
+        state,
+        points.mass,
+        method.basis.update_domain(points.domain, np.einsum("pki,pkj->pij", du_p, inter.dN)),
+        points.corners,
+    )
+    return method.basis.advect(grid, new, du)  # CPDI2: corners move, x_p is their centroid
+
+
+def move_markers(
+    surfaces: list[SurfaceDisplacement],
+    rows: list[Interactions],
+    tractions: list[tuple[SurfaceTraction, Interactions]],
+    du: FloatArray,
+) -> tuple[list[FloatArray], list[FloatArray], list[FloatArray]]:
+    """Surface markers follow the material; traction markers too unless fixed.
+
+    Returns the marker positions at the start, their increments, and the new traction
+    marker positions.
+    """
+    start = [m.markers.copy() for m in surfaces]
+    incr = [r.interpolate(du) for r in rows]
+    new_trac = [
+        t.markers + tint.interpolate(du) if t.follow else t.markers.copy() for t, tint in tractions
+    ]
+    return start, incr, new_trac
+
+
+def volume_ratio(
+    settings: Settings,
+    kin: Kinematics,
+    inter: Interactions,
+    du_p: FloatArray,
+    position: FloatArray,
+    dstrain: FloatArray,
+    step: int,
+) -> FloatArray:
+    """V^{n+1}/V^n: det ΔF (with the hoop stretch) or 1 + tr Δε (spec A12); (n,)."""
+    if settings.volume_update == "det_f":
+        ratio = kin.det_increment_gradient(inter.N, inter.dN, du_p, position)
+    else:
+        ratio = 1.0 + dstrain[:, 0] + dstrain[:, 1] + dstrain[:, 2]
+    if not np.all(ratio > 0):
+        bad = int(np.count_nonzero(~(ratio > 0)))
+        raise PointsInvertedError(
+            f"step {step}: {bad} material point(s) inverted (det ΔF <= 0); the step is too "
+            "large for the discretisation or the stiffness is near-singular"
+        )
+    return ratio
+
+
+class PointsInvertedError(SolverError):
+    """A step would turn material points inside out (det ΔF <= 0)."""
+
+
+class Clock:
+    """Seconds per named phase of a step."""
+
+    def __init__(self) -> None:
+        self.t = time.perf_counter()
+        self.laps: dict[str, float] = {}
+
+    def lap(self, name: str) -> None:
+        """Add the time since the last lap to ``name``."""
+        now = time.perf_counter()
+        self.laps[name] = self.laps.get(name, 0.0) + now - self.t
+        self.t = now
+
+
+def external_force(
+    problem: Problem,
+    inter: Interactions,
+    points: MaterialPoints,
+    tractions: list[tuple[SurfaceTraction, Interactions]],
+) -> FloatArray:
+    """Unscaled load increment (n_dof,): body force, gravity, nodal loads, tractions."""
+    n_nodes = problem.grid.n_nodes
+    f = np.zeros((n_nodes, 2))
+    if np.any(problem.body_force):
+        f += body_force(inter, problem.body_force, points.volume, n_nodes)
+    if np.any(problem.gravity):
+        f += body_force(inter, problem.gravity, points.mass, n_nodes)  # m_p g, mass conserved
+    for load in problem.loads:
+        np.add.at(f[:, load.component], np.asarray(load.nodes, dtype=np.intp), load.increment)
+    for trac, tint in tractions:
+        w = trac.weights * problem.kinematics.weight(trac.markers)  # × r per radian
+        f += tint.scatter(np.outer(w, trac.traction), n_nodes)
+    return f.ravel()
+
+
+def prescribed(problem: Problem, s: float) -> tuple[IntArray, FloatArray]:
+    """Prescribed DOFs and their increments for a step of factor ``s``."""
+    dofs, vals = [], []
+    for bc in problem.displacements:
+        nodes = np.asarray(bc.nodes, dtype=np.intp)
+        dofs.append(2 * nodes + bc.component)
+        vals.append(s * bc.values())
+    if not dofs:
+        return np.zeros(0, dtype=np.intp), np.zeros(0)
+    return np.concatenate(dofs), np.concatenate(vals)
+
+
+def marker_interactions(
+    grid: StructuredGrid, markers: FloatArray, active_cells: BoolArray
+) -> Interactions:
+    """Basis functions at surface markers (spec §2.5).
+
+    The functions are those of the cell holding the marker when all of its nodes carry
+    stiffness, else of the nearest such cell in the same cell row or column, extrapolated to
+    the marker (a material surface moving off the nodes where it was loaded).
+    """
+    act = active_cells.reshape(grid.ny, grid.nx)
+    loc = grid.locate(markers)
+    dist_x = np.abs(np.arange(grid.nx)[None, :] - loc.ex[:, None]).astype(float)
+    dist_x[~act[loc.ey]] = np.inf  # (m, nx) along the marker's row
+    dist_y = np.abs(np.arange(grid.ny)[None, :] - loc.ey[:, None]).astype(float)
+    dist_y[~act[:, loc.ex].T] = np.inf  # (m, ny) along the marker's column
+    bx, by = np.argmin(dist_x, axis=1), np.argmin(dist_y, axis=1)
+    dx, dy = dist_x[np.arange(len(bx)), bx], dist_y[np.arange(len(by)), by]
+    if np.any(~np.isfinite(np.minimum(dx, dy))):
+        raise SolverError(
+            "a surface marker has no cell with material in its row or column; "
+            "the loaded surface has left the material"
+        )
+    use_row = dx <= dy
+    ex = np.where(use_row, bx, loc.ex)
+    ey = np.where(use_row, loc.ey, by)
+    local = grid.local_coordinates(markers, ex, ey)
+    # markers carry no domain: the surface is interpolated with the cells' FE functions
+    return StandardBasis().interactions(grid, markers, ey * grid.nx + ex, local)
+
+
+def surface_constraints(
+    grid: StructuredGrid,
+    surfaces: list[SurfaceDisplacement],
+    active_cells: BoolArray,
+    s: float,
+) -> tuple[sp.csr_matrix | None, FloatArray | None, list[Interactions]]:
+    """Rows Σ_a N_a(x_m) Δu_{c,a} = δ for every surface marker (spec §2.5)."""
+    if not surfaces:
+        return None, None, []
+    blocks, g, inters = [], [], []
+    for surf in surfaces:
+        inter = marker_interactions(grid, surf.markers, active_cells)
+        m = surf.markers.shape[0]
+        rows = np.repeat(np.arange(m), inter.node.shape[1])
+        cols = (2 * inter.node + surf.component).ravel()
+        blocks.append(sp.csr_matrix((inter.N.ravel(), (rows, cols)), shape=(m, grid.n_dofs)))
+        g.append(np.full(m, s * surf.increment))
+        inters.append(inter)
+    return sp.vstack(blocks).tocsr(), np.concatenate(g), inters
