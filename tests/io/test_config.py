@@ -129,3 +129,43 @@ def test_method_and_solver_keys_reach_the_settings():
     assert (s.basis, s.recovery, s.integration, s.solver, s.tolerance) == (
         "cpdi", "dm_cmpm", "gauss", "pyamg", 1e-10)  # fmt: skip
     assert s.recovery_options["layers"] == 2 and s.stiffness_strategy == "knon_gauss"
+
+
+def _two_materials(**second):
+    raw = _raw()
+    raw["materials"] = [
+        {"name": "a", "type": "von_mises", "E": 1000.0, "nu": 0.0, "sigma_y": 50.0},
+        {"name": "b", "type": "von_mises", "E": 1000.0, "nu": 0.0, "sigma_y": 5.0, **second},
+    ]
+    raw["bodies"] = [
+        {"region": [0.0, 1.5625, 25.0, 50.0], "material": "a", "placement": "regular"},
+        {"region": [0.0, 1.5625, 0.0, 25.0], "material": "b", "placement": "regular"},
+    ]
+    raw["solver"] = {"mode": "newton"}
+    return raw
+
+
+def test_materials_differing_in_any_parameter_stay_distinct():
+    prob = config.build_problem(config.resolve(_two_materials()))
+    a, b = prob.materials.materials
+    assert (a.sigma_y, b.sigma_y) == (50.0, 5.0)
+    y = prob.points.position[:, 1]
+    assert set(prob.points.material[y > 25.0]) == {0} and set(prob.points.material[y < 25]) == {1}
+
+
+def test_newton_keys_reach_the_settings_and_bad_modes_name_the_key():
+    raw = _two_materials()
+    raw["solver"].update(max_iterations=7, line_search=False, tangent="elastic", refresh="step")
+    s = config.settings(config.resolve(raw))
+    assert (s.solution, s.max_iterations, s.line_search, s.tangent, s.refresh) == (
+        "newton", 7, False, "elastic", "step")  # fmt: skip
+    raw["solver"]["mode"] = "paper"
+    assert "solver.mode" in _error(raw) and "b need mode = 'newton'" in _error(raw)
+    raw = _raw()
+    raw["solver"] = {"mode": "newton"}
+    raw["method"]["recovery"] = "dm"
+    assert "method.recovery" in _error(raw)
+    raw["method"].update(recovery="standard", integration="gauss")
+    assert "method.integration" in _error(raw)
+    raw = _two_materials(sigma_y=-1.0)
+    assert "materials[1].sigma_y" in _error(raw)

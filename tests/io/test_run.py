@@ -63,6 +63,7 @@ def _long_case(tmp_path):
         "checkpoint_every = 5", "checkpoint_every = 1"
     )
     text = text.replace('formats = ["csv", "vtu"]', 'formats = ["csv"]')
+    text = text.replace('mode = "paper"', 'mode = "newton"')  # the load factor is run state
     p = tmp_path / "long.toml"
     p.write_text(text)
     return p
@@ -120,6 +121,7 @@ def test_kill_and_resume_is_bit_for_bit(tmp_path):
         assert np.array_equal(getattr(a.points, name), getattr(b.points, name)), name
     assert (ref / "points_00060.csv").read_bytes() == (out / "points_00060.csv").read_bytes()
     assert json.loads((out / "summary.json").read_text())["resumed_from"] == killed_at
+    assert (ref / "reactions.csv").read_bytes() == (out / "reactions.csv").read_bytes()
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT semantics")
@@ -193,5 +195,36 @@ def test_a_failing_run_is_marked_failed_and_never_looks_complete(tmp_path, capsy
     assert main(["run", str(p), "--out", str(out), "--no-progress"]) == 1
     err = capsys.readouterr().err
     assert "solver failed" in err and "Traceback" not in err
-    assert json.loads((out / "status.json").read_text())["status"] == "failed"
+    status = json.loads((out / "status.json").read_text())
+    assert status["status"] == "failed" and "singular" in status["message"]
     assert not (out / "summary.json").exists()
+
+
+def test_newton_run_writes_reactions_iterations_and_displacements(tmp_path):
+    """Plane-strain column under gravity with two materials (a von Mises layer that stays
+    elastic under its weight, a linear-elastic one): the base reaction is the weight."""
+    text = (ROOT / "examples" / "column.toml").read_text()
+    text = text.replace('mode = "paper"', 'mode = "newton"').replace("steps = 20", "steps = 4")
+    text = text.replace('formats = ["csv", "vtu"]', 'formats = ["csv"]')
+    text = text.replace(
+        '[[bodies]]\nregion = [0.0, 1.5625, 0.0, 50.0]\nmaterial = "soil"',
+        '[[materials]]\nname = "clay"\ntype = "von_mises"\nE = 1000.0\nnu = 0.0\n'
+        "sigma_y = 1000.0\ndensity = 0.08\n\n"
+        '[[bodies]]\nregion = [0.0, 1.5625, 25.0, 50.0]\nmaterial = "clay"\n'
+        'points_per_cell = 2\nplacement = "regular"\n\n'
+        '[[bodies]]\nregion = [0.0, 1.5625, 0.0, 25.0]\nmaterial = "soil"',
+    )
+    p = tmp_path / "two.toml"
+    p.write_text(text)
+    out = tmp_path / "o"
+    assert main(["run", str(p), "--out", str(out), "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert [s["iterations"] for s in summary["newton"]] == [1, 1, 1, 1]
+    rows = [line.split(",") for line in (out / "reactions.csv").read_text().splitlines()]
+    assert rows[0] == ["step", "boundary", "type", "side", "Fx", "Fy", "ux_mean", "uy_mean"]
+    bottom = [r for r in rows[1:] if r[3] == "bottom"]
+    weight = 0.08 * 10.0 * 1.5625 * 50.0
+    for k, r in enumerate(bottom, start=1):
+        assert abs(float(r[5]) - weight * k / 4) < 1e-9 * weight
+    header = (out / "points_00004.csv").read_text().splitlines()[0].split(",")
+    assert header[3:5] == ["u_x", "u_y"] and "eps_q" in header and "eps_p_1" in header

@@ -95,3 +95,79 @@ def test_optional_solvers_agree_with_superlu(name):
     )
     assert np.allclose(sol.du, ref.du, rtol=1e-8, atol=1e-10 * np.abs(ref.du).max())
     assert sol.residual < 1e-9
+
+
+@pytest.mark.parametrize("element", ["q4", "q8"])
+def test_reactions_and_multipliers_equal_the_kkt_solution(element, rng):
+    """StepConstraints: correction, Dirichlet reactions and surface multipliers of one
+    linear solve equal those of the dense Lagrange-multiplier system."""
+    from cmpm.constraints import StepConstraints
+    from cmpm.solver.linear import factorize
+
+    g, K, nodes = _system(element)
+    fixed = np.concatenate([2 * g.nodes_on("bottom"), 2 * g.nodes_on("bottom") + 1])
+    vals = rng.normal(size=fixed.size) * 1e-3  # an inhomogeneous first iteration
+    xm = np.array([[1.3, 1.0], [1.7, 1.5]])
+    loc = g.locate(xm)
+    inter = get_basis("standard").interactions(g, xm, loc.cell, loc.local)
+    rows = np.repeat(np.arange(2), inter.node.shape[1])
+    C = sp.csr_matrix((inter.N.ravel(), (rows, (2 * inter.node).ravel())), shape=(2, g.n_dofs))
+    gv = np.array([0.01, -0.02])
+    f = rng.normal(size=g.n_dofs)
+    con = StepConstraints(g.n_dofs, fixed, vals, nodes, C, gv)
+    v, _ = factorize(con.reduce_matrix(K)).solve(con.reduce_vector(f, K, first=True))
+    du = con.expand(v, first=True)
+    R, lam = con.reactions(f - K @ du)  # the residual of the linear system r = f - K u
+    # KKT: [K_ff Cᵀ; C 0] [u_f; μ] = [f_f - K_fp u_p; g - C_p u_p], reaction = -μ
+    free = np.setdiff1d(np.arange(g.n_dofs), fixed)
+    Kd = K.toarray()
+    Cd = C.toarray()
+    kkt = np.block([[Kd[np.ix_(free, free)], Cd[:, free].T], [Cd[:, free], np.zeros((2, 2))]])
+    rhs = np.concatenate([f[free] - Kd[np.ix_(free, fixed)] @ vals, gv - Cd[:, fixed] @ vals])
+    x = np.linalg.solve(kkt, rhs)
+    u = np.zeros(g.n_dofs)
+    u[free], u[fixed] = x[: free.size], vals
+    assert np.allclose(du, u, atol=1e-12 * np.abs(u).max())
+    assert np.allclose(lam, -x[free.size :], rtol=1e-9)
+    Rk = np.zeros(g.n_dofs)
+    Rk[fixed] = (Kd @ u - f)[fixed]
+    assert np.allclose(R, Rk, atol=1e-10 * np.abs(Rk).max())
+    # global balance: loads + support reactions + constraint forces = K u summed per row
+    assert np.allclose(con.reduce_vector(f - K @ du), 0.0, atol=1e-10 * np.abs(f).max())
+
+
+def test_a_factorisation_solves_many_right_hand_sides_and_knows_symmetry(rng):
+    from cmpm.solver.linear import factorize
+
+    _, K, nodes = _system("q4")
+    keep = np.flatnonzero(np.repeat(nodes, 2))[4:]  # drop a few DOFs: a supported system
+    A = K[keep][:, keep]
+    fac = factorize(A, "superlu", symmetric=True)
+    for _ in range(3):
+        b = rng.normal(size=A.shape[0])
+        x, res = fac.solve(b)
+        assert res < 1e-12 and np.allclose(A @ x, b)
+    N = (A + sp.diags(rng.normal(size=A.shape[0]) * 10.0) @ sp.random(
+        A.shape[0], A.shape[0], density=0.01, random_state=1)).tocsr()  # fmt: skip
+    b = rng.normal(size=A.shape[0])
+    for name in ("superlu", "pyamg"):
+        from cmpm.solver.linear import available_solvers
+
+        if name not in available_solvers():
+            continue
+        nf = factorize(N, name, symmetric=False, tolerance=1e-12)
+        x, res = nf.solve(b)
+        assert not nf.symmetric and res < 1e-8, (name, res)
+
+
+def test_cholesky_is_never_given_a_non_symmetric_matrix(monkeypatch):
+    from cmpm.solver import linear
+
+    calls = []
+    monkeypatch.setattr(linear, "resolve_solver", lambda name: name)
+    monkeypatch.setitem(linear.LINEAR_SOLVERS, "cholmod", lambda *a: calls.append(a))
+    A = sp.csr_matrix(np.array([[2.0, 1.0], [0.0, 3.0]]))
+    fac = linear.factorize(A, "cholmod", symmetric=False)
+    assert fac.name == "superlu" and not calls
+    x, _ = fac.solve(np.array([1.0, 1.0]))
+    assert np.allclose(A @ x, [1.0, 1.0])

@@ -7,6 +7,11 @@ solver whose package is missing falls back to SuperLU with a warning:
 * ``pardiso``: MKL Pardiso via ``pypardiso``;
 * ``cholmod``: CHOLMOD via ``scikit-sparse``;
 * ``pyamg``: smoothed-aggregation AMG preconditioned CG (iterative, tolerance 1e-12).
+
+:func:`factorize` returns a :class:`Factorization` that solves many right-hand sides
+(modified Newton, unchanged matrices).  A matrix declared non-symmetric (a Petrov–Galerkin
+CMPM tangent, a non-associated material) never reaches Cholesky or CG: CHOLMOD falls back
+to SuperLU (COLAMD ordering), pyamg uses GMRES; Pardiso and SuperLU are general solvers.
 """
 
 from __future__ import annotations
@@ -91,10 +96,11 @@ def _pyamg(K: sp.csr_matrix, symmetric: bool, modes: FloatArray | None, tol: flo
         K.tocsr(), B=modes, symmetry="symmetric" if symmetric else "nonsymmetric"
     )
     accel = "cg" if symmetric else "gmres"
+    maxiter = 1000 if symmetric else min(1000, K.shape[0])  # GMRES: at most n iterations
 
     def apply(f: FloatArray) -> FloatArray:
         residuals: list[float] = []
-        return np.asarray(ml.solve(f, tol=tol, accel=accel, maxiter=1000, residuals=residuals))
+        return np.asarray(ml.solve(f, tol=tol, accel=accel, maxiter=maxiter, residuals=residuals))
 
     return apply
 

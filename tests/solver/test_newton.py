@@ -1,0 +1,191 @@
+"""Newton-Raphson equilibrium: convergence, tangents, reactions, cut-backs, refusals."""
+
+import numpy as np
+import pytest
+import scipy.sparse.linalg as spla
+
+from cmpm import (
+    CmpmInputError,
+    LinearElastic,
+    MaterialPoints,
+    PrescribedDisplacement,
+    Problem,
+    Settings,
+    SolverError,
+    StructuredGrid,
+    get_kinematics,
+    run,
+)
+from cmpm.analytic.lame import LameCylinder
+from cmpm.materials import VonMises
+from cmpm.problems.cylinder import CylinderCase, build_cylinder
+from cmpm.solver.newton import IncrementSystem
+from cmpm.solver.step import Method
+
+E, NU, RHO = 1.0e4, 0.25, 2.0
+
+
+def _block(element="q4", material=None, steps=3, nx=4, ny=6):
+    """A plane-strain block under gravity: rollers on the sides, fixed base."""
+    kin = get_kinematics("plane_strain")
+    grid = StructuredGrid.rectangle(0.0, 2.0, 0.0, 3.0, nx, ny, element)
+    pts = MaterialPoints.fill(grid, kin, density=RHO)
+    bcs = [PrescribedDisplacement(grid.nodes_on(s), 0) for s in ("left", "right")]
+    bcs += [PrescribedDisplacement(grid.nodes_on("bottom"), c) for c in (0, 1)]
+    mat = material or LinearElastic(E, NU)
+    return Problem(grid, pts, kin, mat, bcs, gravity=[0.0, -10.0 / steps], n_steps=steps)
+
+
+def _plastic_cylinder(steps=3, delta=0.005, sigma_y=30.0):
+    base = build_cylinder(CylinderCase(stiffness="knon", bc="surface", steps=steps, delta=delta))
+    mat = VonMises(2500.0, 0.3, sigma_y)
+    return Problem(
+        base.grid, base.points, base.kinematics, mat, base.displacements, base.surfaces,
+        n_steps=steps,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("basis", ["standard", "gimp", "cpdi", "cpdi2", "bspline"])
+@pytest.mark.parametrize("recovery", ["standard", "cmpm"])
+def test_linear_elasticity_converges_in_one_iteration(basis, recovery):
+    res = run(_block(), Settings("knon", basis=basis, recovery=recovery))
+    for s in res.steps:
+        assert s.iterations == 1 and s.history[-1] < 1e-12, (s.step, s.history)
+
+
+def test_newton_on_linear_elasticity_is_the_paper_step_with_the_equilibrium_rhs():
+    """One Newton iteration from the committed state is r = f_ext^{n+1} - f_int^n."""
+    prob = _block(steps=4)
+    a = run(prob, Settings("knon"))
+    b = run(prob, Settings("knon", solution="paper", rhs="equilibrium"))
+    assert np.allclose(a.points.stress, b.points.stress, rtol=0, atol=1e-10 * RHO * 10 * 3)
+    assert np.allclose(a.points.position, b.points.position, rtol=0, atol=1e-13)
+
+
+def _increment_system(problem, settings):
+    from cmpm.solver.quasistatic import RunState
+    from cmpm.solver.step import begin_step
+
+    method = Method.prepare(problem, settings)
+    st = RunState.initial(problem)
+    setup = begin_step(problem, method, st.points, st.surface_markers, st.traction_markers, 1)
+    g = problem.grid
+    active = setup.basis.touched_nodes(g.n_nodes)
+    strain = method.strain_operator.interactions(
+        g, setup.basis, st.points.position, setup.location, active
+    )
+    f = np.zeros(g.n_dofs)
+    return IncrementSystem(g, problem.kinematics, method, st.points, setup.basis, strain, f)
+
+
+@pytest.mark.parametrize(
+    ("recovery", "material"),
+    [("cmpm", LinearElastic(2500.0, 0.35)), ("cmpm", VonMises(2500.0, 0.35, 1.0)),
+     ("standard", VonMises(2500.0, 0.35, 1.0))],
+)  # fmt: skip
+def test_tangent_is_the_derivative_of_the_internal_force(recovery, material, rng):
+    """K du = d f_int / d(Δu) · du by central differences, at a plastic trial state."""
+    base = build_cylinder(CylinderCase(stiffness="knon", steps=1))
+    prob = Problem(base.grid, base.points, base.kinematics, material, base.displacements)
+    system = _increment_system(prob, Settings("knon", recovery=recovery))
+    u0 = rng.normal(size=prob.grid.n_dofs) * 2e-3
+    trial = system.evaluate(u0)
+    if isinstance(material, VonMises):
+        assert np.any(trial.state["eps_q"] > 0)  # some points are plastic at u0
+    K = system.tangent(trial)
+    assert system.petrov_galerkin == (recovery == "cmpm")
+    v = rng.normal(size=prob.grid.n_dofs)
+    h = 1e-7
+    fd = (system.evaluate(u0 + h * v).f_int - system.evaluate(u0 - h * v).f_int) / (2 * h)
+    assert np.linalg.norm(K @ v - fd) < 1e-6 * np.linalg.norm(fd)
+    if recovery == "cmpm":  # Petrov-Galerkin: not symmetric, and the solver is told so
+        assert abs(spla.norm(K - K.T)) > 1e-3 * spla.norm(K) and not system.symmetric
+
+
+def test_cmpm_strain_operator_converges_at_once_on_the_elastic_cylinder():
+    res = run(
+        build_cylinder(CylinderCase(stiffness="knon", bc="surface", steps=3)),
+        Settings("knon", recovery="cmpm"),
+    )
+    assert all(s.iterations <= 2 and s.history[-1] < 1e-12 for s in res.steps)
+
+
+def _orders(history, floor=1e-13):
+    h = [x for x in history if x > floor]
+    return [np.log(h[k + 1] / h[k]) / np.log(h[k] / h[k - 1]) for k in range(1, len(h) - 1)]
+
+
+@pytest.mark.parametrize("recovery", ["standard", "cmpm"])
+def test_newton_converges_quadratically_on_a_plastic_cylinder(recovery):
+    res = run(_plastic_cylinder(), Settings("knon", recovery=recovery))
+    assert np.any(res.points.state["eps_q"] > 0)
+    orders = [o for s in res.steps for o in _orders(s.history)[-1:]]
+    assert len(orders) == 3 and min(orders) >= 1.8, orders
+    # the elastic tangent on the same problem converges only linearly: the test discriminates
+    slow = run(_plastic_cylinder(), Settings("knon", recovery=recovery, tangent="elastic",
+                                             max_iterations=200))  # fmt: skip
+    assert max(o for s in slow.steps for o in _orders(s.history)[-3:]) < 1.5
+    assert all(s.iterations > 8 for s in slow.steps[1:])
+    assert np.allclose(slow.points.stress, res.points.stress, atol=1e-6)
+
+
+def test_reactions_balance_the_weight_of_the_block():
+    prob = _block(steps=3)
+    res = run(prob, Settings("knon", recovery="cmpm"))
+    weight = RHO * 10.0 * 2.0 * 3.0  # ρ g × area [kN per unit thickness]
+    for s in res.steps:
+        R = s.reactions
+        assert abs(R[:, 1].sum() - weight * s.load_factor / 3) < 1e-9 * weight
+        assert abs(R[:, 0].sum()) < 1e-9 * weight  # the two side rollers balance
+        assert np.all(R[prob.grid.nodes_on("top"), 1] == 0)
+
+
+def test_cylinder_reactions_balance_and_give_the_lame_pressure():
+    case = CylinderCase(stiffness="knon", bc="surface", steps=1, cells_r=18)
+    res = run(build_cylinder(case), Settings("knon"))
+    s = res.steps[0]
+    R = s.reactions
+    scale = np.abs(R).max()
+    assert abs(R[:, 1].sum()) < 1e-9 * scale  # axial: top and bottom rollers balance
+    lame = LameCylinder(case.ri, case.re, case.E, case.nu)
+    p = -lame.stress_displacement_driven(np.array([case.ri]), case.delta)[0, 0]
+    force = p * case.ri * case.h  # per radian, one cell high
+    assert abs(s.surface_reactions[0].sum() - force) < 0.01 * force
+
+
+def test_a_step_that_does_not_converge_is_cut_and_redone():
+    res = run(_plastic_cylinder(steps=2, delta=0.01), Settings("knon", max_iterations=3))
+    assert max(s.substeps for s in res.steps) > 1
+    assert res.steps[-1].load_factor == pytest.approx(2.0, abs=1e-15)
+    ref = run(_plastic_cylinder(steps=2, delta=0.01), Settings("knon"))
+    assert max(s.substeps for s in ref.steps) == 1
+    # the cut path is another load path for a history-dependent material: close, not equal
+    assert np.allclose(res.points.stress, ref.points.stress, atol=0.05 * 30.0)
+
+
+def test_a_step_that_cannot_converge_fails_with_its_history():
+    with pytest.raises(SolverError, match=r"step 1: no equilibrium at load factor 1 .*residuals"):
+        run(_plastic_cylinder(steps=2, delta=0.01), Settings("knon", max_iterations=1,
+                                                             max_cutbacks=0))  # fmt: skip
+
+
+def test_what_cannot_run_under_newton_is_refused_with_the_alternative():
+    with pytest.raises(CmpmInputError, match="quartic17"):
+        run(_block("q8"), Settings("knon", recovery="cmpm"))
+    run(_block("q8"), Settings("knon", recovery="cmpm", recovery_options={"q8": "quartic17"}))
+    with pytest.raises(CmpmInputError, match="double mapping"):
+        Settings("knon", recovery="dm")
+    with pytest.raises(CmpmInputError, match="Gauss mapping"):
+        Settings("knon", integration="gauss")
+    with pytest.raises(CmpmInputError, match="rhs"):
+        Settings("knon", rhs="equilibrium")
+    with pytest.raises(CmpmInputError, match="von_mises need solution = 'newton'"):
+        run(_plastic_cylinder(), Settings("knon", solution="paper"))
+
+
+def test_kconst_under_newton_is_a_modified_newton_to_the_same_equilibrium():
+    prob = _block(steps=2)
+    a = run(prob, Settings("kconst", max_iterations=200))
+    b = run(prob, Settings("knon"))
+    assert np.allclose(a.points.stress, b.points.stress, rtol=0, atol=1e-7 * RHO * 30)
+    assert all(s.iterations >= 1 for s in a.steps)

@@ -1,0 +1,120 @@
+"""Materials: the one-call update, its algorithmic tangent, and the material set."""
+
+import numpy as np
+import pytest
+
+from cmpm import CmpmInputError
+from cmpm.materials import LinearElastic, MaterialSet, VonMises, get_material
+from cmpm.voigt import von_mises
+
+MODELS = [
+    LinearElastic(1.0e4, 0.3),
+    VonMises(1.0e4, 0.3, 20.0),
+    VonMises(1.0e4, 0.3, 20.0, H=500.0),
+]
+
+
+def _states(model, rng, n=300):
+    stress = rng.normal(size=(n, 4)) * 8.0
+    if isinstance(model, VonMises):  # start inside or on the yield surface
+        q = von_mises(stress)
+        stress *= np.minimum(1.0, 0.99 * model.sigma_y / q)[:, None]
+    state = model.initial_state(n)
+    if "eps_q" in state:
+        state["eps_q"] = rng.uniform(0.0, 0.01, n)
+    dstrain = rng.normal(size=(n, 4)) * 2e-3
+    return stress, dstrain, state
+
+
+def _fd_tangent(model, stress, dstrain, state, h=1e-7):
+    D = np.zeros((stress.shape[0], 4, 4))
+    for j in range(4):
+        e = np.zeros(4)
+        e[j] = h
+        sp, _, _ = model.update(stress, dstrain + e, state)
+        sm, _, _ = model.update(stress, dstrain - e, state)
+        D[:, :, j] = (sp - sm) / (2 * h)
+    return D
+
+
+@pytest.mark.parametrize("model", MODELS, ids=lambda m: f"{m.name}-{getattr(m, 'H', '')}")
+def test_algorithmic_tangent_is_the_derivative_of_the_update(model, rng):
+    stress, dstrain, state = _states(model, rng)
+    _, _, D = model.update(stress, dstrain, state)
+    D = np.broadcast_to(D, (stress.shape[0], 4, 4))
+    fd = _fd_tangent(model, stress, dstrain, state)
+    err = np.abs(D - fd).max(axis=(1, 2)) / np.abs(D).max(axis=(1, 2))
+    assert err.max() < 1e-6
+
+
+def test_von_mises_both_regions_are_sampled_and_the_return_is_exact(rng):
+    m = VonMises(1.0e4, 0.3, 20.0, H=500.0)
+    stress, dstrain, state = _states(m, rng)
+    new, st, _ = m.update(stress, dstrain, state)
+    plastic = st["eps_q"] > state["eps_q"]
+    assert 50 < plastic.sum() < 250  # both the elastic and the plastic branch are tested
+    # consistency: on the (hardened) yield surface to round-off
+    q = von_mises(new[plastic])
+    assert np.allclose(q, m.sigma_y + m.H * st["eps_q"][plastic], rtol=1e-12)
+    # elastic points: Hooke's law, no plastic strain
+    De = m.elastic_tangent()
+    el = ~plastic
+    assert np.allclose(new[el], stress[el] + dstrain[el] @ De.T, rtol=1e-13, atol=1e-12)
+    assert np.all(st["eps_p"][el] == 0.0)
+    # flow: isochoric, along the deviatoric stress, of length sqrt(3/2) dgamma
+    dep = st["eps_p"][plastic]
+    assert np.allclose(dep[:, :3].sum(axis=1), 0.0, atol=1e-14)
+    s = new[plastic].copy()
+    s[:, :3] -= s[:, :3].mean(axis=1, keepdims=True)
+    tensor = dep.copy()
+    tensor[:, 3] *= 0.5
+    cross = tensor[:, :3] / s[:, :3]
+    assert np.allclose(cross, cross[:, :1], rtol=1e-8)
+    dg = st["eps_q"][plastic] - state["eps_q"][plastic]
+    norm = np.sqrt(np.sum(tensor[:, :3] ** 2, axis=1) + 2 * tensor[:, 3] ** 2)
+    assert np.allclose(norm, np.sqrt(1.5) * dg, rtol=1e-12)
+    # stress update is pure: the inputs are untouched
+    stress2, dstrain2, state2 = _states(m, np.random.default_rng(20170101))
+    assert np.array_equal(stress, stress2) and np.array_equal(dstrain, dstrain2)
+    assert all(np.array_equal(state[k], state2[k]) for k in state2)
+
+
+def test_von_mises_parameters_are_validated():
+    for kw, field in [({"sigma_y": 0.0}, "sigma_y"), ({"H": -1.0}, "H"), ({"nu": 0.5}, "nu")]:
+        args = {"E": 1e4, "nu": 0.3, "sigma_y": 10.0, **kw}
+        with pytest.raises(CmpmInputError, match=field):
+            VonMises(**args)
+    assert isinstance(get_material("von_mises", E=1.0, nu=0.2, sigma_y=1.0), VonMises)
+
+
+def test_material_set_dispatches_by_id_and_keeps_state_per_material(rng):
+    soft, hard = VonMises(1.0e4, 0.3, 5.0), VonMises(1.0e4, 0.3, 500.0)
+    mset = MaterialSet([LinearElastic(2.0e4, 0.2), soft, hard])
+    ids = np.array([0, 1, 2, 1, 0, 2])
+    stress = np.zeros((6, 4))
+    dstrain = np.tile([2e-3, -2e-3, 0.0, 1e-3], (6, 1))
+    state = mset.initial_state(ids)
+    assert set(state) == {"eps_p", "eps_q"} and state["eps_p"].shape == (6, 4)
+    new, st, D = mset.update(stress, dstrain, state, ids)
+    assert D.shape == (6, 4, 4)
+    for i, m in enumerate(mset.materials):
+        sel = ids == i
+        own_state = m.initial_state(int(sel.sum()))
+        s_i, st_i, D_i = m.update(stress[sel], dstrain[sel], own_state)
+        assert np.array_equal(new[sel], s_i)
+        assert np.allclose(D[sel], np.broadcast_to(D_i, (int(sel.sum()), 4, 4)))
+        for k, v in st_i.items():
+            assert np.array_equal(st[k][sel], v)
+    # the soft material yielded, the hard one did not: parameters other than E, nu count
+    assert np.all(st["eps_q"][ids == 1] > 0) and np.all(st["eps_q"][ids == 2] == 0)
+    with pytest.raises(CmpmInputError, match="material id"):
+        mset.check_ids(np.array([0, 3]))
+
+
+def test_material_set_refuses_clashing_state_shapes():
+    class Odd(LinearElastic):
+        def initial_state(self, n):
+            return {"eps_q": np.zeros((n, 2))}
+
+    with pytest.raises(CmpmInputError, match="eps_q"):
+        MaterialSet([VonMises(1.0, 0.2, 1.0), Odd(1.0, 0.2)])
