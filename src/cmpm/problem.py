@@ -9,7 +9,7 @@ import numpy as np
 
 from ._types import FloatArray
 from .constraints import PrescribedDisplacement, SurfaceDisplacement
-from .errors import CmpmInputError, require_int
+from .errors import CmpmInputError, require_int, require_positive
 from .grid.structured import StructuredGrid
 from .kinematics import Kinematics
 from .loads import NodalLoad, SurfaceTraction
@@ -24,6 +24,103 @@ REFRESH = ("iteration", "step")
 STRAIN_OPERATORS = ("standard", "cmpm")
 RHS_FORMS = ("incremental", "equilibrium")
 INTEGRATIONS = ("mp", "gauss")
+
+
+@dataclass(frozen=True)
+class GeostaticStress:
+    """A K0 initial stress set at the start of a stage (geostatic procedure).
+
+    σ_v = −γ (y_s − y), σ_h = σ_θ = K0 σ_v, no shear, at every material point, where γ is
+    ``unit_weight`` or, when not given, the point's density × |g_y| of the stage's gravity
+    (one unit weight above each point: exact for a uniform layer).
+
+    Attributes
+    ----------
+    surface : y_s, the level of the ground surface [m].
+    K0 : coefficient of earth pressure at rest (> 0).
+    unit_weight : γ [kN/m³], optional.
+    """
+
+    surface: float
+    K0: float
+    unit_weight: float | None = None
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.surface):
+            raise CmpmInputError("surface", self.surface, "must be a finite level")
+        require_positive("K0", self.K0)
+        if self.unit_weight is not None:
+            require_positive("unit_weight", self.unit_weight)
+
+    def stress(self, points: MaterialPoints, gravity: FloatArray) -> FloatArray:
+        """(n, 4) initial stresses of ``points`` under the stage's ``gravity`` (2,) [kPa]."""
+        if self.unit_weight is not None:
+            gamma = np.full(points.n, float(self.unit_weight))
+        else:
+            gamma = points.mass / points.volume * abs(float(gravity[1]))
+        sv = -gamma * (self.surface - points.position[:, 1])
+        out = np.zeros((points.n, 4))
+        out[:, 0] = out[:, 2] = self.K0 * sv
+        out[:, 1] = sv
+        return out
+
+
+@dataclass
+class Stage:
+    """One stage of an analysis: its conditions, loads, steps and Newton settings.
+
+    Loads are increments per step (times ``scale``) on top of the loads of the earlier
+    stages, which stay applied at the level they reached (re-evaluated on the current
+    configuration).  Conditions are this stage's only: a support of an earlier stage that
+    should stay must be listed again (increment 0 holds the displacement reached).
+
+    Attributes
+    ----------
+    n_steps : steps of the stage (>= 1; 0 allowed with ``initial_stress``).
+    displacements, surfaces, loads, tractions, gravity, body_force, scale : as in
+        :class:`Problem`.
+    initial_stress : a :class:`GeostaticStress` set at the start of the stage.  The
+        stage's loads are then applied at once (they are what the initial stress carries)
+        and its steps add no load: they only restore equilibrium (no iteration is needed
+        when the initial stress balances the loads).
+    settings : method settings for this stage (default: the run's).
+    name : a label for reports.
+    """
+
+    n_steps: int = 1
+    displacements: list[PrescribedDisplacement] = field(default_factory=list)
+    surfaces: list[SurfaceDisplacement] = field(default_factory=list)
+    loads: list[NodalLoad] = field(default_factory=list)
+    tractions: list[SurfaceTraction] = field(default_factory=list)
+    gravity: FloatArray = field(default_factory=lambda: np.zeros(2))
+    body_force: FloatArray = field(default_factory=lambda: np.zeros(2))
+    scale: FloatArray | None = None
+    initial_stress: GeostaticStress | None = None
+    settings: Settings | None = None
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        self.n_steps = require_int("steps", self.n_steps, 0 if self.initial_stress else 1)
+        if self.scale is None:
+            self.scale = np.ones(self.n_steps)
+        self.scale = np.asarray(self.scale, float)
+        if self.scale.shape != (self.n_steps,):
+            raise CmpmInputError("scale", self.scale.shape, f"need {self.n_steps} factors")
+        if not np.all(np.isfinite(self.scale)):
+            raise CmpmInputError("scale", "non-finite", "step factors must be finite")
+        self.body_force = np.asarray(self.body_force, float).reshape(2)
+        self.gravity = np.asarray(self.gravity, float).reshape(2)
+
+    @property
+    def ramped(self) -> bool:
+        """Whether the loads grow with the steps (False: applied at once, K0 stage)."""
+        return self.initial_stress is None
+
+    def check(self, grid: StructuredGrid, kinematics: Kinematics) -> None:
+        """Refuse tractions whose markers lie outside the grid."""
+        for t in self.tractions:
+            kinematics.check_positions(t.markers, "traction marker")
+            grid.locate(t.markers)
 
 
 @dataclass
@@ -52,6 +149,10 @@ class Problem:
         Number of load/displacement steps.
     scale : (n_steps,) array, optional
         Factor on every increment at each step (default 1).
+    initial_stress : GeostaticStress, optional
+        K0 stress at the start of the first stage (see :class:`Stage`).
+    stages : list of Stage
+        Stages after the first, which is defined by the fields above.
     """
 
     grid: StructuredGrid
@@ -66,23 +167,35 @@ class Problem:
     body_force: FloatArray = field(default_factory=lambda: np.zeros(2))
     n_steps: int = 1
     scale: FloatArray | None = None
+    initial_stress: GeostaticStress | None = None
+    stages: list[Stage] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.materials = as_material_set(self.material)
         self.materials.check_ids(self.points.material)
-        self.n_steps = require_int("steps", self.n_steps, 1)
-        if self.scale is None:
-            self.scale = np.ones(self.n_steps)
-        self.scale = np.asarray(self.scale, float)
-        if self.scale.shape != (self.n_steps,):
-            raise CmpmInputError("scale", self.scale.shape, f"need {self.n_steps} factors")
-        self.body_force = np.asarray(self.body_force, float).reshape(2)
-        self.gravity = np.asarray(self.gravity, float).reshape(2)
-        for t in self.tractions:
-            self.kinematics.check_positions(t.markers, "traction marker")
-            self.grid.locate(t.markers)
+        first = self._first_stage()
+        self.n_steps, self.scale = first.n_steps, first.scale
+        self.gravity, self.body_force = first.gravity, first.body_force
+        for st in self.all_stages:
+            st.check(self.grid, self.kinematics)
         self.kinematics.check_positions(self.points.position)
         self.grid.locate(self.points.position)  # raises if a point lies outside the grid
+
+    def _first_stage(self) -> Stage:
+        return Stage(
+            self.n_steps, self.displacements, self.surfaces, self.loads, self.tractions,
+            self.gravity, self.body_force, self.scale, self.initial_stress,
+        )  # fmt: skip
+
+    @property
+    def all_stages(self) -> list[Stage]:
+        """The first stage (this problem's own conditions and loads), then :attr:`stages`."""
+        return [self._first_stage(), *self.stages]
+
+    @property
+    def total_steps(self) -> int:
+        """Steps of all stages."""
+        return sum(s.n_steps for s in self.all_stages)
 
 
 @dataclass(frozen=True)

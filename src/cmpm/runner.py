@@ -175,6 +175,9 @@ def save_checkpoint(path: Path, state: RunState) -> None:
     arrays: dict[str, Any] = {
         "step": np.array(state.step),
         "load_factor": np.array(state.load_factor),
+        "stage": np.array(state.stage),
+        "stage_step": np.array(state.stage_step),
+        "held": np.array(state.held, dtype=float),
         "position": p.position,
         "volume": p.volume,
         "stress": p.stress,
@@ -190,6 +193,10 @@ def save_checkpoint(path: Path, state: RunState) -> None:
         arrays[f"surface__{i}"] = m
     for i, m in enumerate(state.traction_markers):
         arrays[f"traction__{i}"] = m
+    for j, markers in enumerate(state.held_markers):
+        arrays[f"held_count__{j}"] = np.array(len(markers))
+        for i, m in enumerate(markers):
+            arrays[f"held__{j}__{i}"] = m
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     write_atomic(path, buf.getvalue())
@@ -212,14 +219,22 @@ def load_checkpoint(path: Path) -> RunState:
         )
         surf = [z[f"surface__{i}"] for i in range(sum(k.startswith("surface__") for k in keys))]
         trac = [z[f"traction__{i}"] for i in range(sum(k.startswith("traction__") for k in keys))]
-        if "load_factor" not in keys:
+        if {"load_factor", "stage", "stage_step", "held"} - set(keys):
             raise CmpmInputError(
                 "checkpoint",
                 str(path),
-                "has no load factor (written by an older cmpm): start the run again",
+                "has no load factor or stage (written by an older cmpm): start the run again",
             )
         lam = float(z["load_factor"])
-        return RunState(int(z["step"]), pts, surf, trac, lam)
+        held = [float(x) for x in z["held"]]
+        held_markers = [
+            [z[f"held__{j}__{i}"] for i in range(int(z[f"held_count__{j}"]))]
+            for j in range(len(held))
+        ]
+        return RunState(
+            int(z["step"]), pts, surf, trac, lam, int(z["stage"]), int(z["stage_step"]), held,
+            held_markers,
+        )  # fmt: skip
 
 
 # -- analytic comparison ---------------------------------------------------------------
@@ -380,7 +395,7 @@ def run_case(
         if not ck.exists():
             raise CmpmInputError("resume folder", str(out), "has no checkpoint.npz to resume from")
         state = load_checkpoint(ck)
-        if state.step >= problem.n_steps:
+        if state.step >= problem.total_steps:
             print(f"{out}: already complete ({state.step} steps)")
             return 0
     else:
@@ -401,7 +416,7 @@ def run_case(
             raise CmpmInputError(
                 "output.formats", formats, "vtu needs meshio: pip install 'cmpm[io]'"
             ) from None
-    bar = Progress(problem.n_steps, progress)
+    bar = Progress(problem.total_steps, progress)
     done_steps: list[StepResult] = []
     timings: list[dict[str, float]] = []
     last_state: dict[str, RunState | None] = {"state": state}
@@ -424,7 +439,7 @@ def run_case(
              "substeps": s.substeps, "residuals": s.history}
         )  # fmt: skip
         reaction_rows.extend(reaction_table(groups, s))
-        last = s.step == problem.n_steps
+        last = s.step == problem.total_steps
         if s.step % every == 0 or last:
             header, cols = point_table(
                 st.points, s.cell, problem.kinematics.axisymmetric,
@@ -484,13 +499,13 @@ def run_case(
         write_pvd(out, "grid", written)
     summary = {
         "status": "complete",
-        "steps": problem.n_steps,
+        "steps": problem.total_steps,
         "resumed_from": state.step if state else 0,
         "n_points": problem.points.n,
         "newton": newton_log,
         "timings": timings,
         "errors": analytic_errors(case, problem, done_steps, final.points),
     }
-    write_json(out / "status.json", {"status": "complete", "completed_steps": problem.n_steps})
+    write_json(out / "status.json", {"status": "complete", "completed_steps": problem.total_steps})
     write_json(out / "summary.json", summary)
     return 0

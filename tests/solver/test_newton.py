@@ -68,7 +68,10 @@ def _increment_system(problem, settings):
 
     method = Method.prepare(problem, settings)
     st = RunState.initial(problem)
-    setup = begin_step(problem, method, st.points, st.surface_markers, st.traction_markers, 1)
+    stage = problem.all_stages[0]
+    setup = begin_step(
+        problem, stage, method, st.points, st.surface_markers, st.traction_markers, 1
+    )
     g = problem.grid
     active = setup.basis.touched_nodes(g.n_nodes)
     strain = method.strain_operator.interactions(

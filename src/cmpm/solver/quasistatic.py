@@ -27,18 +27,22 @@ from ..assembly import gauss_internal_force, internal_force
 from ..basis.base import Interactions
 from ..constraints import StepConstraints, solve_constrained
 from ..errors import CmpmInputError, SolverError
+from ..loads import SurfaceTraction
 from ..points import MaterialPoints
-from ..problem import Problem, Settings
+from ..problem import Problem, Settings, Stage
 from ..recovery.base import RecoveryContext
 from .newton import IncrementSystem, NotConverged, solve_increment
 from .step import (
     Clock,
     Method,
     PointsInvertedError,
+    StepSetup,
     begin_step,
     external_force,
+    held_force,
     marker_interactions,
     move_markers,
+    move_tractions,
     new_points,
     prescribed,
     surface_constraints,
@@ -69,6 +73,7 @@ class StepResult:
         end of the step [kN, kN/rad]; ``surface_reactions`` per SurfaceDisplacement the
         (m,) marker forces.  None in paper mode (no equilibrium is formed).
     timings : seconds per phase.
+    stage : index of the stage the step belongs to.
     """
 
     step: int
@@ -91,6 +96,7 @@ class StepResult:
     substeps: int = 1
     reactions: FloatArray | None = None
     surface_reactions: list[FloatArray] | None = None
+    stage: int = 0
 
 
 @dataclass
@@ -109,11 +115,14 @@ class RunState:
 
     Attributes
     ----------
-    step : number of completed steps.
+    step : number of completed steps (all stages).
     points : the material points after that step.
-    surface_markers, traction_markers : current marker positions (m_i, 2) of the problem's
-        surface conditions and tractions, in order.
-    load_factor : λ reached: the external load is λ × the problem's load pattern.
+    surface_markers, traction_markers : current marker positions (m_i, 2) of the current
+        stage's surface conditions and tractions, in order.
+    load_factor : λ of the current stage: its load is λ × its load pattern.
+    stage : index of the current stage; stage_step : its completed steps.
+    held : final λ of every completed stage (their loads stay applied).
+    held_markers : per completed stage, its traction marker positions.
     """
 
     step: int
@@ -121,24 +130,57 @@ class RunState:
     surface_markers: list[FloatArray]
     traction_markers: list[FloatArray]
     load_factor: float = 0.0
+    stage: int = 0
+    stage_step: int = 0
+    held: list[float] = field(default_factory=list)
+    held_markers: list[list[FloatArray]] = field(default_factory=list)
 
     @classmethod
     def initial(cls, problem: Problem) -> RunState:
         """The state before the first step (material state variables at virgin values)."""
         points = problem.points.copy()
         points.state = problem.materials.complete_state(points.material, points.state)
-        return cls(
-            0,
-            points,
-            [s.markers.copy() for s in problem.surfaces],
-            [t.markers.copy() for t in problem.tractions],
-        )
+        return start_stage(problem, cls(0, points, [], []))
+
+
+def start_stage(problem: Problem, state: RunState) -> RunState:
+    """State at the start of ``state.stage``: its markers, its K0 stress, λ = 0 (or 1).
+
+    A pure function of the stage definition and the points: applying it again (a resume
+    from a checkpoint at the stage start) gives the same state.
+    """
+    stage = problem.all_stages[state.stage]
+    points = state.points
+    lam = 0.0
+    if stage.initial_stress is not None:
+        points = replace(points.copy(), stress=stage.initial_stress.stress(points, stage.gravity))
+        lam = 1.0  # the loads the initial stress carries are applied at once
+    return replace(
+        state,
+        points=points,
+        surface_markers=[s.markers.copy() for s in stage.surfaces],
+        traction_markers=[t.markers.copy() for t in stage.tractions],
+        load_factor=lam,
+        stage_step=0,
+    )
+
+
+def finish_stage(problem: Problem, state: RunState) -> RunState:
+    """State after the last step of ``state.stage``: its loads are held."""
+    return replace(
+        state,
+        stage=state.stage + 1,
+        stage_step=0,
+        held=[*state.held, state.load_factor],
+        held_markers=[*state.held_markers, [m.copy() for m in state.traction_markers]],
+    )
 
 
 def steps(
     problem: Problem, settings: Settings | None = None, state: RunState | None = None
 ) -> Iterator[tuple[StepResult, RunState]]:
-    """Run the steps of ``problem`` one at a time (from ``state`` when resuming).
+    """Run the stages and steps of ``problem`` one step at a time (from ``state`` when
+    resuming).
 
     Yields each committed step's result and the state reached, so a caller can write
     output and checkpoints without keeping every step in memory.  kconst is always
@@ -146,17 +188,30 @@ def steps(
     uninterrupted one.
     """
     settings = settings or Settings()
-    method = Method.prepare(problem, settings)
+    stages = problem.all_stages
+    methods: dict[int, Method] = {}
+    for k, stage in enumerate(stages):  # every stage's method is checked before step 1
+        chosen = stage.settings or settings
+        methods[k] = Method.prepare(problem, chosen)
     state = state or RunState.initial(problem)
-    for n in range(state.step + 1, problem.n_steps + 1):
-        assert problem.scale is not None
-        s = float(problem.scale[n - 1])
-        if settings.solution == "paper":
-            res, state = paper_step(problem, method, state, n, s)
-        else:
-            res, state = newton_step(problem, method, state, n, s, settings.max_cutbacks)
-        state = replace(state, step=n)
-        yield res, state
+    while state.stage < len(stages):
+        k = state.stage
+        stage, method = stages[k], methods[k]
+        if state.stage_step == 0:
+            state = start_stage(problem, state)
+        for n in range(state.stage_step + 1, stage.n_steps + 1):
+            s = float(stage.scale[n - 1])  # type: ignore[index]
+            step = state.step + 1
+            if method.settings.solution == "paper":
+                res, state = paper_step(problem, stage, method, state, step, s)
+            else:
+                res, state = newton_step(
+                    problem, stage, method, state, step, s, method.settings.max_cutbacks
+                )
+            state = replace(state, step=step, stage_step=n)
+            res.stage = k
+            yield res, state
+        state = finish_stage(problem, state)
 
 
 def run(
@@ -181,30 +236,30 @@ def run(
 
 # -- Newton ---------------------------------------------------------------------------------
 def newton_step(
-    problem: Problem, method: Method, state: RunState, n: int, s: float, cuts: int
+    problem: Problem, stage: Stage, method: Method, state: RunState, n: int, s: float, cuts: int
 ) -> tuple[StepResult, RunState]:
     """One step by Newton iterations; halves the increment up to ``cuts`` times."""
     try:
-        return newton_increment(problem, method, state, n, s)
+        return newton_increment(problem, stage, method, state, n, s)
     except (NotConverged, PointsInvertedError) as exc:
         if cuts == 0:
-            lam = state.load_factor + s
+            lam = state.load_factor + (s if stage.ramped else 0.0)
             raise SolverError(
                 f"step {n}: no equilibrium at load factor {lam:.6g} (increment {s:.3g} after "
                 f"{method.settings.max_cutbacks} cut-backs): {exc}"
             ) from None
-    first, mid = newton_step(problem, method, state, n, 0.5 * s, cuts - 1)
-    second, end = newton_step(problem, method, mid, n, 0.5 * s, cuts - 1)
+    first, mid = newton_step(problem, stage, method, state, n, 0.5 * s, cuts - 1)
+    second, end = newton_step(problem, stage, method, mid, n, 0.5 * s, cuts - 1)
     return _join(first, second), end
 
 
 def newton_increment(
-    problem: Problem, method: Method, state: RunState, n: int, s: float
+    problem: Problem, stage: Stage, method: Method, state: RunState, n: int, s: float
 ) -> tuple[StepResult, RunState]:
     """One increment of factor ``s`` to equilibrium, committed (raises NotConverged)."""
     grid, kin, points = problem.grid, problem.kinematics, state.points
     clock = Clock()
-    setup = begin_step(problem, method, points, state.surface_markers, state.traction_markers, n)
+    setup = _begin(problem, stage, method, state, n)
     inter, loc = setup.basis, setup.location
     fixed_K = None
     if method.settings.stiffness == "kconst":  # the initial FE stiffness, a fixed tangent
@@ -217,9 +272,10 @@ def newton_increment(
     strain = method.strain_operator.interactions(grid, inter, points.position, loc, active_nodes)
     clock.lap("basis")
     trac = [(t, marker_interactions(grid, t.markers, active_cells)) for t in setup.tractions]
-    lam = state.load_factor + s
-    f_ext = lam * external_force(problem, inter, points, trac)
-    dofs, values = prescribed(problem, s)
+    lam = state.load_factor + s if stage.ramped else state.load_factor
+    f_held, held_pairs = held_force(setup, kin, grid, points, active_cells)
+    f_ext = lam * external_force(stage, kin, grid.n_nodes, inter, points, trac) + f_held
+    dofs, values = prescribed(stage, s)
     C, g, rows = surface_constraints(grid, setup.surfaces, active_cells, s)
     con = StepConstraints(grid.n_dofs, dofs, values, active_nodes, C, g)
     _check_strain_operator(method, strain, con, n)
@@ -230,7 +286,7 @@ def newton_increment(
     t = eq.trial
     du = t.du.reshape(-1, 2)
     new = new_points(method, grid, kin, points, inter, du, t.dstrain, t.stress, t.state, n)
-    start, incr, trac_new = move_markers(setup.surfaces, rows, trac, du)
+    start, incr = move_markers(setup.surfaces, rows, du)
     clock.lap("update")
     split = np.cumsum([m.shape[0] for m in start])[:-1]
     res = StepResult(
@@ -239,10 +295,38 @@ def newton_increment(
         incr, clock.laps, lam, eq.iterations, eq.history, 1, eq.reactions,
         np.split(eq.multipliers, split) if start else [],
     )  # fmt: skip
-    end = RunState(
-        state.step, new, [m + d for m, d in zip(start, incr, strict=True)], trac_new, lam
+    return res, _end_state(state, new, start, incr, trac, held_pairs, du, lam)
+
+
+def _begin(problem: Problem, stage: Stage, method: Method, state: RunState, n: int) -> StepSetup:
+    held = [
+        (st, lam, mk)
+        for st, lam, mk in zip(problem.all_stages, state.held, state.held_markers, strict=False)
+    ]
+    return begin_step(
+        problem, stage, method, state.points, state.surface_markers, state.traction_markers, n,
+        held,
+    )  # fmt: skip
+
+
+def _end_state(
+    state: RunState,
+    points: MaterialPoints,
+    start: list[FloatArray],
+    incr: list[FloatArray],
+    trac: list[tuple[SurfaceTraction, Interactions]],
+    held_pairs: list[list[tuple[SurfaceTraction, Interactions]]],
+    du: FloatArray,
+    lam: float,
+) -> RunState:
+    return replace(
+        state,
+        points=points,
+        surface_markers=[m + d for m, d in zip(start, incr, strict=True)],
+        traction_markers=move_tractions(trac, du),
+        held_markers=[move_tractions(p, du) for p in held_pairs],
+        load_factor=lam,
     )
-    return res, end
 
 
 def _check_strain_operator(
@@ -292,12 +376,12 @@ def _join(a: StepResult, b: StepResult) -> StepResult:
 
 # -- the paper's one-solve step ---------------------------------------------------------------
 def paper_step(
-    problem: Problem, method: Method, state: RunState, n: int, s: float
+    problem: Problem, stage: Stage, method: Method, state: RunState, n: int, s: float
 ) -> tuple[StepResult, RunState]:
     """One linear solve on the incremental right-hand side (linear elasticity)."""
     grid, kin, settings, points = problem.grid, problem.kinematics, method.settings, state.points
     clock = Clock()
-    setup = begin_step(problem, method, points, state.surface_markers, state.traction_markers, n)
+    setup = _begin(problem, stage, method, state, n)
     loc, inter = setup.location, setup.basis
     clock.lap("locate")
     K, active_nodes, _ = method.stiffness.matrix(grid, points, loc, inter, kin, method.materials)
@@ -305,8 +389,9 @@ def paper_step(
     active_cells = np.all(active_nodes[grid.cells], axis=1)
     clock.lap("assembly")
     trac = [(t, marker_interactions(grid, t.markers, active_cells)) for t in setup.tractions]
-    f_unit = external_force(problem, inter, points, trac)
-    f = s * f_unit
+    f_unit = external_force(stage, kin, grid.n_nodes, inter, points, trac)
+    f_held, held_pairs = held_force(setup, kin, grid, points, active_cells)
+    f = s * f_unit if stage.ramped else np.zeros_like(f_unit)  # held loads add no increment
     if settings.rhs == "equilibrium":  # r = f_ext^{n+1} − f_int^n
         if settings.integration == "gauss":
             f_int = gauss_internal_force(grid, kin, inter, loc.cell, points.stress, points.volume)
@@ -314,9 +399,8 @@ def paper_step(
             f_int = internal_force(
                 inter, kin, points.position, points.stress, points.volume, grid.n_nodes
             )
-        assert problem.scale is not None
-        f = f + float(np.sum(problem.scale[: n - 1])) * f_unit - f_int.ravel()
-    dofs, values = prescribed(problem, s)
+        f = f + state.load_factor * f_unit + f_held - f_int.ravel()
+    dofs, values = prescribed(stage, s)
     C, g, rows = surface_constraints(grid, setup.surfaces, active_cells, s)
     clock.lap("loads")
     sol = solve_constrained(
@@ -329,14 +413,11 @@ def paper_step(
         points.stress, dstrain, points.state, points.material
     )
     new = new_points(method, grid, kin, points, inter, sol.du, dstrain, stress, mat_state, n)
-    start, incr, trac_new = move_markers(setup.surfaces, rows, trac, sol.du)
+    start, incr = move_markers(setup.surfaces, rows, sol.du)
     clock.lap("recovery_update")
-    lam = state.load_factor + s
+    lam = state.load_factor + s if stage.ramped else state.load_factor
     res = StepResult(
         n, points.position, loc.cell, dstrain, stress - points.stress, stress, sol.du, sol.known,
         sol.n_unknowns, sol.residual, sol.ignored_prescribed, start, incr, clock.laps, lam,
     )  # fmt: skip
-    end = RunState(
-        state.step, new, [m + d for m, d in zip(start, incr, strict=True)], trac_new, lam
-    )
-    return res, end
+    return res, _end_state(state, new, start, incr, trac, held_pairs, sol.du, lam)

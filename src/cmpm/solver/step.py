@@ -21,7 +21,7 @@ from ..kinematics import Kinematics
 from ..loads import SurfaceTraction
 from ..materials.base import MaterialSet
 from ..points import MaterialPoints
-from ..problem import Problem, Settings
+from ..problem import Problem, Settings, Stage
 from ..recovery.base import RECOVERIES, InteractionRecovery, Recovery
 from ..stiffness import STIFFNESS, Stiffness
 
@@ -79,21 +79,35 @@ class Method:
 
 @dataclass
 class StepSetup:
-    """The configuration a step starts from (fixed during its iterations)."""
+    """The configuration a step starts from (fixed during its iterations).
+
+    ``held`` are the load patterns of the earlier stages with their final factors and
+    their traction markers (moved with the material like the current ones).
+    """
 
     location: Location
     basis: Interactions
     surfaces: list[SurfaceDisplacement]
     tractions: list[SurfaceTraction]
+    held: list[tuple[Stage, float, list[SurfaceTraction]]]
+
+
+def _tractions(stage: Stage, markers: list[FloatArray]) -> list[SurfaceTraction]:
+    return [
+        SurfaceTraction(m.copy(), t.weights.copy(), t.traction.copy(), t.follow)
+        for t, m in zip(stage.tractions, markers, strict=True)
+    ]
 
 
 def begin_step(
     problem: Problem,
+    stage: Stage,
     method: Method,
     points: MaterialPoints,
     surface_markers: list[FloatArray],
     traction_markers: list[FloatArray],
     step: int,
+    held: list[tuple[Stage, float, list[FloatArray]]] | None = None,
 ) -> StepSetup:
     """Locate the points and form their basis interactions (steps 1-2)."""
     grid = problem.grid
@@ -112,13 +126,10 @@ def begin_step(
     )
     surfaces = [
         SurfaceDisplacement(m.copy(), s.component, s.increment)
-        for s, m in zip(problem.surfaces, surface_markers, strict=True)
+        for s, m in zip(stage.surfaces, surface_markers, strict=True)
     ]
-    tractions = [
-        SurfaceTraction(m.copy(), t.weights.copy(), t.traction.copy(), t.follow)
-        for t, m in zip(problem.tractions, traction_markers, strict=True)
-    ]
-    return StepSetup(loc, inter, surfaces, tractions)
+    held_t = [(st, lam, _tractions(st, mk)) for st, lam, mk in (held or [])]
+    return StepSetup(loc, inter, surfaces, _tractions(stage, traction_markers), held_t)
 
 
 def new_points(
@@ -157,20 +168,19 @@ def new_points(
 def move_markers(
     surfaces: list[SurfaceDisplacement],
     rows: list[Interactions],
-    tractions: list[tuple[SurfaceTraction, Interactions]],
     du: FloatArray,
-) -> tuple[list[FloatArray], list[FloatArray], list[FloatArray]]:
-    """Surface markers follow the material; traction markers too unless fixed.
+) -> tuple[list[FloatArray], list[FloatArray]]:
+    """Surface-condition markers follow the material: their start positions, increments."""
+    return [m.markers.copy() for m in surfaces], [r.interpolate(du) for r in rows]
 
-    Returns the marker positions at the start, their increments, and the new traction
-    marker positions.
-    """
-    start = [m.markers.copy() for m in surfaces]
-    incr = [r.interpolate(du) for r in rows]
-    new_trac = [
+
+def move_tractions(
+    tractions: list[tuple[SurfaceTraction, Interactions]], du: FloatArray
+) -> list[FloatArray]:
+    """New traction marker positions: they follow the material unless fixed."""
+    return [
         t.markers + tint.interpolate(du) if t.follow else t.markers.copy() for t, tint in tractions
     ]
-    return start, incr, new_trac
 
 
 def volume_ratio(
@@ -215,30 +225,50 @@ class Clock:
 
 
 def external_force(
-    problem: Problem,
+    stage: Stage,
+    kinematics: Kinematics,
+    n_nodes: int,
     inter: Interactions,
     points: MaterialPoints,
     tractions: list[tuple[SurfaceTraction, Interactions]],
 ) -> FloatArray:
-    """Unscaled load increment (n_dof,): body force, gravity, nodal loads, tractions."""
-    n_nodes = problem.grid.n_nodes
+    """The stage's unscaled load pattern (n_dof,): body force, gravity, nodal loads,
+    tractions, on the current configuration."""
     f = np.zeros((n_nodes, 2))
-    if np.any(problem.body_force):
-        f += body_force(inter, problem.body_force, points.volume, n_nodes)
-    if np.any(problem.gravity):
-        f += body_force(inter, problem.gravity, points.mass, n_nodes)  # m_p g, mass conserved
-    for load in problem.loads:
+    if np.any(stage.body_force):
+        f += body_force(inter, stage.body_force, points.volume, n_nodes)
+    if np.any(stage.gravity):
+        f += body_force(inter, stage.gravity, points.mass, n_nodes)  # m_p g, mass conserved
+    for load in stage.loads:
         np.add.at(f[:, load.component], np.asarray(load.nodes, dtype=np.intp), load.increment)
     for trac, tint in tractions:
-        w = trac.weights * problem.kinematics.weight(trac.markers)  # × r per radian
+        w = trac.weights * kinematics.weight(trac.markers)  # × r per radian
         f += tint.scatter(np.outer(w, trac.traction), n_nodes)
     return f.ravel()
 
 
-def prescribed(problem: Problem, s: float) -> tuple[IntArray, FloatArray]:
+def held_force(
+    setup: StepSetup,
+    kinematics: Kinematics,
+    grid: StructuredGrid,
+    points: MaterialPoints,
+    active_cells: BoolArray,
+) -> tuple[FloatArray, list[list[tuple[SurfaceTraction, Interactions]]]]:
+    """Σ_j λ_j f_j of the earlier stages' loads (n_dof,) and their traction interactions."""
+    f = np.zeros(grid.n_dofs)
+    pairs = []
+    for stage, lam, tracs in setup.held:
+        tp = [(t, marker_interactions(grid, t.markers, active_cells)) for t in tracs]
+        pairs.append(tp)
+        if lam != 0.0:
+            f += lam * external_force(stage, kinematics, grid.n_nodes, setup.basis, points, tp)
+    return f, pairs
+
+
+def prescribed(stage: Stage, s: float) -> tuple[IntArray, FloatArray]:
     """Prescribed DOFs and their increments for a step of factor ``s``."""
     dofs, vals = [], []
-    for bc in problem.displacements:
+    for bc in stage.displacements:
         nodes = np.asarray(bc.nodes, dtype=np.intp)
         dofs.append(2 * nodes + bc.component)
         vals.append(s * bc.values())
