@@ -27,7 +27,7 @@ from .kinematics import get_kinematics
 from .loads import NodalLoad, SurfaceTraction
 from .materials.base import MATERIALS
 from .points import MaterialPoints
-from .problem import Problem, Settings
+from .problem import GeostaticStress, Problem, Settings, Stage
 
 
 class ConfigError(CmpmInputError):
@@ -192,7 +192,7 @@ COMPONENTS = ("x", "y")
 ANALYSIS = table(
     {
         "kinematics": (choice("plane_strain", "axisymmetric"), "plane_strain"),
-        "steps": (integer(1), _MISSING),
+        "steps": (integer(1), None),
         "factors": (array(number()), None),
         "title": (text, None),
     }
@@ -235,6 +235,7 @@ BOUNDARY = table(
         "type": (choice("fixed", "displacement", "surface"), _MISSING),
         "side": (choice(*SIDES), None),
         "nodes": (array(integer(0)), None),
+        "box": (array(number(), 4), None),
         "components": (array(choice(*COMPONENTS)), None),
         "component": (choice(*COMPONENTS), None),
         "value": (number(), None),
@@ -274,18 +275,26 @@ METHOD = table(
         "cmpm": (CMPM, {"layers": 1, "variant": "lagrange", "q8": "serendipity8"}),
     }
 )
-SOLVER = table(
+SOLVER_KEYS: dict[str, tuple[Check, Any]] = {
+    "linear": (choice("superlu", "auto", "pyamg", "pardiso", "cholmod"), "superlu"),
+    "tolerance": (number(0.0, 1.0, lo_open=True, hi_open=True), 1e-12),
+    "mode": (choice("newton", "paper"), "newton"),
+    "tangent": (choice("consistent", "elastic"), "consistent"),
+    "refresh": (choice("iteration", "step"), "iteration"),
+    "max_iterations": (integer(1), 25),
+    "residual_tolerance": (number(0.0, 1.0, lo_open=True, hi_open=True), 1e-9),
+    "correction_tolerance": (number(0.0, 1.0, lo_open=True, hi_open=True), 1e-12),
+    "line_search": (boolean, True),
+    "max_cutbacks": (integer(0), 5),
+}
+SOLVER = table(SOLVER_KEYS)
+#: a stage's [stages.solver]: any [solver] key, overriding the case's for that stage
+STAGE_SOLVER = table({k: (chk, None) for k, (chk, _) in SOLVER_KEYS.items()})
+INITIAL_STRESS = table(
     {
-        "linear": (choice("superlu", "auto", "pyamg", "pardiso", "cholmod"), "superlu"),
-        "tolerance": (number(0.0, 1.0, lo_open=True, hi_open=True), 1e-12),
-        "mode": (choice("newton", "paper"), "newton"),
-        "tangent": (choice("consistent", "elastic"), "consistent"),
-        "refresh": (choice("iteration", "step"), "iteration"),
-        "max_iterations": (integer(1), 25),
-        "residual_tolerance": (number(0.0, 1.0, lo_open=True, hi_open=True), 1e-9),
-        "correction_tolerance": (number(0.0, 1.0, lo_open=True, hi_open=True), 1e-12),
-        "line_search": (boolean, True),
-        "max_cutbacks": (integer(0), 5),
+        "K0": (number(0.0, lo_open=True), _MISSING),
+        "surface": (number(), _MISSING),
+        "unit_weight": (number(0.0, lo_open=True), None),
     }
 )
 OUTPUT = table(
@@ -301,6 +310,8 @@ ANALYTIC = table(
         "solution": (choice("lame_displacement", "lame_pressure", "column", "surcharge"), _MISSING),
     }
 )
+#: sections that may be absent altogether (the others get their defaults)
+OPTIONAL_SECTIONS = ("analytic",)
 TOP: dict[str, tuple[Check, Any]] = {
     "analysis": (ANALYSIS, _MISSING),
     "grid": (GRID, _MISSING),
@@ -308,6 +319,7 @@ TOP: dict[str, tuple[Check, Any]] = {
     "bodies": (None, _MISSING),  # type: ignore[dict-item]
     "boundary": (None, []),  # type: ignore[dict-item]
     "loads": (None, []),  # type: ignore[dict-item]
+    "stages": (None, []),  # type: ignore[dict-item]
     "method": (METHOD, None),
     "solver": (SOLVER, None),
     "output": (OUTPUT, None),
@@ -345,10 +357,16 @@ def _load(path: str, v: dict[str, Any]) -> dict[str, Any]:
 
 def _boundary(path: str, v: dict[str, Any]) -> dict[str, Any]:
     out = BOUNDARY(path, v)
-    if ("side" in out) == ("nodes" in out):
+    if sum(k in out for k in ("side", "nodes", "box")) != 1:
         raise ConfigError(
-            f"{path}.side", v.get("side", "(missing)"), "give exactly one of side or nodes"
+            f"{path}.side", v.get("side", "(missing)"), "give exactly one of side, nodes or box"
         )
+    if "box" in out:
+        bx0, bx1, by0, by1 = out["box"]
+        if not (bx1 >= bx0 and by1 >= by0):
+            raise ConfigError(
+                f"{path}.box", out["box"], "must be [x0, x1, y0, y1], x0 <= x1, y0 <= y1"
+            )
     if out["type"] == "fixed":
         out.setdefault("components", ["x", "y"])
         for k in ("component", "value"):
@@ -371,11 +389,35 @@ def _boundary(path: str, v: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _stage(path: str, v: dict[str, Any]) -> dict[str, Any]:
+    out = table(
+        {
+            "name": (text, None),
+            "steps": (integer(0), _MISSING),
+            "factors": (array(number()), None),
+            "initial_stress": (INITIAL_STRESS, None),
+            "solver": (STAGE_SOLVER, None),
+            "boundary": (table_array(_boundary), []),
+            "loads": (table_array(_load), []),
+        }
+    )(path, v)
+    if out["steps"] == 0 and "initial_stress" not in out:
+        raise ConfigError(
+            f"{path}.steps", 0, "must be >= 1 (only a stage with initial_stress may have none)"
+        )
+    if "factors" in out and len(out["factors"]) != out["steps"]:
+        raise ConfigError(
+            f"{path}.factors", out["factors"], f"needs one factor per step ({out['steps']})"
+        )
+    return out
+
+
 _ARRAYS = {
     "materials": (_material, 1),
     "bodies": (lambda p, v: BODY(p, v), 1),
     "boundary": (_boundary, 0),
     "loads": (_load, 0),
+    "stages": (_stage, 0),
 }
 
 
@@ -399,6 +441,8 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
             case[key] = chk(key, raw[key])
         elif default is _MISSING:
             raise ConfigError(key, "(missing)", f"is required: a [{key}] table")
+        elif key in OPTIONAL_SECTIONS:
+            case[key] = None  # absent, not a table of defaults
         else:
             case[key] = chk(key, {})
     _consistency(case)
@@ -406,11 +450,48 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
     return case
 
 
+def stage_tables(case: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """(key path prefix, table with steps/factors/boundary/loads) of every stage.
+
+    A case without [[stages]] is one stage made of its [analysis] steps and factors and its
+    top-level [[boundary]] and [[loads]].
+    """
+    if case["stages"]:
+        return [(f"stages[{i}].", st) for i, st in enumerate(case["stages"])]
+    a = case["analysis"]
+    one = {"steps": a["steps"], "boundary": case["boundary"], "loads": case["loads"]}
+    if "factors" in a:
+        one["factors"] = a["factors"]
+    return [("", one)]
+
+
 def _consistency(case: dict[str, Any]) -> None:
     a, g = case["analysis"], case["grid"]
-    steps = a["steps"]
-    if "factors" in a and len(a["factors"]) != steps:
-        raise ConfigError("analysis.factors", a["factors"], f"needs one factor per step ({steps})")
+    if case["stages"]:
+        for key in ("steps", "factors"):
+            if key in a:
+                raise ConfigError(
+                    f"analysis.{key}", a[key], "give steps per stage ([[stages]] steps)"
+                )
+        for key in ("boundary", "loads"):
+            if case[key]:
+                raise ConfigError(
+                    key, "(top level)", f"with [[stages]], give [[stages.{key}]] per stage"
+                )
+        if case.get("analytic"):
+            raise ConfigError(
+                "analytic.solution",
+                case["analytic"]["solution"],
+                "the analytic comparisons apply to single-stage cases only",
+            )
+    elif "steps" not in a:
+        raise ConfigError("analysis.steps", "(missing)", "is required (or give [[stages]])")
+    else:
+        steps = a["steps"]
+        if "factors" in a and len(a["factors"]) != steps:
+            raise ConfigError(
+                "analysis.factors", a["factors"], f"needs one factor per step ({steps})"
+            )
     (x0, x1), (y0, y1) = g["x"], g["y"]
     if a["kinematics"] == "axisymmetric" and x0 < 0:
         raise ConfigError("grid.x", g["x"], "axisymmetric grids need r >= 0")
@@ -448,19 +529,25 @@ def _consistency(case: dict[str, Any]) -> None:
             raise ConfigError(
                 f"{path}.region", b["region"], "contains no cell centre (too small for the grid)"
             )
-    n_nodes = build_grid(case).n_nodes
-    for i, bc in enumerate(case["boundary"]):
-        for n in bc.get("nodes", []):
-            if n >= n_nodes:
-                raise ConfigError(f"boundary[{i}].nodes", n, f"node ids are 0..{n_nodes - 1}")
-    for i, ld in enumerate(case["loads"]):
-        for n in ld.get("nodes", []):
-            if n >= n_nodes:
-                raise ConfigError(f"loads[{i}].nodes", n, f"node ids are 0..{n_nodes - 1}")
-        if "at" in ld:
-            px, py = ld["at"]
-            if not (x0 <= px <= x1 and y0 <= py <= y1):
-                raise ConfigError(f"loads[{i}].at", ld["at"], "must lie inside the grid")
+    grid = build_grid(case)
+    n_nodes = grid.n_nodes
+    for pre, st in stage_tables(case):
+        for i, bc in enumerate(st["boundary"]):
+            for n in bc.get("nodes", []):
+                if n >= n_nodes:
+                    raise ConfigError(
+                        f"{pre}boundary[{i}].nodes", n, f"node ids are 0..{n_nodes - 1}"
+                    )
+            if "box" in bc and boundary_nodes(grid, bc).size == 0:
+                raise ConfigError(f"{pre}boundary[{i}].box", bc["box"], "contains no grid node")
+        for i, ld in enumerate(st["loads"]):
+            for n in ld.get("nodes", []):
+                if n >= n_nodes:
+                    raise ConfigError(f"{pre}loads[{i}].nodes", n, f"node ids are 0..{n_nodes - 1}")
+            if "at" in ld:
+                px, py = ld["at"]
+                if not (x0 <= px <= x1 and y0 <= py <= y1):
+                    raise ConfigError(f"{pre}loads[{i}].at", ld["at"], "must lie inside the grid")
     if (
         case.get("analytic")
         and case["analytic"]["solution"].startswith("lame")
@@ -473,7 +560,6 @@ def _consistency(case: dict[str, Any]) -> None:
 
 #: where a Settings field lives in a case file
 _SETTING_KEYS = {
-    "solution": "solver.mode",
     "recovery": "method.recovery",
     "integration": "method.integration",
     "rhs": "method.rhs",
@@ -483,19 +569,23 @@ _SETTING_KEYS = {
 def _method_consistency(case: dict[str, Any]) -> None:
     from .basis.base import BASES
 
-    try:
-        settings(case)
-    except CmpmInputError as exc:
-        path = _SETTING_KEYS.get(exc.field, f"solver.{exc.field}")
-        raise ConfigError(path, exc.value, exc.allowed) from None
     nonlinear = [m["name"] for m in case["materials"] if m["type"] != "linear_elastic"]
-    if case["solver"]["mode"] == "paper" and nonlinear:
-        raise ConfigError(
-            "solver.mode",
-            "paper",
-            "one linear solve per step is exact only for linear elasticity; material(s) "
-            f"{', '.join(nonlinear)} need mode = 'newton'",
-        )
+    for k, st in enumerate(case["stages"] or [None]):
+        pre = "solver" if st is None or "mode" not in st.get("solver", {}) else (
+            f"stages[{k}].solver"
+        )  # fmt: skip
+        try:
+            chosen = settings(case, k if st is not None else None)
+        except CmpmInputError as exc:
+            path = _SETTING_KEYS.get(exc.field, f"{pre}.{exc.field}")
+            raise ConfigError(path, exc.value, exc.allowed) from None
+        if chosen.solution == "paper" and nonlinear:
+            raise ConfigError(
+                f"{pre}.mode",
+                "paper",
+                "one linear solve per step is exact only for linear elasticity; material(s) "
+                f"{', '.join(nonlinear)} need mode = 'newton'",
+            )
 
     basis = case["method"]["basis"]
     try:
@@ -534,22 +624,25 @@ def build_grid(case: dict[str, Any]) -> StructuredGrid:
     )
 
 
-def settings(case: dict[str, Any]) -> Settings:
-    """Method settings of a resolved case."""
+def settings(case: dict[str, Any], stage: int | None = None) -> Settings:
+    """Method settings of a resolved case (of ``stage``: its [stages.solver] overrides)."""
     m = case["method"]
+    solver = dict(case["solver"])
+    if stage is not None:
+        solver.update(case["stages"][stage].get("solver", {}))
     opts = dict(m["cmpm"]) if m["recovery"] in ("cmpm", "dm_cmpm") else {}
     return Settings(
         stiffness=m["stiffness"],
         basis=m["basis"],
         recovery=m["recovery"],
         recovery_options=opts,
-        solver=case["solver"]["linear"],
+        solver=solver["linear"],
         volume_update=m["volume_update"],
         rhs=m["rhs"],
         integration=m["integration"],
-        tolerance=case["solver"]["tolerance"],
-        solution=case["solver"]["mode"],
-        **{k: case["solver"][k] for k in NEWTON_KEYS},
+        tolerance=solver["tolerance"],
+        solution=solver["mode"],
+        **{k: solver[k] for k in NEWTON_KEYS},
     )
 
 
@@ -565,19 +658,100 @@ NEWTON_KEYS = (
 )
 
 
+def boundary_nodes(grid: StructuredGrid, bc: dict[str, Any]) -> np.ndarray:
+    """Grid nodes of a [[boundary]]: a side, explicit ids, or a coordinate box (inclusive,
+    with a tolerance of 1e-9 cell sizes)."""
+    if "side" in bc:
+        return grid.nodes_on(bc["side"])
+    if "nodes" in bc:
+        return np.asarray(bc["nodes"], np.intp)
+    x0, x1, y0, y1 = bc["box"]
+    tol = 1e-9 * float(np.min(np.diff(grid.xs)) + np.min(np.diff(grid.ys)))
+    x, y = grid.nodes[:, 0], grid.nodes[:, 1]
+    inside = (x >= x0 - tol) & (x <= x1 + tol) & (y >= y0 - tol) & (y <= y1 + tol)
+    return np.flatnonzero(inside)
+
+
+def _build_stage(
+    table_: dict[str, Any], grid: StructuredGrid, name: str = "", ramped: bool = True
+) -> Stage:
+    """The :class:`~cmpm.problem.Stage` of one stage table (conditions, loads, steps)."""
+    steps = table_["steps"]
+    factors = np.asarray(table_.get("factors", [1.0] * steps), float)
+    total = float(np.sum(factors)) if ramped else 1.0
+
+    def per(item: dict[str, Any], v: Any) -> np.ndarray:
+        # values are totals over the stage unless per_step = true (a K0 stage applies its
+        # loads at once: they are totals)
+        if item.get("per_step") or not ramped:
+            return np.asarray(v, float)
+        return np.asarray(v, float) / total
+
+    disp, surfaces = [], []
+    for bc in table_["boundary"]:
+        nodes = boundary_nodes(grid, bc)
+        if bc["type"] == "fixed":
+            disp += [
+                PrescribedDisplacement(nodes, COMPONENTS.index(c), 0.0) for c in bc["components"]
+            ]
+        elif bc["type"] == "displacement":
+            disp.append(
+                PrescribedDisplacement(
+                    nodes, COMPONENTS.index(bc["component"]), float(per(bc, bc["value"]))
+                )
+            )
+        else:
+            axis = 1 if bc["side"] in ("left", "right") else 0
+            levels = np.unique(grid.nodes[nodes, axis])
+            fixed = grid.nodes[nodes[0], 1 - axis]
+            pos = np.column_stack(
+                [np.full(levels.size, fixed), levels]
+                if axis == 1
+                else [levels, np.full(levels.size, fixed)]
+            )
+            surfaces.append(
+                SurfaceDisplacement(
+                    pos, COMPONENTS.index(bc["component"]), float(per(bc, bc["value"]))
+                )
+            )
+    loads, tractions, gravity = [], [], np.zeros(2)
+    for ld in table_["loads"]:
+        if ld["type"] == "gravity":
+            gravity = gravity + per(ld, ld["g"])
+        elif ld["type"] == "traction":
+            kw = (
+                {"pressure": float(per(ld, ld["pressure"]))}
+                if "pressure" in ld
+                else {"traction": per(ld, ld["traction"])}
+            )
+            ext = tuple(ld["extent"]) if "extent" in ld else None
+            tractions.append(
+                SurfaceTraction.on_side(grid, ld["side"], extent=ext, follow=ld["follow"], **kw)
+            )
+        else:
+            nodes = (
+                np.asarray(ld["nodes"], np.intp)
+                if "nodes" in ld
+                else np.array(
+                    [int(np.argmin(np.linalg.norm(grid.nodes - np.asarray(ld["at"]), axis=1)))]
+                )
+            )
+            f = per(ld, ld["force"])
+            loads += [NodalLoad(nodes, c, float(f[c])) for c in (0, 1) if f[c] != 0.0]
+    k0 = table_.get("initial_stress")
+    return Stage(
+        steps, disp, surfaces, loads, tractions, gravity, scale=factors,
+        initial_stress=GeostaticStress(k0["surface"], k0["K0"], k0.get("unit_weight"))
+        if k0 else None,
+        name=name,
+    )  # fmt: skip
+
+
 def build_problem(case: dict[str, Any]) -> Problem:
     """The :class:`~cmpm.problem.Problem` of a resolved case."""
     a = case["analysis"]
     kin = get_kinematics(a["kinematics"])
     grid = build_grid(case)
-    steps = a["steps"]
-    factors = np.asarray(a.get("factors", [1.0] * steps), float)
-    total = float(np.sum(factors))
-
-    def per(item: dict[str, Any], v: Any) -> np.ndarray:
-        # values are totals over the schedule unless per_step = true
-        return np.asarray(v, float) if item.get("per_step") else np.asarray(v, float) / total
-
     mats = {m["name"]: i for i, m in enumerate(case["materials"])}
     materials = [
         MATERIALS.get(m["type"], **{k: v for k, v in m.items() if k not in MATERIAL_BASE})
@@ -605,70 +779,18 @@ def build_problem(case: dict[str, Any]) -> Problem:
         mass=np.concatenate([p.mass for p in parts]),
         domain=np.concatenate([p.domain for p in parts]),
     )
-    disp, surfaces = [], []
-    for bc in case["boundary"]:
-        nodes = grid.nodes_on(bc["side"]) if "side" in bc else np.asarray(bc["nodes"], np.intp)
-        if bc["type"] == "fixed":
-            disp += [
-                PrescribedDisplacement(nodes, COMPONENTS.index(c), 0.0) for c in bc["components"]
-            ]
-        elif bc["type"] == "displacement":
-            disp.append(
-                PrescribedDisplacement(
-                    nodes, COMPONENTS.index(bc["component"]), float(per(bc, bc["value"]))
-                )
-            )
-        else:
-            axis = 1 if bc["side"] in ("left", "right") else 0
-            levels = np.unique(grid.nodes[nodes, axis])
-            fixed = grid.nodes[nodes[0], 1 - axis]
-            pos = np.column_stack(
-                [np.full(levels.size, fixed), levels]
-                if axis == 1
-                else [levels, np.full(levels.size, fixed)]
-            )
-            surfaces.append(
-                SurfaceDisplacement(
-                    pos, COMPONENTS.index(bc["component"]), float(per(bc, bc["value"]))
-                )
-            )
-    loads, tractions, gravity = [], [], np.zeros(2)
-    for ld in case["loads"]:
-        if ld["type"] == "gravity":
-            gravity = gravity + per(ld, ld["g"])
-        elif ld["type"] == "traction":
-            kw = (
-                {"pressure": float(per(ld, ld["pressure"]))}
-                if "pressure" in ld
-                else {"traction": per(ld, ld["traction"])}
-            )
-            ext = tuple(ld["extent"]) if "extent" in ld else None
-            tractions.append(
-                SurfaceTraction.on_side(grid, ld["side"], extent=ext, follow=ld["follow"], **kw)
-            )
-        else:
-            nodes = (
-                np.asarray(ld["nodes"], np.intp)
-                if "nodes" in ld
-                else np.array(
-                    [int(np.argmin(np.linalg.norm(grid.nodes - np.asarray(ld["at"]), axis=1)))]
-                )
-            )
-            f = per(ld, ld["force"])
-            loads += [NodalLoad(nodes, c, float(f[c])) for c in (0, 1) if f[c] != 0.0]
+    stages = []
+    for k, (_, st) in enumerate(stage_tables(case)):
+        stage = _build_stage(st, grid, st.get("name", ""), "initial_stress" not in st)
+        if case["stages"] and "solver" in st:
+            stage.settings = settings(case, k)
+        stages.append(stage)
+    first = stages[0]
     return Problem(
-        grid,
-        points,
-        kin,
-        materials,
-        disp,
-        surfaces,
-        loads,
-        tractions,
-        gravity,
-        n_steps=steps,
-        scale=factors,
-    )
+        grid, points, kin, materials, first.displacements, first.surfaces, first.loads,
+        first.tractions, first.gravity, first.body_force, first.n_steps, first.scale,
+        first.initial_stress, stages[1:], first.settings,
+    )  # fmt: skip
 
 
 # -- writing TOML (the resolved case) -------------------------------------------------------------
@@ -690,14 +812,21 @@ def dumps(case: dict[str, Any]) -> str:
 
     def tbl(name: str, d: dict[str, Any], header: str) -> None:
         lines.append(f"\n{header}")
-        subs = []
+        subs, arrays = [], []
         for k, v in d.items():
             if isinstance(v, dict):
                 subs.append((k, v))
+            elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+                arrays.append((k, v))  # [[name.k]]: an array of tables inside this table
+            elif isinstance(v, list) and not v and k in ("boundary", "loads"):
+                continue  # an empty array of tables is the default
             else:
                 lines.append(f"{k} = {_toml_value(v)}")
         for k, v in subs:
             tbl(f"{name}.{k}", v, f"[{name}.{k}]")
+        for k, items in arrays:
+            for item in items:
+                tbl(f"{name}.{k}", item, f"[[{name}.{k}]]")
 
     for key, v in case.items():
         if key.startswith("_") or v is None:

@@ -153,6 +153,8 @@ class Problem:
         K0 stress at the start of the first stage (see :class:`Stage`).
     stages : list of Stage
         Stages after the first, which is defined by the fields above.
+    settings : Settings, optional
+        Method settings of the first stage (default: the run's).
     """
 
     grid: StructuredGrid
@@ -169,6 +171,7 @@ class Problem:
     scale: FloatArray | None = None
     initial_stress: GeostaticStress | None = None
     stages: list[Stage] = field(default_factory=list)
+    settings: Settings | None = None
 
     def __post_init__(self) -> None:
         self.materials = as_material_set(self.material)
@@ -184,7 +187,7 @@ class Problem:
     def _first_stage(self) -> Stage:
         return Stage(
             self.n_steps, self.displacements, self.surfaces, self.loads, self.tractions,
-            self.gravity, self.body_force, self.scale, self.initial_stress,
+            self.gravity, self.body_force, self.scale, self.initial_stress, self.settings,
         )  # fmt: skip
 
     @property

@@ -30,7 +30,6 @@ import numpy as np
 
 from . import config
 from .analytic.lame import LameCylinder
-from .config import COMPONENTS
 from .errors import CmpmInputError
 from .io import write_atomic, write_csv, write_json
 from .measures import rms
@@ -308,56 +307,62 @@ def analytic_errors(
 
 
 # -- reactions -------------------------------------------------------------------------
-REACTION_HEADER = ["step", "boundary", "type", "side", "Fx", "Fy", "ux_mean", "uy_mean"]
+REACTION_HEADER = ["step", "stage", "boundary", "type", "where", "Fx", "Fy", "ux_mean", "uy_mean"]
 
 
-def boundary_groups(case: dict[str, Any], problem: Problem) -> list[dict[str, Any]]:
-    """One entry per case-file [[boundary]]: its nodes, or its surface index, and its
-    prescribed increment per unit step factor (component, value)."""
+def boundary_groups(case: dict[str, Any], problem: Problem) -> list[list[dict[str, Any]]]:
+    """Per stage, one entry per case-file boundary table: its key path, its nodes or its
+    surface index, and its prescribed increment per unit step factor (component, value)."""
     grid = problem.grid
-    groups, surface = [], 0
-    disp = iter(problem.displacements)
-    for i, bc in enumerate(case["boundary"]):
-        g: dict[str, Any] = {"index": i, "type": bc["type"], "side": bc.get("side", "nodes")}
-        if bc["type"] == "surface":
-            g["surface"] = surface
-            g["increment"] = (
-                COMPONENTS.index(bc["component"]),
-                problem.surfaces[surface].increment,
-            )
-            surface += 1
-        else:
-            g["nodes"] = grid.nodes_on(bc["side"]) if "side" in bc else np.asarray(bc["nodes"])
-            n_pd = len(bc["components"]) if bc["type"] == "fixed" else 1
-            pds = [next(disp) for _ in range(n_pd)]
-            g["increment"] = (pds[0].component, float(np.mean(pds[0].values())))
-        g["u"] = np.zeros(2)
-        groups.append(g)
-    return groups
+    out = []
+    for (pre, table_), stage in zip(config.stage_tables(case), problem.all_stages, strict=True):
+        groups, surface = [], 0
+        disp = iter(stage.displacements)
+        for i, bc in enumerate(table_["boundary"]):
+            where = bc.get("side", "box" if "box" in bc else "nodes")
+            g: dict[str, Any] = {"path": f"{pre}boundary[{i}]", "type": bc["type"], "where": where}
+            if bc["type"] == "surface":
+                g["surface"] = surface
+                comp = config.COMPONENTS.index(bc["component"])
+                g["increment"] = (comp, stage.surfaces[surface].increment)
+                g["components"] = [comp]
+                surface += 1
+            else:
+                g["nodes"] = config.boundary_nodes(grid, bc)
+                pds = [
+                    next(disp) for _ in range(len(bc["components"]) if bc["type"] == "fixed" else 1)
+                ]
+                g["increment"] = (pds[0].component, float(np.mean(pds[0].values())))
+                g["components"] = [p.component for p in pds]
+            groups.append(g)
+        out.append(groups)
+    return out
 
 
 def reaction_table(groups: list[dict[str, Any]], s: StepResult) -> list[tuple[Any, ...]]:
-    """Rows (step, boundary, type, side, Fx, Fy, ux_mean, uy_mean) of one step.
+    """Rows (step, stage, boundary, type, where, Fx, Fy, ux_mean, uy_mean) of one step.
 
-    F is the force the boundary exerts on the body (summed over its nodes, or over the
-    markers of a surface condition; a node shared by two boundaries counts in both); u is
-    the mean prescribed displacement reached.  Paper mode forms no equilibrium: no rows.
+    F is the force the boundary exerts on the body in the components it prescribes (summed
+    over its nodes, or over the markers of a surface condition; a node shared by two
+    boundaries counts in both; a component it does not prescribe is left empty); u is the
+    mean displacement this stage has prescribed so far (λ × the increment per unit step
+    factor).  Paper mode forms no equilibrium: no rows.
     """
     if s.reactions is None:
         return []
     rows = []
-    scale = s.load_factor  # prescribed increments scale with the step factors, like loads
     for g in groups:
         comp, inc = g["increment"]
         u = np.zeros(2)
-        u[comp] = inc * scale
+        u[comp] = inc * s.load_factor
         if "surface" in g:
             F = np.zeros(2)
             assert s.surface_reactions is not None
             F[comp] = float(np.sum(s.surface_reactions[g["surface"]]))
         else:
             F = s.reactions[g["nodes"]].sum(axis=0)
-        rows.append((s.step, g["index"], g["type"], g["side"], F[0], F[1], u[0], u[1]))
+        Fs = [f"{F[c]:.12g}" if c in g["components"] else "" for c in (0, 1)]
+        rows.append((s.step, s.stage, g["path"], g["type"], g["where"], *Fs, u[0], u[1]))
     return rows
 
 
@@ -369,7 +374,7 @@ def read_reactions(path: Path, up_to: int) -> list[tuple[Any, ...]]:
     for line in path.read_text().splitlines()[1:]:
         f = line.split(",")
         if int(f[0]) <= up_to:
-            rows.append((int(f[0]), int(f[1]), f[2], f[3], *map(float, f[4:])))
+            rows.append((int(f[0]), int(f[1]), f[2], f[3], f[4], f[5], f[6], *map(float, f[7:])))
     return rows
 
 
@@ -438,7 +443,7 @@ def run_case(
             {"step": s.step, "load_factor": s.load_factor, "iterations": s.iterations,
              "substeps": s.substeps, "residuals": s.history}
         )  # fmt: skip
-        reaction_rows.extend(reaction_table(groups, s))
+        reaction_rows.extend(reaction_table(groups[s.stage], s))
         last = s.step == problem.total_steps
         if s.step % every == 0 or last:
             header, cols = point_table(

@@ -169,3 +169,35 @@ def test_newton_keys_reach_the_settings_and_bad_modes_name_the_key():
     assert "method.integration" in _error(raw)
     raw = _two_materials(sigma_y=-1.0)
     assert "materials[1].sigma_y" in _error(raw)
+
+
+def test_stage_tables_are_validated_with_their_key_paths():
+    staged = _raw("staged_column")
+    raw = copy.deepcopy(staged)
+    raw["boundary"] = raw["stages"][0]["boundary"]
+    assert "with [[stages]], give [[stages.boundary]]" in _error(raw)
+    raw = copy.deepcopy(staged)
+    raw["analysis"]["steps"] = 3
+    assert "analysis.steps" in _error(raw)
+    raw = copy.deepcopy(staged)
+    raw["stages"][1]["steps"] = 0
+    assert "stages[1].steps" in _error(raw)
+    raw = copy.deepcopy(staged)
+    raw["stages"][0]["boundary"][0]["box"] = [0.2, 0.3, 0.0, 10.0]
+    assert "stages[0].boundary[0].box" in _error(raw) and "no grid node" in _error(raw)
+    raw = copy.deepcopy(staged)
+    raw["stages"][1]["solver"]["mode"] = "paper"
+    assert "stages[1].solver.mode" in _error(raw)
+    raw = copy.deepcopy(staged)
+    raw["stages"][0]["initial_stress"]["K0"] = -1.0
+    assert "stages[0].initial_stress.K0" in _error(raw)
+    raw = _raw()
+    del raw["analysis"]["steps"]
+    assert "analysis.steps" in _error(raw)
+
+
+def test_a_case_without_analytic_is_valid():
+    raw = _raw()
+    del raw["analytic"]
+    case = config.resolve(raw)
+    assert case["analytic"] is None and config.loads(config.dumps(case)) == case

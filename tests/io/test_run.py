@@ -26,7 +26,9 @@ def test_every_example_runs_and_meets_its_analytic_solution(path, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "complete"
     errors = summary["errors"]
-    if errors["solution"] == "lame_displacement":
+    if not errors:  # no closed form declared: staged_column, checked below
+        pass
+    elif errors["solution"] == "lame_displacement":
         assert errors["steps"][0]["rms"] < 0.01  # step 1, CMPM
     elif errors["solution"] == "surcharge":
         assert errors["rms"] < 1e-10  # kconst, load on the fixed boundary: exact
@@ -221,10 +223,38 @@ def test_newton_run_writes_reactions_iterations_and_displacements(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert [s["iterations"] for s in summary["newton"]] == [1, 1, 1, 1]
     rows = [line.split(",") for line in (out / "reactions.csv").read_text().splitlines()]
-    assert rows[0] == ["step", "boundary", "type", "side", "Fx", "Fy", "ux_mean", "uy_mean"]
-    bottom = [r for r in rows[1:] if r[3] == "bottom"]
+    assert rows[0] == [
+        "step", "stage", "boundary", "type", "where", "Fx", "Fy", "ux_mean", "uy_mean"
+    ]  # fmt: skip
+    bottom = [r for r in rows[1:] if r[4] == "bottom"]
     weight = 0.08 * 10.0 * 1.5625 * 50.0
     for k, r in enumerate(bottom, start=1):
-        assert abs(float(r[5]) - weight * k / 4) < 1e-9 * weight
+        assert abs(float(r[6]) - weight * k / 4) < 1e-9 * weight
+    left = [r for r in rows[1:] if r[4] == "left"]
+    assert all(r[6] == "" for r in left)  # the left rollers prescribe x only
     header = (out / "points_00004.csv").read_text().splitlines()[0].split(",")
     assert header[3:5] == ["u_x", "u_y"] and "eps_q" in header and "eps_p_1" in header
+
+
+def test_staged_example_k0_then_surcharge(tmp_path):
+    """examples/staged_column.toml: K0 stage in equilibrium at once, then q adds to σ_yy."""
+    out = tmp_path / "staged"
+    assert main(["run", str(ROOT / "examples" / "staged_column.toml"), "--out", str(out),
+                 "--no-progress"]) == 0  # fmt: skip
+    newton = json.loads((out / "summary.json").read_text())["newton"]
+    assert newton[0]["iterations"] == 0 and newton[0]["residuals"][0] < 1e-12
+    case = config.load(ROOT / "examples" / "staged_column.toml")
+    gamma = case["materials"][0]["density"] * 10.0
+    q = case["stages"][1]["loads"][0]["pressure"]
+    E = case["materials"][0]["E"]
+    first = np.genfromtxt(out / "points_00001.csv", delimiter=",", names=True)
+    last = np.genfromtxt(out / "points_00006.csv", delimiter=",", names=True)
+    Y = first["y"]  # the K0 stage does not move the points
+    assert np.allclose(first["sigma_yy"], -gamma * (10.0 - Y), rtol=1e-13)
+    assert np.allclose(first["sigma_xx"], 0.5 * first["sigma_yy"], rtol=1e-13)
+    scale = gamma * 10.0 + q
+    assert np.allclose(last["sigma_yy"], -gamma * (10.0 - Y) - q, atol=scale * scale / E)
+    rows = [r.split(",") for r in (out / "reactions.csv").read_text().splitlines()[1:]]
+    base = [float(r[6]) for r in rows if r[4] == "bottom"]
+    assert base[0] == pytest.approx(gamma * 10.0, rel=1e-12)
+    assert base[-1] == pytest.approx(gamma * 10.0 + q, rel=1e-9)
