@@ -303,6 +303,7 @@ OUTPUT = table(
         "formats": (array(choice("csv", "vtu")), ["csv"]),
         "every": (integer(1), 1),
         "checkpoint_every": (integer(1), 1),
+        "smoothing": (array(choice("dm", "dm_cmpm"), min_length=0), []),
     }
 )
 ANALYTIC = table(

@@ -30,11 +30,13 @@ import numpy as np
 
 from . import config
 from .analytic.lame import LameCylinder
+from .basis.base import BASES
 from .errors import CmpmInputError
 from .io import write_atomic, write_csv, write_json
 from .measures import rms
 from .points import MaterialPoints
 from .problem import Problem
+from .recovery.double_mapping import smooth_stress
 from .solver.quasistatic import RunState, StepResult, steps
 
 log = logging.getLogger(__name__)
@@ -90,15 +92,24 @@ def point_table(
     cell: np.ndarray,
     axisymmetric: bool,
     displacement: np.ndarray | None = None,
+    smoothed: dict[str, np.ndarray] | None = None,
 ) -> tuple[list[str], list[Any]]:
-    """Header and columns of a per-point table (``displacement``: (n, 2) totals)."""
+    """Header and columns of a per-point table.
+
+    ``displacement``: (n, 2) totals; ``smoothed``: smoother name -> (n, 4) stresses,
+    written as ``sigma_xx_<name>`` ... after the stresses.
+    """
     xy, sig, eps = _field_names(axisymmetric)
     header = ["point", *xy, *sig, *eps, "volume", "mass", "cell", "material"]
     cols: list[Any] = [np.arange(points.n), points.position[:, 0], points.position[:, 1]]
     if displacement is not None:
         header[3:3] = [f"u_{xy[0]}", f"u_{xy[1]}"]
         cols += [displacement[:, 0], displacement[:, 1]]
-    cols += list(points.stress.T) + list(points.strain.T)
+    cols += list(points.stress.T)
+    for name, sig_s in (smoothed or {}).items():
+        header[len(cols) : len(cols)] = [f"{c}_{name}" for c in sig]
+        cols += list(np.asarray(sig_s).T)
+    cols += list(points.strain.T)
     cols += [points.volume, points.mass, cell, points.material]
     for k, v in sorted(points.state.items()):
         arr = np.asarray(v).reshape(points.n, -1)
@@ -122,13 +133,19 @@ def _write_vtu(path: Path, mesh: Any) -> None:
 
 
 def write_vtu_step(
-    out: Path, step: int, problem: Problem, points: MaterialPoints, s: StepResult
+    out: Path,
+    step: int,
+    problem: Problem,
+    points: MaterialPoints,
+    s: StepResult,
+    table: tuple[list[str], list[Any]] | None = None,
 ) -> list[str]:
-    """Material points (vertex cells with every field) and grid (nodal Δu) as VTU."""
+    """Material points (vertex cells with every field of ``table``, default the
+    :func:`point_table`) and grid (nodal Δu) as VTU."""
     import meshio
 
     ax = problem.kinematics.axisymmetric
-    header, cols = point_table(
+    header, cols = table or point_table(
         points,
         s.cell if s.cell.size == points.n else np.zeros(points.n),
         ax,
@@ -446,9 +463,16 @@ def run_case(
         reaction_rows.extend(reaction_table(groups[s.stage], s))
         last = s.step == problem.total_steps
         if s.step % every == 0 or last:
+            smoothed = {
+                name: smooth_stress(
+                    name, problem.grid, problem.kinematics, BASES.get(settings.basis),
+                    st.points, **(case["method"]["cmpm"] if name == "dm_cmpm" else {}),
+                )
+                for name in o["smoothing"]
+            }  # fmt: skip
             header, cols = point_table(
                 st.points, s.cell, problem.kinematics.axisymmetric,
-                st.points.position - problem.points.position,
+                st.points.position - problem.points.position, smoothed,
             )  # fmt: skip
             write_csv(out / f"points_{s.step:05d}.csv", header, cols)
             if reaction_rows:
@@ -456,7 +480,7 @@ def run_case(
                     out / "reactions.csv", REACTION_HEADER, list(zip(*reaction_rows, strict=True))
                 )
             if "vtu" in formats:
-                write_vtu_step(out, s.step, problem, st.points, s)
+                write_vtu_step(out, s.step, problem, st.points, s, (header, cols))
         if s.step % ck_every == 0 or last:
             save_checkpoint(out / "checkpoint.npz", st)
             last_state["state"] = st

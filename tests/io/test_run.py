@@ -258,3 +258,24 @@ def test_staged_example_k0_then_surcharge(tmp_path):
     base = [float(r[6]) for r in rows if r[4] == "bottom"]
     assert base[0] == pytest.approx(gamma * 10.0, rel=1e-12)
     assert base[-1] == pytest.approx(gamma * 10.0 + q, rel=1e-9)
+
+
+def test_output_smoothing_adds_columns_and_never_feeds_back(tmp_path):
+    text = (ROOT / "examples" / "column.toml").read_text().replace("steps = 20", "steps = 2")
+    text = text.replace('formats = ["csv", "vtu"]', 'formats = ["csv"]')
+    plain, smooth = tmp_path / "plain.toml", tmp_path / "smooth.toml"
+    plain.write_text(text)
+    smooth.write_text(text.replace("\nevery = 5", '\nevery = 5\nsmoothing = ["dm", "dm_cmpm"]'))
+    for p in (plain, smooth):
+        assert main(["run", str(p), "--out", str(tmp_path / p.stem), "--no-progress"]) == 0
+    a = np.genfromtxt(tmp_path / "plain" / "points_00002.csv", delimiter=",", names=True)
+    b = np.genfromtxt(tmp_path / "smooth" / "points_00002.csv", delimiter=",", names=True)
+    assert set(b.dtype.names) - set(a.dtype.names) == {
+        f"sigma_{c}_{s}" for c in ("xx", "yy", "zz", "xy") for s in ("dm", "dm_cmpm")
+    }
+    for name in a.dtype.names:  # the run itself is unchanged
+        assert np.array_equal(a[name], b[name]), name
+    # smoothing maps a field between the points: bounded by the point values' range
+    lo, hi = a["sigma_yy"].min(), a["sigma_yy"].max()
+    assert np.all((b["sigma_yy_dm"] >= lo - 1e-9) & (b["sigma_yy_dm"] <= hi + 1e-9))
+    assert not np.array_equal(b["sigma_yy_dm"], a["sigma_yy"])

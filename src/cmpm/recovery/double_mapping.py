@@ -28,6 +28,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._types import FloatArray
+from ..basis.base import Basis
+from ..errors import CmpmInputError
+from ..grid.structured import StructuredGrid
+from ..kinematics import Kinematics
+from ..points import MaterialPoints
 from .base import RECOVERIES, RecoveryContext, interaction_strain
 from .composite import CompositeRecovery
 from .standard import StandardRecovery
@@ -56,7 +61,11 @@ class DoubleMapping:
 
     def strain(self, ctx: RecoveryContext) -> FloatArray:
         """Δε_p^DM = Σ_i S_ip Δε_i."""
-        nodal, _ = forward_map(ctx, interaction_strain(StandardRecovery(), ctx))
+        return self.smooth(ctx, interaction_strain(StandardRecovery(), ctx))
+
+    def smooth(self, ctx: RecoveryContext, values: FloatArray) -> FloatArray:
+        """Point values (n, c) mapped to the nodes and back with the basis functions."""
+        nodal, _ = forward_map(ctx, values)
         return np.einsum("pk,pkc->pc", ctx.basis.N, nodal[ctx.basis.node])
 
 
@@ -76,7 +85,11 @@ class DoubleMappingComposite:
 
     def strain(self, ctx: RecoveryContext) -> FloatArray:
         """Δε_p = Σ_i Ñ_i(x_p) Δε_i with the composite Ñ over nodes that received values."""
-        nodal, valid = forward_map(ctx, interaction_strain(StandardRecovery(), ctx))
+        return self.smooth(ctx, interaction_strain(StandardRecovery(), ctx))
+
+    def smooth(self, ctx: RecoveryContext, values: FloatArray) -> FloatArray:
+        """Point values (n, c) mapped to the nodes with the basis and back with Ñ."""
+        nodal, valid = forward_map(ctx, values)
         known = ctx.known & valid
         rec = self._cmpm.interactions(ctx.grid, ctx.basis, ctx.position, ctx.location, known)
         out = np.einsum("pk,pkc->pc", rec.N, nodal[rec.node])
@@ -87,3 +100,35 @@ class DoubleMappingComposite:
             b = ctx.basis
             out[bad] = np.einsum("pk,pkc->pc", b.N[bad], nodal[b.node[bad]])
         return out
+
+
+#: output smoothers: recoveries that can map committed point values (never fed back)
+SMOOTHERS = ("dm", "dm_cmpm")
+
+
+def smooth_stress(
+    name: str,
+    grid: StructuredGrid,
+    kinematics: Kinematics,
+    basis: Basis,
+    points: MaterialPoints,
+    **options: object,
+) -> FloatArray:
+    """The points' committed stresses (n, 4) smoothed by double mapping, for output.
+
+    ``dm``: σ_p → σ_i = Σ_p S_ip V_p σ_p / Σ_p S_ip V_p → Σ_i S_ip σ_i with the basis
+    functions; ``dm_cmpm``: back with the CMPM composite functions (``options``: ``layers``,
+    ``variant``, ``q8``).  Nothing is fed back into the run.
+    """
+    if name not in SMOOTHERS:
+        raise CmpmInputError("smoothing", name, f"must be one of {', '.join(SMOOTHERS)}")
+    smoother = RECOVERIES.get(name, **options)
+    loc = grid.locate(points.position)
+    inter = basis.interactions(grid, points.position, loc.cell, loc.local, basis.geometry(points))
+    known = inter.touched_nodes(grid.n_nodes)
+    ctx = RecoveryContext(
+        grid, kinematics, inter, points.position, points.volume, loc, known,
+        np.zeros((grid.n_nodes, 2)),
+    )  # fmt: skip
+    assert isinstance(smoother, DoubleMapping | DoubleMappingComposite)
+    return smoother.smooth(ctx, points.stress)
