@@ -17,12 +17,12 @@ from .errors import CmpmInputError, SolverError
 from .grid import StructuredGrid
 from .kinematics import Kinematics, get_kinematics
 from .loads import NodalLoad, SurfaceTraction
-from .materials import LinearElastic, get_material
+from .materials import LinearElastic, MaterialSet, VonMises, get_material
 from .points import MaterialPoints
-from .problem import Problem, Settings
+from .problem import GeostaticStress, Problem, Settings, Stage
 from .problems.cylinder import CylinderCase, CylinderRun, run_cylinder
 from .recovery import RECOVERIES, get_recovery
-from .solver.quasistatic import Result, StepResult, run
+from .solver.quasistatic import Result, RunState, StepResult, run, steps
 
 try:
     __version__ = version("cmpm")
@@ -35,21 +35,26 @@ __all__ = [
     "CmpmInputError",
     "CylinderCase",
     "CylinderRun",
+    "GeostaticStress",
     "Interactions",
     "Kinematics",
     "LameCylinder",
     "LinearElastic",
     "MaterialPoints",
+    "MaterialSet",
     "NodalLoad",
     "PrescribedDisplacement",
     "Problem",
     "Result",
+    "RunState",
     "Settings",
     "SolverError",
+    "Stage",
     "StepResult",
     "StructuredGrid",
     "SurfaceDisplacement",
     "SurfaceTraction",
+    "VonMises",
     "__version__",
     "get_basis",
     "get_kinematics",
@@ -57,4 +62,5 @@ __all__ = [
     "get_recovery",
     "run",
     "run_cylinder",
+    "steps",
 ]

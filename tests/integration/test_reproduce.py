@@ -1,14 +1,28 @@
+import contextlib
 import csv
+import hashlib
+import io
+import json
+from pathlib import Path
 
 import numpy as np
+import pytest
 
 from cmpm.cli import main
 
 
-def test_reproduce_writes_every_figure_table_and_report(tmp_path, capsys):
-    out = tmp_path / "rep"
-    assert main(["reproduce", "--out", str(out)]) == 0
-    printed = capsys.readouterr().out
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    """One `cmpm reproduce` run for the module: (output folder, printed text)."""
+    out = tmp_path_factory.mktemp("reproduce") / "rep"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(["reproduce", "--out", str(out)]) == 0
+    return out, buf.getvalue()
+
+
+def test_reproduce_writes_every_figure_table_and_report(reproduced):
+    out, printed = reproduced
     assert "[30/30]" in printed
     for name in ("fig2_in_cell_stress", "fig8_q4_radial_stress", "fig9_mpa_q4", "fig10_q8"):
         png = (out / f"{name}.png").read_bytes()
@@ -30,3 +44,14 @@ def test_reproduce_writes_every_figure_table_and_report(tmp_path, capsys):
             assert std >= 5 * cm
     assert np.isfinite(list(get.values())).all()
     assert not list(out.glob(".*"))  # no temporary files left
+
+
+def test_paper_mode_reproduces_the_pre_newton_tables_byte_for_byte(reproduced):
+    """The paper's one-solve-per-step mode survived the Newton rewrite unchanged: every CSV
+    of `cmpm reproduce` hashes to what the code wrote before Newton existed (commit
+    daf32fc).  A change here is a change of the paper's numbers, never a refactoring."""
+    ref = json.loads((Path(__file__).parents[1] / "data" / "reproduce_before_newton.json")
+                     .read_text())  # fmt: skip
+    out, _ = reproduced
+    for name, digest in ref["files"].items():
+        assert hashlib.sha256((out / name).read_bytes()).hexdigest() == digest, name
