@@ -580,6 +580,19 @@ def _method_consistency(case: dict[str, Any]) -> None:
         except CmpmInputError as exc:
             path = _SETTING_KEYS.get(exc.field, f"{pre}.{exc.field}")
             raise ConfigError(path, exc.value, exc.allowed) from None
+        g, m = case["grid"], case["method"]
+        if chosen.solution == "newton" and g["element"] == "q8" and m["recovery"] == "cmpm":
+            one_cell = min(g["cells"]) < 2
+            if m["cmpm"]["q8"] == "serendipity8" or one_cell:
+                raise ConfigError(
+                    "method.cmpm.q8",
+                    m["cmpm"]["q8"],
+                    "the 8-node sub-region form leaves every mid-side node out of the "
+                    "composite strain, so it cannot drive the material under Newton: use "
+                    "q8 = 'quartic17'"
+                    + (" on a grid with at least 2 cells in both directions" if one_cell else "")
+                    + ", recovery = 'standard', or mode = 'paper'",
+                )
         if chosen.solution == "paper" and nonlinear:
             raise ConfigError(
                 f"{pre}.mode",

@@ -201,3 +201,12 @@ def test_a_case_without_analytic_is_valid():
     del raw["analytic"]
     case = config.resolve(raw)
     assert case["analytic"] is None and config.loads(config.dumps(case)) == case
+
+
+def test_q8_composite_strain_that_cannot_drive_newton_is_refused_before_the_run():
+    raw = _raw("surcharge")  # Q8, cmpm, serendipity8
+    raw["solver"]["mode"] = "newton"
+    msg = _error(raw)
+    assert "method.cmpm.q8" in msg and "quartic17" in msg
+    raw["method"]["cmpm"] = {"q8": "quartic17"}  # a one-cell-wide column: still refused
+    assert "at least 2 cells" in _error(raw)
