@@ -21,7 +21,7 @@ import sys
 import time
 
 
-def one_case(n_points: int, stiffness: str, solver: str) -> dict[str, float]:
+def one_case(n_points: int, stiffness: str, solver: str, solution: str) -> dict[str, float]:
     import numpy as np
 
     from cmpm import (
@@ -46,11 +46,15 @@ def one_case(n_points: int, stiffness: str, solver: str) -> dict[str, float]:
     ]
     problem = Problem(grid, pts, kin, LinearElastic(1e4, 0.3), bcs, n_steps=1)
     t0 = time.perf_counter()
-    result = run(problem, Settings(stiffness=stiffness, solver=solver))
+    settings = Settings(stiffness=stiffness, solver=solver, solution=solution)
+    result = run(problem, settings)
     total = time.perf_counter() - t0
     timings = dict(result.steps[0].timings)
     timings["total_incl_setup"] = total
-    timings["step"] = sum(v for k, v in result.steps[0].timings.items())
+    timings["step"] = sum(
+        v for k, v in result.steps[0].timings.items() if not k.startswith("newton_")
+    )
+    timings["iterations"] = result.steps[0].iterations
     timings["n_points"] = pts.n
     timings["n_dofs"] = grid.n_dofs
     timings["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -62,26 +66,37 @@ def main() -> None:
     p.add_argument("--points", nargs="+", type=float, default=[1e4, 1e5, 1e6])
     p.add_argument("--stiffness", nargs="+", default=["kconst", "knon"])
     p.add_argument("--solver", default="superlu")
-    p.add_argument("--case", nargs=3, help=argparse.SUPPRESS)
+    p.add_argument(
+        "--solution", default="paper", choices=["paper", "newton"],
+        help="one solve per step (paper) or Newton iterations (one for this elastic block)",
+    )  # fmt: skip
+    p.add_argument("--case", nargs=4, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.case:
-        print(json.dumps(one_case(int(float(args.case[0])), args.case[1], args.case[2])))
+        n, st, solver, solution = args.case
+        print(json.dumps(one_case(int(float(n)), st, solver, solution)))
         return
-    phases = ["locate", "basis", "assembly", "loads", "solve", "recovery_update"]
-    head = f"{'points':>9} {'dofs':>9} {'stiffness':>9} " + " ".join(f"{h:>9}" for h in phases)
+    phases = (
+        ["locate", "basis", "assembly", "loads", "solve", "recovery_update"]
+        if args.solution == "paper"
+        else ["basis", "loads", "newton_tangent", "newton_factorize", "newton_solve",
+              "newton_residual", "update"]
+    )  # fmt: skip
+    short = [h.replace("newton_", "n_")[:9] for h in phases]
+    head = f"{'points':>9} {'dofs':>9} {'stiffness':>9} " + " ".join(f"{h:>9}" for h in short)
     print(f"solver: {args.solver}")
-    print(head + f" {'step':>8} {'total':>8} {'peak MB':>8}")
+    print(head + f" {'step':>8} {'total':>8} {'peak MB':>8} {'iter':>4}")
     for n in args.points:
         for st in args.stiffness:
             out = subprocess.run(
-                [sys.executable, __file__, "--case", str(n), st, args.solver],
+                [sys.executable, __file__, "--case", str(n), st, args.solver, args.solution],
                 capture_output=True, text=True, check=True,
             )  # fmt: skip
             t = json.loads(out.stdout.strip().splitlines()[-1])
             cols = " ".join(f"{t.get(h, 0.0):>9.3f}" for h in phases)
             print(
                 f"{t['n_points']:>9d} {t['n_dofs']:>9d} {st:>9} {cols} {t['step']:>8.2f} "
-                f"{t['total_incl_setup']:>8.2f} {t['peak_rss_mb']:>8.0f}",
+                f"{t['total_incl_setup']:>8.2f} {t['peak_rss_mb']:>8.0f} {t['iterations']:>4d}",
                 flush=True,
             )
 

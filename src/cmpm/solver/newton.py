@@ -32,7 +32,7 @@ from ..grid.structured import StructuredGrid
 from ..kinematics import Kinematics
 from ..points import MaterialPoints
 from .linear import Factorization, check_residual, factorize
-from .step import Method
+from .step import Clock, Method
 
 #: Armijo constant and halvings of the backtracking line search
 ARMIJO = 1e-4
@@ -147,7 +147,9 @@ def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -
     ``label`` names the increment in messages (step, load factor).
     """
     st = system.method.settings
+    clock = Clock()
     trial = system.evaluate(np.zeros(system.grid.n_dofs))
+    clock.lap("residual")
     history: list[float] = []
     K: sp.csr_matrix | None = None
     fac: Factorization | None = None
@@ -156,22 +158,26 @@ def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -
     if not con.inhomogeneous:
         res0 = relative_residual(system, con, trial)
         if res0 <= st.residual_tolerance:  # already in equilibrium (a K0 state, a rest)
-            return _done(system, con, trial, 0, [res0], lin_res, 0)
+            return _done(system, con, trial, 0, [res0], lin_res, 0, clock)
     for it in range(1, st.max_iterations + 1):
         first = it == 1
         refresh = st.refresh == "iteration" and system.fixed_tangent is None
         if fac is None or refresh:
             K = system.tangent(trial)
+            clock.lap("tangent")
             fac = _factor(system, con, K)
             factorizations += 1
+            clock.lap("factorize")
         assert K is not None
         rhs = con.reduce_vector(trial.residual, K, first)
         v, lin_res = fac.solve(rhs)
         check_residual(fac.name, lin_res, st.tolerance)
         d = con.expand(v, first)
+        clock.lap("solve")
         alpha, new = 1.0, system.evaluate(trial.du + d)
         if st.line_search and not first:  # the first correction carries the prescribed values
             alpha, new = _line_search(system, con, trial, d, new)
+        clock.lap("residual")
         corr = alpha * float(np.linalg.norm(d)) / max(float(np.linalg.norm(new.du)), 1e-300)
         trial = new
         res = relative_residual(system, con, trial)
@@ -179,7 +185,7 @@ def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -
         if not np.isfinite(res):
             break
         if res <= st.residual_tolerance or (it >= 2 and corr <= st.correction_tolerance):
-            return _done(system, con, trial, it, history, lin_res, factorizations)
+            return _done(system, con, trial, it, history, lin_res, factorizations, clock)
     raise NotConverged(
         f"{label}: Newton did not converge in {st.max_iterations} iterations; relative "
         f"residuals {', '.join(f'{h:.2e}' for h in history)}",
@@ -236,6 +242,9 @@ def _done(
     history: list[float],
     lin_res: float,
     factorizations: int,
+    clock: Clock,
 ) -> Equilibrium:
     R, lam = con.reactions(trial.residual)
-    return Equilibrium(trial, iterations, history, R.reshape(-1, 2), lam, lin_res, factorizations)
+    return Equilibrium(
+        trial, iterations, history, R.reshape(-1, 2), lam, lin_res, factorizations, clock.laps
+    )

@@ -283,6 +283,8 @@ def newton_increment(
     system = IncrementSystem(grid, kin, method, points, inter, strain, f_ext, fixed_K)
     eq = solve_increment(system, con, f"step {n}, load factor {lam:.6g}")
     clock.lap("newton")
+    for k, v in eq.timings.items():  # where the Newton time went
+        clock.laps[f"newton_{k}"] = v
     t = eq.trial
     du = t.du.reshape(-1, 2)
     new = new_points(method, grid, kin, points, inter, du, t.dstrain, t.stress, t.state, n)
