@@ -475,12 +475,13 @@ def run_case(
                 st.points.position - problem.points.position, smoothed,
             )  # fmt: skip
             write_csv(out / f"points_{s.step:05d}.csv", header, cols)
-            if reaction_rows:
-                write_csv(
-                    out / "reactions.csv", REACTION_HEADER, list(zip(*reaction_rows, strict=True))
-                )
             if "vtu" in formats:
                 write_vtu_step(out, s.step, problem, st.points, s, (header, cols))
+        if reaction_rows and (s.step % every == 0 or s.step % ck_every == 0 or last):
+            # with every checkpoint too: a resume keeps the rows up to its checkpoint
+            write_csv(
+                out / "reactions.csv", REACTION_HEADER, list(zip(*reaction_rows, strict=True))
+            )
         if s.step % ck_every == 0 or last:
             save_checkpoint(out / "checkpoint.npz", st)
             last_state["state"] = st

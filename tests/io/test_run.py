@@ -279,3 +279,33 @@ def test_output_smoothing_adds_columns_and_never_feeds_back(tmp_path):
     lo, hi = a["sigma_yy"].min(), a["sigma_yy"].max()
     assert np.all((b["sigma_yy_dm"] >= lo - 1e-9) & (b["sigma_yy_dm"] <= hi + 1e-9))
     assert not np.array_equal(b["sigma_yy_dm"], a["sigma_yy"])
+
+
+def test_interrupt_between_outputs_resumes_with_every_reaction_row(tmp_path, monkeypatch):
+    """Points every 5 steps, checkpoints every step: an interrupt at step 7 must leave
+    reactions.csv rows 1-7 for the resume, which then matches an uninterrupted run."""
+    from cmpm import runner
+
+    text = (ROOT / "examples" / "column.toml").read_text().replace("steps = 20", "steps = 12")
+    text = text.replace('mode = "paper"', 'mode = "newton"')
+    text = text.replace('formats = ["csv", "vtu"]', 'formats = ["csv"]')
+    text = text.replace("checkpoint_every = 5", "checkpoint_every = 1")
+    case = tmp_path / "c.toml"
+    case.write_text(text)
+    ref, out = tmp_path / "ref", tmp_path / "out"
+    assert main(["run", str(case), "--out", str(ref), "--no-progress"]) == 0
+    real = runner.steps
+
+    def interrupted(*args, **kwargs):
+        for k, item in enumerate(real(*args, **kwargs), start=1):
+            yield item
+            if k == 7:
+                raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "steps", interrupted)
+    assert main(["run", str(case), "--out", str(out), "--no-progress"]) == 130
+    monkeypatch.setattr(runner, "steps", real)
+    assert load_checkpoint(out / "checkpoint.npz").step == 7
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    assert (ref / "reactions.csv").read_bytes() == (out / "reactions.csv").read_bytes()
+    assert (ref / "points_00012.csv").read_bytes() == (out / "points_00012.csv").read_bytes()

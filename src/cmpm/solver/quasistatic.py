@@ -165,7 +165,7 @@ def start_stage(problem: Problem, state: RunState) -> RunState:
     )
 
 
-def finish_stage(problem: Problem, state: RunState) -> RunState:
+def finish_stage(state: RunState) -> RunState:
     """State after the last step of ``state.stage``: its loads are held."""
     return replace(
         state,
@@ -211,7 +211,7 @@ def steps(
             state = replace(state, step=step, stage_step=n)
             res.stage = k
             yield res, state
-        state = finish_stage(problem, state)
+        state = finish_stage(state)
 
 
 def run(
