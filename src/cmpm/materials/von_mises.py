@@ -58,11 +58,11 @@ class VonMises:
     def __post_init__(self) -> None:
         LinearElastic(self.E, self.nu)  # validates E and nu
         require_positive("sigma_y", self.sigma_y)
-        if (
-            isinstance(self.H, bool)
-            or not isinstance(self.H, int | float)
-            or not (np.isfinite(self.H) and self.H >= 0)
-        ):
+        try:
+            h = float(self.H)
+        except (TypeError, ValueError):
+            h = float("nan")
+        if isinstance(self.H, bool) or not (np.isfinite(h) and h >= 0):
             raise CmpmInputError("H", self.H, "must be a finite number >= 0")
 
     def elastic_tangent(self) -> FloatArray:
