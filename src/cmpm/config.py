@@ -221,6 +221,18 @@ MATERIAL_PARAMS: dict[str, dict[str, tuple[Check, Any]]] = {
         "sigma_y": (number(0.0, lo_open=True), _MISSING),
         "H": (number(0.0), 0.0),
     },
+    "tresca": {
+        "E": (number(0.0, lo_open=True), _MISSING),
+        "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
+        "su": (number(0.0, lo_open=True), _MISSING),
+    },
+    "mohr_coulomb": {
+        "E": (number(0.0, lo_open=True), _MISSING),
+        "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
+        "c": (number(0.0), _MISSING),
+        "phi": (number(0.0, 90.0, lo_open=True, hi_open=True), _MISSING),
+        "psi": (number(0.0, 90.0, hi_open=True), _MISSING),
+    },
 }
 BODY = table(
     {
@@ -331,7 +343,12 @@ TOP: dict[str, tuple[Check, Any]] = {
 def _material(path: str, v: dict[str, Any]) -> dict[str, Any]:
     kind = v.get("type", "linear_elastic")
     choice(*MATERIALS.names())(f"{path}.type", kind)
-    return table({**MATERIAL_BASE, **MATERIAL_PARAMS[kind]})(path, v)
+    out = table({**MATERIAL_BASE, **MATERIAL_PARAMS[kind]})(path, v)
+    try:  # the rules between parameters (psi <= phi, ...) live in the model
+        MATERIALS.get(kind, **{k: x for k, x in out.items() if k not in MATERIAL_BASE})
+    except CmpmInputError as exc:
+        raise ConfigError(f"{path}.{exc.field}", exc.value, exc.allowed) from None
+    return out
 
 
 def _load(path: str, v: dict[str, Any]) -> dict[str, Any]:

@@ -210,3 +210,18 @@ def test_q8_composite_strain_that_cannot_drive_newton_is_refused_before_the_run(
     assert "method.cmpm.q8" in msg and "quartic17" in msg
     raw["method"]["cmpm"] = {"q8": "quartic17"}  # a one-cell-wide column: still refused
     assert "at least 2 cells" in _error(raw)
+
+
+def test_soil_model_parameters_are_checked_with_their_key_paths():
+    raw = _raw()
+    raw["materials"][0] = {"name": "soil", "type": "mohr_coulomb", "E": 1e4, "nu": 0.3,
+                           "c": 5.0, "phi": 25.0, "psi": 30.0}  # fmt: skip
+    assert "materials[0].psi" in _error(raw) and "psi <= phi" in _error(raw)
+    raw["materials"][0].update(psi=5.0, phi=0.0)
+    assert "materials[0].phi" in _error(raw)
+    raw["materials"][0] = {"name": "soil", "type": "tresca", "E": 1e4, "nu": 0.49, "su": -1.0}
+    assert "materials[0].su" in _error(raw)
+    raw["materials"][0]["su"] = 20.0
+    raw["solver"] = {"mode": "newton"}
+    prob = config.build_problem(config.resolve(raw))
+    assert prob.materials.materials[0].name == "tresca"

@@ -17,7 +17,7 @@ from cmpm import (
     run,
 )
 from cmpm.analytic.lame import LameCylinder
-from cmpm.materials import VonMises
+from cmpm.materials import MohrCoulomb, Tresca, VonMises
 from cmpm.problems.cylinder import CylinderCase, build_cylinder
 from cmpm.solver.newton import IncrementSystem
 from cmpm.solver.step import Method
@@ -130,6 +130,28 @@ def test_newton_converges_quadratically_on_a_plastic_cylinder(recovery):
     assert max(o for s in slow.steps for o in _orders(s.history)[-3:]) < 1.5
     assert all(s.iterations > 8 for s in slow.steps[1:])
     assert np.allclose(slow.points.stress, res.points.stress, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "material",
+    [Tresca(2500.0, 0.3, 15.0), MohrCoulomb(2500.0, 0.3, 10.0, 20.0, 20.0),
+     MohrCoulomb(2500.0, 0.3, 10.0, 20.0, 0.0)],
+    ids=["tresca", "mc-associated", "mc-psi0"],
+)  # fmt: skip
+@pytest.mark.parametrize("recovery", ["standard", "cmpm"])
+def test_piecewise_linear_surfaces_converge_exactly_once_the_active_set_settles(material, recovery):
+    """Tresca and Mohr–Coulomb (perfectly plastic) make each return linear in its region,
+    so the consistent tangent ends Newton in a few iterations at round-off; the elastic
+    tangent needs many more (a non-associated tangent also exercises the non-symmetric
+    solver path)."""
+    base = _plastic_cylinder()
+    prob = Problem(base.grid, base.points, base.kinematics, material, base.displacements,
+                   base.surfaces, n_steps=3)  # fmt: skip
+    res = run(prob, Settings("knon", recovery=recovery))
+    assert np.any(res.points.state["eps_q"] > 0)
+    assert all(s.iterations <= 5 and s.history[-1] < 1e-13 for s in res.steps)
+    slow = run(prob, Settings("knon", recovery=recovery, tangent="elastic", max_iterations=200))
+    assert sum(s.iterations for s in slow.steps) > 2 * sum(s.iterations for s in res.steps)
 
 
 def test_reactions_balance_the_weight_of_the_block():

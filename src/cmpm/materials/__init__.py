@@ -2,6 +2,7 @@
 
 from .base import MATERIALS, Material, MaterialSet, as_material_set, get_material
 from .linear_elastic import LinearElastic
+from .mohr_coulomb import MohrCoulomb, Tresca
 from .von_mises import VonMises
 
 __all__ = [
@@ -9,6 +10,8 @@ __all__ = [
     "LinearElastic",
     "Material",
     "MaterialSet",
+    "MohrCoulomb",
+    "Tresca",
     "VonMises",
     "as_material_set",
     "get_material",

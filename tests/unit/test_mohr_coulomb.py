@@ -1,0 +1,153 @@
+"""Mohr–Coulomb and Tresca: returns constructed to land in every region, exact stresses,
+yield consistency, flow directions, and the consistent tangent by central differences."""
+
+import numpy as np
+import pytest
+
+from cmpm import CmpmInputError
+from cmpm.materials import principal
+from cmpm.materials.mohr_coulomb import MohrCoulomb, Tresca, _flow
+
+E, NU = 1.0e4, 0.3
+
+
+def _elastic(m):
+    from cmpm.materials import LinearElastic
+
+    lam, G = LinearElastic(E, NU).lame
+    return lam * np.ones((3, 3)) + 2 * G * np.eye(3)
+
+
+def _strength(m):
+    return m._strength()
+
+
+def _targets(m, region, rng, n=40):
+    """(returned σ* sorted (n, 3), trial sorted (n, 3), plastic multipliers, flows)."""
+    c, phi, psi = _strength(m)
+    sp, cp = np.sin(phi), np.cos(phi)
+    nA, nB, nC = _flow(np.sin(psi))
+    Dp = _elastic(m)
+    k = 2 * c * cp
+    p = -rng.uniform(20.0, 80.0, n)  # mean stress of the target (compression)
+    if region == "apex":
+        apex = c / np.tan(phi)
+        target = np.full((n, 3), apex)
+        t = rng.uniform(5.0, 50.0, n)
+        trial = target + t[:, None] * rng.uniform(0.9, 1.1, (n, 3))
+        return target, trial, None, None
+    # a point on the plane(s): solve for σ with the given mean and spread
+    if region == "main":
+        gaps = rng.uniform(0.2, 0.8, n)  # σ2 strictly inside (σ3, σ1)
+        # σ = p + [a, a(2g-1)... ]: parametrise σ1 = p + x, σ3 = p - y, σ2 between
+        # choose x, y on the plane: (x + y) + (2p + x - y) sin φ = k
+        x = rng.uniform(5.0, 20.0, n)
+        y = (k - 2 * p * sp - x * (1 + sp)) / (1 - sp)
+        s1, s3 = p + x, p - y
+        s2 = s3 + gaps * (s1 - s3)
+        target = np.column_stack([s1, s2, s3])
+        mult = rng.uniform(1e-3, 5e-3, (n, 1))
+        trial = target + mult * (Dp @ nA)
+        return target, trial, mult, [nA]
+    if region == "edge12":  # σ1 = σ2 > σ3: planes 1-3 and 2-3
+        x = rng.uniform(5.0, 20.0, n)
+        y = (k - 2 * p * sp - x * (1 + sp)) / (1 - sp)
+        target = np.column_stack([p + x, p + x, p - y])
+        mult = rng.uniform(1e-3, 5e-3, (n, 2))
+        trial = target + mult[:, :1] * (Dp @ nA) + mult[:, 1:] * (Dp @ nB)
+        return target, trial, mult, [nA, nB]
+    # edge23: σ1 > σ2 = σ3: planes 1-3 and 1-2
+    y = rng.uniform(5.0, 20.0, n)
+    x = (k - 2 * p * sp - y * (1 - sp)) / (1 + sp)
+    target = np.column_stack([p + x, p - y, p - y])
+    mult = rng.uniform(1e-3, 5e-3, (n, 2))
+    trial = target + mult[:, :1] * (Dp @ nA) + mult[:, 1:] * (Dp @ nC)
+    return target, trial, mult, [nA, nC]
+
+
+def _to_slots(sorted_vals, rng):
+    """Random slot placement (which principal value is out of plane) and rotation."""
+    n = sorted_vals.shape[0]
+    zz = rng.integers(0, 3, n)
+    slots = np.empty_like(sorted_vals)
+    for k in range(3):  # the three choices of the out-of-plane value
+        sel = zz == k
+        inplane = [i for i in range(3) if i != k]
+        slots[sel, 0] = sorted_vals[sel, inplane[0]]
+        slots[sel, 1] = sorted_vals[sel, inplane[1]]
+        slots[sel, 2] = sorted_vals[sel, k]
+    theta = rng.uniform(0, np.pi, n)
+    return slots, np.cos(theta), np.sin(theta)
+
+
+MODELS = {
+    "mc-nonassoc": MohrCoulomb(E, NU, c=10.0, phi=30.0, psi=10.0),
+    "mc-assoc": MohrCoulomb(E, NU, c=5.0, phi=25.0, psi=25.0),
+    "mc-cohesionless": MohrCoulomb(E, NU, c=0.0, phi=35.0, psi=5.0),
+    "tresca": Tresca(E, NU, su=20.0),
+}
+CASES = [(name, r) for name in MODELS for r in ("main", "edge12", "edge23", "apex")
+         if not (name == "tresca" and r == "apex")]  # fmt: skip
+
+
+@pytest.mark.parametrize(("name", "region"), CASES)
+def test_return_lands_on_the_constructed_stress_with_the_flow_rule(name, region, rng):
+    m = MODELS[name]
+    target, trial, mult, flows = _targets(m, region, rng)
+    slots_t, c, s = _to_slots(trial, rng)
+    sig_n = principal.recompose(slots_t, c, s)
+    state = m.initial_state(sig_n.shape[0])
+    new, st, D = m.update(sig_n, np.zeros_like(sig_n), state)
+    got = np.sort(principal.decompose(new)[0], axis=1)[:, ::-1]
+    assert np.allclose(got, target, atol=1e-9 * np.abs(target).max())
+    dep = np.sort(principal.decompose(_tensor_shear(st["eps_p"]))[0], axis=1)[:, ::-1]
+    if mult is not None:  # plastic strain = Σ Δγ_i N_i (dilatancy exact)
+        expect = sum(mult[:, i : i + 1] * f for i, f in enumerate(flows))
+        assert np.allclose(np.sort(dep, axis=1), np.sort(expect, axis=1), atol=1e-12)
+    # the consistent tangent against central differences
+    h = 1e-7
+    fd = np.zeros_like(D)
+    for j in range(4):
+        e = np.zeros(4)
+        e[j] = h
+        fd[:, :, j] = (m.update(sig_n, e + 0 * sig_n, state)[0]
+                       - m.update(sig_n, -e + 0 * sig_n, state)[0]) / (2 * h)  # fmt: skip
+    assert np.abs(D - fd).max() < 1e-6 * np.abs(m.elastic_tangent()).max()
+
+
+def _tensor_shear(eps):
+    out = eps.copy()
+    out[:, 3] *= 0.5
+    return out
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_elastic_states_follow_hookes_law_and_plastic_ones_lie_on_the_surface(name, rng):
+    m = MODELS[name]
+    c, phi, _ = _strength(m)
+    sig = rng.normal(size=(500, 4)) * 15 - 40
+    sig[:, 3] *= 0.5
+    dstrain = rng.normal(size=(500, 4)) * 1e-3
+    state = m.initial_state(500)
+    new, st, D = m.update(sig, dstrain, state)
+    v = np.sort(principal.decompose(new)[0], axis=1)[:, ::-1]
+    f = (v[:, 0] - v[:, 2]) + (v[:, 0] + v[:, 2]) * np.sin(phi) - 2 * c * np.cos(phi)
+    plastic = st["eps_q"] > 0
+    assert 50 < plastic.sum() < 450
+    assert np.abs(f[plastic]).max() < 1e-9 * np.abs(new).max()
+    assert f.max() < 1e-9 * np.abs(new).max()
+    De = m.elastic_tangent()
+    assert np.allclose(new[~plastic], sig[~plastic] + dstrain[~plastic] @ De.T, rtol=1e-14)
+    assert np.allclose(D[~plastic], De)
+
+
+def test_parameters_are_refused_with_the_key():
+    for kw, key in [({"phi": 0.0}, "phi"), ({"phi": 90.0}, "phi"), ({"psi": 40.0}, "psi"),
+                    ({"c": -1.0}, "c"), ({"psi": -1.0}, "psi")]:  # fmt: skip
+        args = {"c": 1.0, "phi": 30.0, "psi": 0.0, **kw}
+        with pytest.raises(CmpmInputError, match=key):
+            MohrCoulomb(E, NU, **args)
+    with pytest.raises(CmpmInputError, match="su"):
+        Tresca(E, NU, su=0.0)
+    assert MohrCoulomb(E, NU, 1.0, 30.0, 30.0).symmetric_tangent
+    assert not MohrCoulomb(E, NU, 1.0, 30.0, 0.0).symmetric_tangent
