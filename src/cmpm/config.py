@@ -233,6 +233,14 @@ MATERIAL_PARAMS: dict[str, dict[str, tuple[Check, Any]]] = {
         "phi": (number(0.0, 90.0, lo_open=True, hi_open=True), _MISSING),
         "psi": (number(0.0, 90.0, hi_open=True), _MISSING),
     },
+    "drucker_prager": {
+        "E": (number(0.0, lo_open=True), _MISSING),
+        "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
+        "c": (number(0.0), _MISSING),
+        "phi": (number(0.0, 90.0, lo_open=True, hi_open=True), _MISSING),
+        "psi": (number(0.0, 90.0, hi_open=True), _MISSING),
+        "match": (choice("plane_strain", "outer", "inner"), "plane_strain"),
+    },
 }
 BODY = table(
     {

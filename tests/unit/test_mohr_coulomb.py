@@ -151,3 +151,83 @@ def test_parameters_are_refused_with_the_key():
         Tresca(E, NU, su=0.0)
     assert MohrCoulomb(E, NU, 1.0, 30.0, 30.0).symmetric_tangent
     assert not MohrCoulomb(E, NU, 1.0, 30.0, 0.0).symmetric_tangent
+
+
+# -- Drucker–Prager -------------------------------------------------------------------------
+def _dp_f(m, sig):
+    from cmpm.materials.mohr_coulomb import dp_constants
+
+    eta, xi = dp_constants(np.radians(m.phi), m.match)
+    v = principal.decompose(sig)[0] if sig.shape[-1] == 4 else sig
+    p = v.mean(axis=1)
+    q = np.sqrt(0.5 * np.sum((v - p[:, None]) ** 2, axis=1))
+    return q + eta * p - xi * m.c, q
+
+
+@pytest.mark.parametrize("match", ["plane_strain", "outer", "inner"])
+@pytest.mark.parametrize("psi", [30.0, 5.0])
+def test_drucker_prager_cone_and_apex_returns_and_tangent(match, psi, rng):
+    from cmpm.materials.mohr_coulomb import DruckerPrager
+
+    m = DruckerPrager(E, NU, c=10.0, phi=30.0, psi=psi, match=match)
+    sig = rng.normal(size=(600, 4)) * 30 - 10
+    sig[:100] = rng.uniform(30, 60, (100, 1)) * [1.0, 1.0, 1.0, 0.0]  # far beyond the apex
+    state = m.initial_state(600)
+    new, st, D = m.update(sig, np.zeros_like(sig), state)
+    f, q = _dp_f(m, new)
+    plastic = st["eps_q"] > 0
+    apex = plastic & (q < 1e-9)
+    assert apex[:100].all() and 100 < plastic.sum() < 600 and (plastic & ~apex).sum() > 100
+    assert np.abs(f[plastic]).max() < 1e-10 * np.abs(new).max() and f.max() < 1e-10
+    # flow: the volumetric / deviatoric plastic strain ratio is set by ψ on the cone
+    from cmpm.materials.mohr_coulomb import dp_constants
+
+    eta_b, _ = dp_constants(np.radians(psi), match)
+    cone = plastic & ~apex
+    ep = st["eps_p"][cone]
+    vol = ep[:, :3].sum(axis=1)
+    dev = principal.decompose(_tensor_shear(ep))[0]
+    dev -= dev.mean(axis=1, keepdims=True)
+    # Δε_p = Δγ (s / (2√J2) + η̄/3 1): |dev| = Δγ/√2, tr = Δγ η̄
+    assert np.allclose(vol, eta_b * np.sqrt(2) * np.linalg.norm(dev, axis=1), rtol=1e-9)
+    h = 1e-7
+    fd = np.zeros_like(D)
+    for j in range(4):
+        e = np.zeros(4)
+        e[j] = h
+        fd[:, :, j] = (m.update(sig, e + 0 * sig, state)[0]
+                       - m.update(sig, -e + 0 * sig, state)[0]) / (2 * h)  # fmt: skip
+    err = np.abs(D - fd).max(axis=(1, 2)) / np.abs(m.elastic_tangent()).max()
+    assert np.median(err) < 1e-8 and np.mean(err > 1e-5) < 0.01  # FD across a region edge
+
+
+def test_drucker_prager_matches_mohr_coulomb_where_it_says():
+    from scipy.optimize import brentq
+
+    from cmpm.materials.mohr_coulomb import DruckerPrager, dp_constants
+
+    c, phi = 10.0, np.radians(30.0)
+    sp, cp = np.sin(phi), np.cos(phi)
+    conf = np.array([-50.0, -100.0, -200.0])
+    # triaxial compression corner σ1 = σ2 = σ_r > σ3 on Mohr–Coulomb: the outer cone
+    s3 = (conf * (1 + sp) - 2 * c * cp) / (1 - sp)
+    outer = DruckerPrager(E, NU, c, 30.0, 30.0, "outer")
+    assert np.allclose(_dp_f(outer, np.column_stack([conf, conf, s3]))[0], 0, atol=1e-9)
+    # triaxial extension corner σ1 > σ2 = σ3 = σ_r: the inner cone
+    s1 = (conf * (1 - sp) + 2 * c * cp) / (1 + sp)
+    inner = DruckerPrager(E, NU, c, 30.0, 30.0, "inner")
+    assert np.allclose(_dp_f(inner, np.column_stack([s1, conf, conf]))[0], 0, atol=1e-9)
+    # plane strain, associated: at plastic flow with dε_zz^p = 0 the in-plane principal
+    # stresses satisfy Mohr–Coulomb
+    ps = DruckerPrager(E, NU, c, 30.0, 30.0, "plane_strain")
+    eta, _ = dp_constants(phi, "plane_strain")
+    for a in conf:
+        b = (a * (1 + sp) - 2 * c * cp) / (1 - sp)  # in-plane σ1 = a, σ3 = b on MC
+
+        def no_zz_flow(z, a=a, b=b):
+            v = np.array([a, b, z])
+            s = v - v.mean()
+            return s[2] / (2 * np.sqrt(0.5 * s @ s)) + eta / 3
+
+        z = brentq(no_zz_flow, b, a)
+        assert abs(_dp_f(ps, np.array([[a, b, z]]))[0][0]) < 1e-9 * abs(b)

@@ -2,11 +2,12 @@
 
 from .base import MATERIALS, Material, MaterialSet, as_material_set, get_material
 from .linear_elastic import LinearElastic
-from .mohr_coulomb import MohrCoulomb, Tresca
+from .mohr_coulomb import DruckerPrager, MohrCoulomb, Tresca
 from .von_mises import VonMises
 
 __all__ = [
     "MATERIALS",
+    "DruckerPrager",
     "LinearElastic",
     "Material",
     "MaterialSet",

@@ -127,6 +127,22 @@ class _PrincipalReturn:
         """(c, φ, ψ) [kPa, rad, rad]."""
         raise NotImplementedError  # pragma: no cover
 
+    def principal_return(
+        self, vals: FloatArray, K: float, G: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+        """The return of trial principal stresses in slot order (n, 3): returned values,
+        Jacobian (n, 3, 3), principal plastic strains, plastic mask (slot order)."""
+        order = np.argsort(-vals, axis=1, kind="stable")
+        ranked = np.take_along_axis(vals, order, axis=1)
+        c, phi, psi = self._strength()
+        sig_r, J_r, dep_r, plastic = mohr_coulomb_return(ranked, K, G, c, phi, psi)
+        inv = np.argsort(order, axis=1)
+        rows = np.arange(vals.shape[0])[:, None, None]
+        J = np.empty_like(J_r)
+        J[rows, order[:, :, None], order[:, None, :]] = J_r  # back to slot order
+        sig = np.take_along_axis(sig_r, inv, axis=1)
+        return sig, J, np.take_along_axis(dep_r, inv, axis=1), plastic
+
     def update(
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
     ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
@@ -139,16 +155,7 @@ class _PrincipalReturn:
         eps_q = state.get("eps_q", np.zeros(n))
         trial = stress + dstrain @ De.T
         vals, cos, sin = principal.decompose(trial)
-        order = np.argsort(-vals, axis=1, kind="stable")
-        ranked = np.take_along_axis(vals, order, axis=1)
-        c, phi, psi = self._strength()
-        sig_r, J_r, dep_r, plastic = mohr_coulomb_return(ranked, K, G, c, phi, psi)
-        inv = np.argsort(order, axis=1)
-        sig_p = np.take_along_axis(sig_r, inv, axis=1)
-        dep_p = np.take_along_axis(dep_r, inv, axis=1)
-        rows = np.arange(n)[:, None, None]
-        J = np.empty_like(J_r)
-        J[rows, order[:, :, None], order[:, None, :]] = J_r  # back to slot order
+        sig_p, J, dep_p, plastic = self.principal_return(vals, K, G)
         new = principal.recompose(sig_p, cos, sin)
         D = np.broadcast_to(De, (n, 4, 4)).copy()
         if plastic.any():
@@ -236,3 +243,98 @@ class Tresca(_PrincipalReturn):
 
     def _strength(self) -> tuple[float, float, float]:
         return float(self.su), 0.0, 0.0
+
+
+#: Drucker–Prager cones matched to Mohr–Coulomb (de Souza Neto et al. 2008, §6.4.2)
+MATCHES = ("plane_strain", "outer", "inner")
+
+
+def dp_constants(angle: float, match: str) -> tuple[float, float]:
+    """(η, ξ) of f = √J2 + η p − ξ c for a friction (or dilatancy) angle [rad].
+
+    ``outer``: the cone through the triaxial-compression corners of Mohr–Coulomb; ``inner``:
+    through the triaxial-extension corners; ``plane_strain``: the same collapse load in
+    plane strain with associated flow.
+    """
+    s, t = np.sin(angle), np.tan(angle)
+    if match == "plane_strain":
+        d = np.sqrt(9.0 + 12.0 * t * t)
+        return 3.0 * t / d, 3.0 / d
+    d = np.sqrt(3.0) * (3.0 - s if match == "outer" else 3.0 + s)
+    return 6.0 * s / d, 6.0 * np.cos(angle) / d
+
+
+@MATERIALS.register("drucker_prager")
+@dataclass(frozen=True)
+class DruckerPrager(_PrincipalReturn):
+    """Drucker–Prager perfect plasticity, non-associated, matched to Mohr–Coulomb.
+
+    f = √J2 + η p − ξ c (p = tr σ / 3, tension positive), potential √J2 + η̄ p with η̄ from
+    ψ.  Return to the cone: Δγ = f^tr / (G + K η η̄), √J2 = √J2^tr − G Δγ,
+    p = p^tr − K η̄ Δγ; where √J2 would become negative, the apex p = ξ c / η (de Souza
+    Neto et al. 2008, box 8.9).
+
+    Parameters
+    ----------
+    E, nu : elastic constants.
+    c, phi, psi : cohesion [kPa] and angles [degrees] as for Mohr–Coulomb.
+    match : ``plane_strain`` | ``outer`` | ``inner``.
+    """
+
+    c: float = 0.0
+    phi: float = 30.0
+    psi: float = 0.0
+    match: str = "plane_strain"
+    name: str = "drucker_prager"
+    linear: ClassVar[bool] = False
+
+    def __post_init__(self) -> None:
+        MohrCoulomb(self.E, self.nu, self.c, self.phi, self.psi)  # the same parameter rules
+        if self.match not in MATCHES:
+            raise CmpmInputError("match", self.match, f"must be one of {', '.join(MATCHES)}")
+
+    @property
+    def symmetric_tangent(self) -> bool:
+        """Associated flow (ψ = φ) gives a symmetric tangent."""
+        return float(self.psi) == float(self.phi)
+
+    def principal_return(
+        self, vals: FloatArray, K: float, G: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+        """Cone or apex return of trial principal stresses (n, 3) in slot order."""
+        n = vals.shape[0]
+        eta, xi = dp_constants(np.radians(float(self.phi)), self.match)
+        eta_b, _ = dp_constants(np.radians(float(self.psi)), self.match)
+        c = float(self.c)
+        p = vals.mean(axis=1)
+        s = vals - p[:, None]
+        q = np.sqrt(0.5 * np.sum(s * s, axis=1))  # √J2
+        f = q + eta * p - xi * c
+        scale = np.maximum(np.abs(vals).max(axis=1), c) + 1e-300
+        plastic = f > TOLERANCE * scale
+        sig, J, dep = vals.copy(), np.broadcast_to(np.eye(3), (n, 3, 3)).copy(), np.zeros((n, 3))
+        h = G + K * eta * eta_b
+        dgam = np.where(plastic, f, 0.0) / h
+        cone = plastic & (q - G * dgam > TOLERANCE * scale)
+        apex = plastic & ~cone
+        i = np.flatnonzero(cone)
+        if i.size:
+            qi, si, dg = q[i], s[i], dgam[i]
+            beta = 1.0 - G * dg / qi
+            sig[i] = (p[i] - K * eta_b * dg)[:, None] + beta[:, None] * si
+            dq = si / (2.0 * qi[:, None])  # ∂√J2/∂σ_b
+            ddg = (dq + eta / 3.0) / h
+            dp = 1.0 / 3.0 - K * eta_b * ddg
+            dbeta = -G * (ddg * qi[:, None] - dg[:, None] * dq) / (qi * qi)[:, None]
+            dev = np.eye(3) - 1.0 / 3.0
+            J[i] = dp[:, None, :] + beta[:, None, None] * dev + si[:, :, None] * dbeta[:, None, :]
+            dep[i] = dg[:, None] * (si / (2.0 * qi[:, None]) + eta_b / 3.0)
+        j = np.flatnonzero(apex)
+        if j.size:
+            p_apex = xi * c / eta
+            sig[j] = p_apex
+            J[j] = 0.0
+            lam = K - 2.0 * G / 3.0
+            Dp = lam * np.ones((3, 3)) + 2.0 * G * np.eye(3)
+            dep[j] = (vals[j] - p_apex) @ np.linalg.inv(Dp).T
+        return sig, J, dep, plastic
