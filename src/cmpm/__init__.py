@@ -17,7 +17,15 @@ from .errors import CmpmInputError, SolverError
 from .grid import StructuredGrid
 from .kinematics import Kinematics, get_kinematics
 from .loads import NodalLoad, SurfaceTraction
-from .materials import LinearElastic, MaterialSet, VonMises, get_material
+from .materials import (
+    DruckerPrager,
+    LinearElastic,
+    MaterialSet,
+    MohrCoulomb,
+    Tresca,
+    VonMises,
+    get_material,
+)
 from .points import MaterialPoints
 from .problem import GeostaticStress, Problem, Settings, Stage
 from .problems.cylinder import CylinderCase, CylinderRun, run_cylinder
@@ -35,6 +43,7 @@ __all__ = [
     "CmpmInputError",
     "CylinderCase",
     "CylinderRun",
+    "DruckerPrager",
     "GeostaticStress",
     "Interactions",
     "Kinematics",
@@ -42,6 +51,7 @@ __all__ = [
     "LinearElastic",
     "MaterialPoints",
     "MaterialSet",
+    "MohrCoulomb",
     "NodalLoad",
     "PrescribedDisplacement",
     "Problem",
@@ -54,6 +64,7 @@ __all__ = [
     "StructuredGrid",
     "SurfaceDisplacement",
     "SurfaceTraction",
+    "Tresca",
     "VonMises",
     "__version__",
     "get_basis",

@@ -328,7 +328,10 @@ OUTPUT = table(
 )
 ANALYTIC = table(
     {
-        "solution": (choice("lame_displacement", "lame_pressure", "column", "surcharge"), _MISSING),
+        "solution": (
+            choice("lame_displacement", "lame_pressure", "column", "surcharge", "tresca_cylinder"),
+            _MISSING,
+        ),
     }
 )
 #: sections that may be absent altogether (the others get their defaults)
@@ -582,6 +585,22 @@ def _consistency(case: dict[str, Any]) -> None:
         raise ConfigError(
             "analytic.solution", case["analytic"]["solution"], "the Lamé cylinder is axisymmetric"
         )
+    if case.get("analytic") and case["analytic"]["solution"] == "tresca_cylinder":
+        if a["kinematics"] != "axisymmetric" or case["materials"][0]["type"] != "tresca":
+            raise ConfigError(
+                "analytic.solution",
+                "tresca_cylinder",
+                "needs an axisymmetric case whose first material is tresca",
+            )
+        p = sum(ld.get("pressure", 0.0) for ld in case["loads"] if ld["type"] == "traction")
+        ri, re = case["grid"]["x"]
+        limit = 2.0 * case["materials"][0]["su"] * math.log(re / ri)
+        if not 0.0 <= p < limit:
+            raise ConfigError(
+                "analytic.solution",
+                "tresca_cylinder",
+                f"the internal pressure {p:g} kPa must be below the limit {limit:.6g} kPa",
+            )
 
 
 #: where a Settings field lives in a case file

@@ -30,6 +30,7 @@ import numpy as np
 
 from . import config
 from .analytic.lame import LameCylinder
+from .analytic.plastic_cylinder import TrescaCylinder
 from .basis.base import BASES
 from .errors import CmpmInputError
 from .io import write_atomic, write_csv, write_json
@@ -310,8 +311,24 @@ def analytic_errors(
                 {"step": s.step, "inner_radius": rb, "rms": rms(e), "max": float(np.max(np.abs(e)))}
             )
         return {"solution": kind, "measure": "per-step dsigma_r / |dsigma_r(r_b)|", "steps": table}
-    # lame_pressure: internal pressure from the traction on the left side, outer fixed
     p = sum(float(t.traction[0]) for t in problem.tractions) * total
+    if kind == "tresca_cylinder":  # Hill's elastic-plastic tube, outer surface free
+        ana = TrescaCylinder(ri, re, mat["su"])
+        r = final.position[:, 0]
+        exact = ana.stress(r, p)
+        err = (final.stress[:, [0, 2]] - exact[:, [0, 2]]) / mat["su"]
+        plastic = final.state.get("eps_q", np.zeros(final.n)) > 0
+        return {
+            "solution": kind,
+            "measure": "sigma_r, sigma_theta after the last step / su",
+            "pressure": p,
+            "rms_sigma_r": rms(err[:, 0]),
+            "rms_sigma_theta": rms(err[:, 1]),
+            "max": float(np.max(np.abs(err))),
+            "plastic_radius": float(r[plastic].max()) if plastic.any() else float(ri),
+            "plastic_radius_exact": ana.plastic_radius(p),
+        }
+    # lame_pressure: internal pressure from the traction on the left side, outer fixed
     lame = LameCylinder(ri, re, mat["E"], mat["nu"])
     A, B = lame.constants_pressure(p, "fixed")
     err = (final.stress[:, 0] - lame.stress(problem.points.position[:, 0], A, B)[:, 0]) / p

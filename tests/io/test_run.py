@@ -30,6 +30,9 @@ def test_every_example_runs_and_meets_its_analytic_solution(path, tmp_path):
         pass
     elif errors["solution"] == "lame_displacement":
         assert errors["steps"][0]["rms"] < 0.01  # step 1, CMPM
+    elif errors["solution"] == "tresca_cylinder":  # CMPM strain, 18 cells (docs/verification)
+        assert errors["rms_sigma_r"] < 0.1 and errors["rms_sigma_theta"] < 0.1
+        assert abs(errors["plastic_radius"] - errors["plastic_radius_exact"]) < 0.6 / 18
     elif errors["solution"] == "surcharge":
         assert errors["rms"] < 1e-10  # kconst, load on the fixed boundary: exact
     else:
