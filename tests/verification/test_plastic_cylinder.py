@@ -4,20 +4,10 @@ outer surface free, axisymmetric plane strain, against the closed form of Hill (
 import numpy as np
 import pytest
 
-from cmpm import (
-    MaterialPoints,
-    PrescribedDisplacement,
-    Problem,
-    Settings,
-    StructuredGrid,
-    SurfaceTraction,
-    Tresca,
-    get_kinematics,
-    run,
-)
 from cmpm.analytic.plastic_cylinder import TrescaCylinder
+from cmpm.problems.plastic_cylinder import run_plastic_cylinder
 
-RI, RE, SU, E, NU = 0.5, 1.1, 10.0, 5000.0, 0.49
+RI, RE, SU = 0.5, 1.1, 10.0
 
 
 def test_closed_form_is_in_equilibrium_on_the_yield_surface_and_continuous():
@@ -40,37 +30,18 @@ def test_closed_form_is_in_equilibrium_on_the_yield_surface_and_continuous():
     assert np.abs(np.diff(s[:, 0])).max() < 1e-3 * p
 
 
-def _run(recovery, cells=18, steps=10):
-    ana = TrescaCylinder(RI, RE, SU)
-    p = 0.9 * ana.limit_pressure
-    h = (RE - RI) / cells
-    grid = StructuredGrid.rectangle(RI, RE, 0.0, h, cells, 1, "q4")
-    kin = get_kinematics("axisymmetric")
-    pts = MaterialPoints.fill(grid, kin)
-    bcs = [PrescribedDisplacement(grid.nodes_on(s), 1) for s in ("bottom", "top")]
-    load = SurfaceTraction.on_side(grid, "left", pressure=p / steps)
-    prob = Problem(grid, pts, kin, Tresca(E, NU, SU), bcs, tractions=[load], n_steps=steps)
-    res = run(prob, Settings("knon", recovery=recovery))
-    r = res.points.position[:, 0]
-    exact = ana.stress(r, p)
-    err = (res.points.stress[:, [0, 2]] - exact[:, [0, 2]]) / SU
-    c_num = r[res.points.state["eps_q"] > 0].max()
-    return res, float(np.sqrt(np.mean(err**2))), c_num, ana.plastic_radius(p), h
-
-
 def test_cmpm_strain_removes_most_of_the_plastic_stress_error_on_q4():
     """Isochoric flow with ν = 0.49 makes Q4 with 2×2 points oscillate (rms ≈ 1 su at 18
     cells); the CMPM composite strain driving the material brings it to ≈ 0.06 su."""
-    std, e_std, c_std, c, h = _run("standard")
-    cm, e_cm, c_cm, _, _ = _run("cmpm")
-    for res in (std, cm):
-        assert all(s.history[-1] < 1e-9 for s in res.steps)
-    assert e_cm < 0.1 and e_std > 0.5 and e_std > 8 * e_cm
-    for c_num in (c_std, c_cm):  # the plastic radius to within a cell
-        assert abs(c_num - c) < h
+    std, cm = run_plastic_cylinder(18, "q4", "standard"), run_plastic_cylinder(18, "q4", "cmpm")
+    for r in (std, cm):
+        assert all(s.history[-1] < 1e-9 for s in r.result.steps)
+        assert abs(r.plastic_radius - r.plastic_radius_exact) < r.cell_size  # within a cell
+    assert cm.rms_sigma_r < 0.1 and std.rms_sigma_r > 0.5
+    assert std.rms_sigma_r > 8 * cm.rms_sigma_r and std.rms_sigma_theta > 8 * cm.rms_sigma_theta
 
 
 @pytest.mark.slow
 def test_cmpm_plastic_error_decreases_with_refinement():
-    errors = [_run("cmpm", cells)[1] for cells in (9, 18, 36)]
+    errors = [run_plastic_cylinder(cells, "q4", "cmpm").rms_sigma_r for cells in (9, 18, 36)]
     assert errors[0] > errors[1] > errors[2]
