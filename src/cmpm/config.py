@@ -232,6 +232,18 @@ MATERIAL_PARAMS: dict[str, dict[str, tuple[Check, Any]]] = {
         "c": (number(0.0), _MISSING),
         "phi": (number(0.0, 90.0, lo_open=True, hi_open=True), _MISSING),
         "psi": (number(0.0, 90.0, hi_open=True), _MISSING),
+        "softening": (
+            table(
+                {
+                    "c": (number(0.0), _MISSING),
+                    "phi": (number(0.0, 90.0, lo_open=True, hi_open=True), _MISSING),
+                    "psi": (number(0.0, 90.0, hi_open=True), _MISSING),
+                    "start": (number(0.0), _MISSING),
+                    "end": (number(0.0, lo_open=True), _MISSING),
+                }
+            ),
+            None,
+        ),
     },
     "drucker_prager": {
         "E": (number(0.0, lo_open=True), _MISSING),
@@ -357,7 +369,7 @@ def _material(path: str, v: dict[str, Any]) -> dict[str, Any]:
     out = table({**MATERIAL_BASE, **MATERIAL_PARAMS[kind]})(path, v)
     try:  # the rules between parameters (psi <= phi, ...) live in the model
         MATERIALS.get(kind, **{k: x for k, x in out.items() if k not in MATERIAL_BASE})
-    except CmpmInputError as exc:
+    except CmpmInputError as exc:  # softening.c -> materials[0].softening.c
         raise ConfigError(f"{path}.{exc.field}", exc.value, exc.allowed) from None
     return out
 

@@ -225,3 +225,22 @@ def test_soil_model_parameters_are_checked_with_their_key_paths():
     raw["solver"] = {"mode": "newton"}
     prob = config.build_problem(config.resolve(raw))
     assert prob.materials.materials[0].name == "tresca"
+
+
+def test_softening_table_of_a_mohr_coulomb_material():
+    raw = _raw()
+    raw["materials"][0] = {
+        "name": "soil", "type": "mohr_coulomb", "E": 1e4, "nu": 0.3, "c": 10.0, "phi": 30.0,
+        "psi": 5.0, "softening": {"c": 2.0, "phi": 20.0, "psi": 0.0, "start": 0.0, "end": 0.05},
+    }  # fmt: skip
+    raw["solver"] = {"mode": "newton"}
+    case = config.resolve(raw)
+    assert config.loads(config.dumps(case)) == case  # [materials.softening] round-trips
+    soil = config.build_problem(case).materials.materials[0]
+    assert soil.strength().residual is not None
+    raw["materials"][0]["softening"]["phi"] = 32.0
+    assert "materials[0].softening.phi" in _error(raw)
+    raw["materials"][0]["softening"].update(phi=20.0, end=0.0)
+    assert "materials[0].softening.end" in _error(raw)
+    raw["materials"][0]["softening"]["tension"] = 1.0
+    assert "materials[0].softening.tension" in _error(raw)

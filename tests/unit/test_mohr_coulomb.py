@@ -6,7 +6,7 @@ import pytest
 
 from cmpm import CmpmInputError
 from cmpm.materials import principal
-from cmpm.materials.mohr_coulomb import MohrCoulomb, Tresca, _flow
+from cmpm.materials.mohr_coulomb import MohrCoulomb, Tresca, _planes
 
 E, NU = 1.0e4, 0.3
 
@@ -18,15 +18,16 @@ def _elastic(m):
     return lam * np.ones((3, 3)) + 2 * G * np.eye(3)
 
 
-def _strength(m):
-    return m._strength()
+def _strength(m):  # (c, φ, ψ) in radians
+    st = m.strength()
+    return st.c, st.phi, st.psi
 
 
 def _targets(m, region, rng, n=40):
     """(returned σ* sorted (n, 3), trial sorted (n, 3), plastic multipliers, flows)."""
     c, phi, psi = _strength(m)
     sp, cp = np.sin(phi), np.cos(phi)
-    nA, nB, nC = _flow(np.sin(psi))
+    nA, nB, nC = _planes(np.array([np.sin(psi)]))[0]  # flow of planes 1-3, 2-3, 1-2
     Dp = _elastic(m)
     k = 2 * c * cp
     p = -rng.uniform(20.0, 80.0, n)  # mean stress of the target (compression)
@@ -231,3 +232,69 @@ def test_drucker_prager_matches_mohr_coulomb_where_it_says():
 
         z = brentq(no_zz_flow, b, a)
         assert abs(_dp_f(ps, np.array([[a, b, z]]))[0][0]) < 1e-9 * abs(b)
+
+
+# -- softening ------------------------------------------------------------------------------
+SOFT = {"c": 2.0, "phi": 20.0, "psi": 0.0, "start": 0.002, "end": 0.02}
+
+
+def test_softening_return_is_consistent_and_its_tangent_exact(rng):
+    m = MohrCoulomb(E, NU, c=10.0, phi=30.0, psi=10.0, softening=SOFT)
+    n = 3000
+    sig = rng.normal(size=(n, 4)) * 30 - 20
+    state = m.initial_state(n)
+    state["eps_q"] = rng.uniform(0.003, 0.015, n)  # inside the softening range
+    dstrain = rng.normal(size=(n, 4)) * 1e-4
+    new, st, D = m.update(sig, dstrain, state)
+    kappa = st["eps_q"]
+    plastic = kappa > state["eps_q"]
+    c, phi, *_ = m.strength().at(kappa)
+    v = np.sort(principal.decompose(new)[0], axis=1)[:, ::-1]
+    f = (v[:, 0] - v[:, 2]) + (v[:, 0] + v[:, 2]) * np.sin(phi) - 2 * c * np.cos(phi)
+    assert plastic.sum() > 1000 and np.abs(f[plastic]).max() < 1e-10 * np.abs(new).max()
+    # κ grows by the equivalent plastic shear strain of this step's plastic strain
+    dep = principal.decompose(_tensor_shear(st["eps_p"]))[0]  # eps_p started at 0
+    dev = dep - dep.mean(axis=1, keepdims=True)
+    assert np.allclose(kappa - state["eps_q"], np.sqrt(2 / 3) * np.linalg.norm(dev, axis=1),
+                       rtol=1e-9, atol=1e-15)  # fmt: skip
+    apex = plastic & (np.ptp(v, axis=1) < 1e-9)
+    assert apex.sum() > 20  # the softening apex is exercised too
+    h = 1e-8
+    fd = np.zeros_like(D)
+    for j in range(4):
+        e = np.zeros(4)
+        e[j] = h
+        fd[:, :, j] = (m.update(sig, dstrain + e, state)[0]
+                       - m.update(sig, dstrain - e, state)[0]) / (2 * h)  # fmt: skip
+    inside = plastic & (kappa < SOFT["end"])
+    err = np.abs(D - fd).max(axis=(1, 2))[inside] / np.abs(m.elastic_tangent()).max()
+    assert np.median(err) < 1e-8 and np.percentile(err, 99) < 1e-6
+
+
+def test_softening_reaches_the_residual_strength_in_simple_shear():
+    m = MohrCoulomb(E, NU, c=10.0, phi=30.0, psi=0.0, softening=SOFT)
+    sig = np.array([[-50.0, -50.0, -50.0, 0.0]])
+    state = m.initial_state(1)
+    taus = []
+    for _ in range(400):  # γ = 0.04 in steps of 1e-4, σ_n held by the strain path (ε_yy = 0)
+        sig, state, _ = m.update(sig, np.array([[0.0, 0.0, 0.0, 1e-4]]), state)
+        taus.append(sig[0, 3])
+    v = np.sort(principal.decompose(sig)[0], axis=1)[:, ::-1][0]
+    c_r, phi_r = SOFT["c"], np.radians(SOFT["phi"])
+    f_res = (v[0] - v[2]) + (v[0] + v[2]) * np.sin(phi_r) - 2 * c_r * np.cos(phi_r)
+    assert state["eps_q"][0] > SOFT["end"] and abs(f_res) < 1e-9 * 50
+    assert max(taus) > taus[-1] * 1.2  # a peak, then softening
+
+
+def test_softening_parameters_are_refused():
+    bad_cases = [({"c": 20.0}, "softening.c"), ({"phi": 35.0}, "softening.phi"),
+                 ({"psi": 15.0}, "softening.psi"), ({"end": 0.001}, "softening.end"),
+                 ({"start": -1.0}, "softening.start"), ({"phi": 0.0}, "softening.phi")]  # fmt: skip
+    for bad, key in bad_cases:
+        with pytest.raises(CmpmInputError, match=key):
+            MohrCoulomb(E, NU, 10.0, 30.0, 10.0, softening={**SOFT, **bad})
+    with pytest.raises(CmpmInputError, match="softening"):
+        MohrCoulomb(E, NU, 10.0, 30.0, 10.0, softening={"c": 1.0})
+    assert not MohrCoulomb(
+        E, NU, 10.0, 30.0, 30.0, softening={**SOFT, "psi": 0.0}
+    ).symmetric_tangent

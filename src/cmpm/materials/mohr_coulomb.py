@@ -33,15 +33,129 @@ from .linear_elastic import LinearElastic
 TOLERANCE = 1e-12
 
 
-def _flow(sin_a: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Gradients of the three planes (pairs 1-3, 2-3, 1-2) for an angle with sine sin_a."""
+@dataclass(frozen=True)
+class Strength:
+    """c, φ, ψ as functions of the equivalent plastic shear strain κ.
+
+    Constant (perfect plasticity) unless ``residual`` is given: then linear from the peak
+    values at κ = ``start`` to the residual ones at κ = ``end``, constant outside.
+    Angles in radians.
+    """
+
+    c: float
+    phi: float
+    psi: float
+    residual: tuple[float, float, float] | None = None
+    start: float = 0.0
+    end: float = 1.0
+
+    def at(self, kappa: FloatArray) -> tuple[FloatArray, ...]:
+        """(c, φ, ψ, dc/dκ, dφ/dκ, dψ/dκ), each (n,)."""
+        peak = np.array([self.c, self.phi, self.psi])
+        if self.residual is None:
+            vals = np.broadcast_to(peak, (kappa.size, 3))
+            return (*vals.T, *np.zeros((3, kappa.size)))
+        res = np.asarray(self.residual)
+        t = np.clip((kappa - self.start) / (self.end - self.start), 0.0, 1.0)
+        vals = peak + t[:, None] * (res - peak)
+        inside = (kappa > self.start) & (kappa < self.end)
+        slope = np.where(inside[:, None], (res - peak) / (self.end - self.start), 0.0)
+        return (*vals.T, *slope.T)
+
+
+def _planes(sin_a: FloatArray) -> FloatArray:
+    """Gradients (n, 3, 3) of the planes (pairs 1-3, 2-3, 1-2) for angles with sine sin_a:
+    [:, k] is the gradient of plane k."""
     a, b = 1.0 + sin_a, -(1.0 - sin_a)
-    return np.array([a, 0.0, b]), np.array([0.0, a, b]), np.array([a, b, 0.0])
+    z = np.zeros_like(sin_a)
+    return np.stack(
+        [np.stack([a, z, b], -1), np.stack([z, a, b], -1), np.stack([a, b, z], -1)], axis=1
+    )
+
+
+def _dplanes(angle: FloatArray) -> FloatArray:
+    """d(plane gradients)/d(angle) (n, 3, 3)."""
+    cz = np.cos(angle)
+    z = np.zeros_like(cz)
+    return np.stack(
+        [np.stack([cz, z, cz], -1), np.stack([z, cz, cz], -1), np.stack([cz, cz, z], -1)], axis=1
+    )
+
+
+_SQ23 = np.sqrt(2.0 / 3.0)
+#: local Newton iterations of a softening return
+LOCAL_ITERATIONS = 50
+
+
+def _plane_return(
+    trial: FloatArray,
+    kappa_n: FloatArray,
+    Dp: FloatArray,
+    strength: Strength,
+    planes: tuple[int, ...],
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:
+    """Return to the intersection of ``planes`` (indices into 1-3, 2-3, 1-2) with κ-dependent
+    strength: unknowns x = (Δγ_planes, κ), residuals f_i = 0 and
+    κ − κ_n − √(⅔)|dev Σ Δγ_i N_i| = 0, solved by Newton per point.
+
+    Returns σ (m, 3), J = dσ/dσ^tr (m, 3, 3), Δε_p (m, 3), κ (m,), Δγ (m, k), converged.
+    """
+    m, k = trial.shape[0], len(planes)
+    pl = list(planes)
+    kappa = kappa_n.copy()
+    dgam = np.zeros((m, k))
+    ok = np.zeros(m, dtype=bool)
+    for _ in range(LOCAL_ITERATIONS):
+        c, phi, psi, dc, dphi, dpsi = strength.at(kappa)
+        g = _planes(np.sin(phi))[:, pl]  # (m, k, 3) yield gradients
+        N = _planes(np.sin(psi))[:, pl]  # flow directions
+        dg = _dplanes(phi)[:, pl]
+        dN = _dplanes(psi)[:, pl]
+        DN = N @ Dp  # (m, k, 3): rows De N_i (De symmetric)
+        sig = trial - np.einsum("pi,pij->pj", dgam, DN)
+        e = np.einsum("pi,pij->pj", dgam, N)
+        dev = e - e.mean(axis=1, keepdims=True)
+        norm = np.linalg.norm(dev, axis=1)
+        unit = np.where(norm[:, None] > 0, dev / np.where(norm > 0, norm, 1.0)[:, None], 0.0)
+        kcos = 2.0 * c * np.cos(phi)
+        R = np.empty((m, k + 1))
+        R[:, :k] = np.einsum("pij,pj->pi", g, sig) - kcos[:, None]
+        R[:, k] = kappa - kappa_n - _SQ23 * norm
+        # Jacobian ∂R/∂(Δγ, κ)
+        dsig_dk = -np.einsum("pi,pij->pj", dgam, dN @ Dp) * dpsi[:, None]  # (m, 3)
+        A = np.zeros((m, k + 1, k + 1))
+        A[:, :k, :k] = -np.einsum("pij,plj->pil", g, DN)
+        A[:, :k, k] = (
+            np.einsum("pij,pj->pi", g, dsig_dk)
+            + (np.einsum("pij,pj->pi", dg, sig) + (2.0 * c * np.sin(phi))[:, None]) * dphi[:, None]
+            - (2.0 * np.cos(phi) * dc)[:, None]
+        )
+        A[:, k, :k] = -_SQ23 * np.einsum("pj,pij->pi", unit, N)
+        de_dk = np.einsum("pi,pij->pj", dgam, dN) * dpsi[:, None]
+        A[:, k, k] = 1.0 - _SQ23 * np.einsum("pj,pj->p", unit, de_dk)
+        scale = np.abs(trial).max(axis=1) + np.abs(kcos) + 1e-300
+        ok = np.all(np.abs(R[:, :k]) <= TOLERANCE * scale[:, None], axis=1)
+        ok &= np.abs(R[:, k]) <= TOLERANCE * (np.abs(kappa) + 1e-12)
+        if ok.all():
+            break
+        step = np.linalg.solve(A, -R[:, :, None])[:, :, 0]
+        dgam = dgam + step[:, :k]
+        kappa = kappa + step[:, k]
+    # the tangent by the implicit function theorem: dx/dσ^tr = −A⁻¹ ∂R/∂σ^tr
+    Rs = np.zeros((m, k + 1, 3))
+    Rs[:, :k] = g
+    dx = -np.linalg.solve(A, Rs)  # (m, k+1, 3)
+    J = (
+        np.eye(3)
+        - np.einsum("pij,pik->pjk", DN, dx[:, :k])
+        + dsig_dk[:, :, None] * dx[:, k][:, None, :]
+    )
+    return sig, J, e, kappa, dgam, ok
 
 
 def mohr_coulomb_return(
-    trial: FloatArray, K: float, G: float, c: float, phi: float, psi: float
-) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+    trial: FloatArray, kappa_n: FloatArray, K: float, G: float, strength: Strength
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:
     """Return sorted trial principal stresses (n, 3), σ1 >= σ2 >= σ3, to the surface.
 
     Returns
@@ -49,62 +163,73 @@ def mohr_coulomb_return(
     sigma : (n, 3) returned principal stresses (sorted order).
     J : (n, 3, 3) ∂σ/∂σ^tr.
     deps_p : (n, 3) principal plastic strain increments.
-    plastic : (n,) bool.
+    kappa : (n,) equivalent plastic shear strain after the step.
+    plastic : (n,) bool (NaN rows where a softening return did not converge).
     """
     n = trial.shape[0]
     lam = K - 2.0 * G / 3.0
     Dp = lam * np.ones((3, 3)) + 2.0 * G * np.eye(3)
-    gA, gB, gC = _flow(np.sin(phi))
-    nA, nB, nC = _flow(np.sin(psi))
-    k = 2.0 * c * np.cos(phi)
+    c, phi, _, _, _, _ = strength.at(kappa_n)
     scale = np.maximum(np.abs(trial).max(axis=1), c) + 1e-300
     tol = TOLERANCE * scale
     sigma = trial.copy()
     J = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
     deps = np.zeros((n, 3))
-    plastic = trial @ gA - k > tol
-    todo = np.flatnonzero(plastic)
+    kappa = kappa_n.copy()
+    f_main = np.einsum("pj,pj->p", _planes(np.sin(phi))[:, 0], trial) - 2 * c * np.cos(phi)
+    plastic = f_main > tol
+    failed = np.zeros(n, dtype=bool)
+
+    def accept(idx: np.ndarray, out: tuple[np.ndarray, ...], good: BoolArray) -> None:
+        j = idx[good]
+        sigma[j], J[j], deps[j], kappa[j] = out[0][good], out[1][good], out[2][good], out[3][good]
+
     # 1. the main plane
-    dA = Dp @ nA
-    dgam = (trial[todo] @ gA - k) / (gA @ dA)
-    s = trial[todo] - dgam[:, None] * dA
-    ok = (s[:, 0] - s[:, 1] >= -tol[todo]) & (s[:, 1] - s[:, 2] >= -tol[todo])
-    i = todo[ok]
-    sigma[i] = s[ok]
-    J[i] = np.eye(3) - np.outer(dA, gA) / (gA @ dA)
-    deps[i] = dgam[ok, None] * nA
-    todo, s = todo[~ok], s[~ok]
+    todo = np.flatnonzero(plastic)
+    out = _plane_return(trial[todo], kappa_n[todo], Dp, strength, (0,))
+    failed[todo[~out[5]]] = True
+    s = out[0]
+    good = (s[:, 0] - s[:, 1] >= -tol[todo]) & (s[:, 1] - s[:, 2] >= -tol[todo]) & out[5]
+    accept(todo, out, good)
+    keep = ~good & out[5]
+    rest, s = todo[keep], s[keep]
     # 2. an edge: the main plane with the plane the first return crossed
     right = s[:, 1] > s[:, 0]  # σ2 overtook σ1: edge σ1 = σ2 (planes 1-3 and 2-3)
-    p_apex = c / np.tan(phi) if phi > 0 else np.inf
-    failed = []
-    for sel, gX, nX in ((right, gB, nB), (~right, gC, nC)):
-        idx = todo[sel]
+    apex_todo = []
+    for sel, other in ((right, 1), (~right, 2)):
+        idx = rest[sel]
         if idx.size == 0:
             continue
-        G2 = np.stack([gA, gX])  # (2, 3) yield gradients
-        D2 = np.stack([Dp @ nA, Dp @ nX], axis=1)  # (3, 2) De N
-        A = G2 @ D2
-        Ainv = np.linalg.inv(A)
-        f = trial[idx] @ G2.T - k  # (m, 2)
-        dg = f @ Ainv.T
-        se = trial[idx] - dg @ D2.T
-        good = np.all(dg >= -tol[idx, None] / max(G, 1e-300), axis=1)
-        good &= se.mean(axis=1) <= p_apex + tol[idx]
-        j = idx[good]
-        sigma[j] = se[good]
-        J[j] = np.eye(3) - D2 @ Ainv @ G2
-        deps[j] = dg[good] @ np.stack([nA, nX])
-        failed.append(idx[~good])
-    # 3. the apex (Mohr–Coulomb): every stress beyond the edges returns to σ = c cot φ
-    apex = np.concatenate(failed) if failed else np.zeros(0, dtype=np.intp)
+        out = _plane_return(trial[idx], kappa_n[idx], Dp, strength, (0, other))
+        failed[idx[~out[5]]] = True
+        c_e, phi_e, _, _, _, _ = strength.at(out[3])
+        p_apex = np.where(phi_e > 0, c_e / np.tan(np.where(phi_e > 0, phi_e, 1.0)), np.inf)
+        good = np.all(out[4] >= -tol[idx, None] / max(G, 1e-300), axis=1) & out[5]
+        good &= out[0].mean(axis=1) <= p_apex + tol[idx]
+        accept(idx, out, good)
+        apex_todo.append(idx[~good & out[5]])
+    # 3. the apex: σ = c cot φ at κ = κ_n + √(⅔)|dev σ^tr| / 2G (the plastic strain beyond the
+    # apex is De⁻¹(σ^tr − σ), whose deviator is dev σ^tr / 2G)
+    apex = np.concatenate(apex_todo) if apex_todo else np.zeros(0, dtype=np.intp)
     if apex.size:
-        if not np.isfinite(p_apex):  # Tresca has no apex: the edges always hold
-            raise AssertionError("Tresca edge return failed")  # pragma: no cover
-        sigma[apex] = p_apex
-        J[apex] = 0.0
-        deps[apex] = (trial[apex] - p_apex) @ np.linalg.inv(Dp).T
-    return sigma, J, deps, plastic
+        s_dev = trial[apex] - trial[apex].mean(axis=1, keepdims=True)
+        norm = np.linalg.norm(s_dev, axis=1)
+        ka = kappa_n[apex] + _SQ23 * norm / (2.0 * G)
+        c_a, phi_a, _, dc_a, dphi_a, _ = strength.at(ka)
+        if np.any(phi_a <= 0):  # Tresca has no apex: its edges always hold
+            failed[apex[phi_a <= 0]] = True
+        tan = np.tan(np.where(phi_a > 0, phi_a, 1.0))
+        p_apex = c_a / tan
+        dp = dc_a / tan - c_a * dphi_a / np.sin(np.where(phi_a > 0, phi_a, 1.0)) ** 2
+        unit = s_dev / np.where(norm > 0, norm, 1.0)[:, None]
+        sigma[apex] = p_apex[:, None]
+        J[apex] = (
+            np.ones(3)[None, :, None] * (dp * _SQ23 / (2.0 * G))[:, None, None] * unit[:, None, :]
+        )
+        deps[apex] = (trial[apex] - p_apex[:, None]) @ np.linalg.inv(Dp).T
+        kappa[apex] = ka
+    sigma[failed] = np.nan  # a return that did not converge: Newton cuts the step
+    return sigma, J, deps, kappa, plastic
 
 
 @dataclass(frozen=True)
@@ -123,25 +248,26 @@ class _PrincipalReturn:
         """Zero plastic strain."""
         return {"eps_p": np.zeros((n, 4)), "eps_q": np.zeros(n)}
 
-    def _strength(self) -> tuple[float, float, float]:
-        """(c, φ, ψ) [kPa, rad, rad]."""
+    def strength(self) -> Strength:
+        """c, φ, ψ (and their softening) of the model."""
         raise NotImplementedError  # pragma: no cover
 
     def principal_return(
-        self, vals: FloatArray, K: float, G: float
-    ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+        self, vals: FloatArray, kappa_n: FloatArray, K: float, G: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:
         """The return of trial principal stresses in slot order (n, 3): returned values,
-        Jacobian (n, 3, 3), principal plastic strains, plastic mask (slot order)."""
+        Jacobian (n, 3, 3), principal plastic strains, κ after the step, plastic mask."""
         order = np.argsort(-vals, axis=1, kind="stable")
         ranked = np.take_along_axis(vals, order, axis=1)
-        c, phi, psi = self._strength()
-        sig_r, J_r, dep_r, plastic = mohr_coulomb_return(ranked, K, G, c, phi, psi)
+        sig_r, J_r, dep_r, kappa, plastic = mohr_coulomb_return(
+            ranked, kappa_n, K, G, self.strength()
+        )
         inv = np.argsort(order, axis=1)
         rows = np.arange(vals.shape[0])[:, None, None]
         J = np.empty_like(J_r)
         J[rows, order[:, :, None], order[:, None, :]] = J_r  # back to slot order
         sig = np.take_along_axis(sig_r, inv, axis=1)
-        return sig, J, np.take_along_axis(dep_r, inv, axis=1), plastic
+        return sig, J, np.take_along_axis(dep_r, inv, axis=1), kappa, plastic
 
     def update(
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
@@ -155,23 +281,68 @@ class _PrincipalReturn:
         eps_q = state.get("eps_q", np.zeros(n))
         trial = stress + dstrain @ De.T
         vals, cos, sin = principal.decompose(trial)
-        sig_p, J, dep_p, plastic = self.principal_return(vals, K, G)
+        sig_p, J, dep_p, kappa, plastic = self.principal_return(vals, eps_q, K, G)
         new = principal.recompose(sig_p, cos, sin)
         D = np.broadcast_to(De, (n, 4, 4)).copy()
         if plastic.any():
             i = np.flatnonzero(plastic)
             D[i] = principal.tangent(J[i], sig_p[i], vals[i], cos[i], sin[i], De)
         new[~plastic] = trial[~plastic]  # elastic points: exactly the predictor
-        dev = dep_p - dep_p.mean(axis=1, keepdims=True)
-        deq = np.sqrt(2.0 / 3.0 * np.sum(dev**2, axis=1))
         return (
             new,
-            {
-                "eps_p": eps_p + principal.strain_from_principal(dep_p, cos, sin),
-                "eps_q": eps_q + deq,
-            },
+            {"eps_p": eps_p + principal.strain_from_principal(dep_p, cos, sin), "eps_q": kappa},
             D,
         )
+
+
+def _number(name: str, value: float, lo: float, hi: float, what: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if isinstance(value, bool) or not (lo <= v <= hi) or not np.isfinite(v):
+        raise CmpmInputError(name, value, what)
+    return v
+
+
+@dataclass(frozen=True)
+class Softening:
+    """Residual strength of a softening Mohr–Coulomb soil.
+
+    c, φ, ψ fall linearly with the equivalent plastic shear strain κ from their peak values
+    at κ = ``start`` to these residual values at κ = ``end`` (constant outside).
+
+    Attributes
+    ----------
+    c : residual cohesion [kPa] (0 <= c_r <= c).
+    phi, psi : residual angles [degrees] (0 < φ_r <= φ; 0 <= ψ_r <= min(ψ, φ_r)).
+    start, end : κ where softening starts and ends (0 <= start < end).
+    """
+
+    c: float
+    phi: float
+    psi: float
+    start: float
+    end: float
+
+    def check(self, c: float, phi: float, psi: float) -> None:
+        """Refuse a residual strength above the peak and strains out of order."""
+        _number("softening.c", self.c, 0.0, c, f"must be in [0, c = {c:g}] (residual <= peak)")
+        phi_r = _angle(
+            "softening.phi", self.phi, 0.0, phi, f"must be in (0, phi = {phi:g}] [degrees]"
+        )
+        if phi_r <= 0:
+            raise CmpmInputError("softening.phi", self.phi, f"must be in (0, phi = {phi:g}]")
+        _angle(
+            "softening.psi", self.psi, 0.0, min(psi, phi_r),
+            f"must be in [0, min(psi, residual phi) = {min(psi, phi_r):g}] [degrees]",
+        )  # fmt: skip
+        start = _number("softening.start", self.start, 0.0, np.inf, "must be a number >= 0")
+        _number("softening.end", self.end, start, np.inf, f"must be greater than start = {start:g}")
+        if not float(self.end) > start:
+            raise CmpmInputError(
+                "softening.end", self.end, f"must be greater than start = {start:g}"
+            )
 
 
 def _angle(name: str, value: float, lo: float, hi: float, what: str) -> float:
@@ -187,7 +358,7 @@ def _angle(name: str, value: float, lo: float, hi: float, what: str) -> float:
 @MATERIALS.register("mohr_coulomb")
 @dataclass(frozen=True)
 class MohrCoulomb(_PrincipalReturn):
-    """Mohr–Coulomb perfect plasticity, non-associated.
+    """Mohr–Coulomb plasticity, non-associated, with optional linear strain softening.
 
     Parameters
     ----------
@@ -195,30 +366,48 @@ class MohrCoulomb(_PrincipalReturn):
     c : cohesion [kPa] (>= 0).
     phi : friction angle [degrees] (0 < φ < 90).
     psi : dilatancy angle [degrees] (0 <= ψ <= φ).
+    softening : :class:`Softening` (or a dict of its fields): c, φ, ψ fall linearly from
+        these peak values to the residual ones between two equivalent plastic shear
+        strains.  Without it, perfect plasticity.
     """
 
     c: float = 0.0
     phi: float = 30.0
     psi: float = 0.0
+    softening: Softening | None = None
     name: str = "mohr_coulomb"
     linear: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
         LinearElastic(self.E, self.nu)
-        if isinstance(self.c, bool) or not (np.isfinite(float(self.c)) and float(self.c) >= 0):
-            raise CmpmInputError("c", self.c, "must be a finite number >= 0 [kPa]")
+        c = _number("c", self.c, 0.0, np.inf, "must be a finite number >= 0 [kPa]")
         phi = _angle("phi", self.phi, 0.0, 90.0, "must be an angle 0 < phi < 90 [degrees]")
         if not 0.0 < phi < 90.0:
             raise CmpmInputError("phi", self.phi, "must be an angle 0 < phi < 90 [degrees]")
-        _angle("psi", self.psi, 0.0, phi, f"must be an angle 0 <= psi <= phi = {phi:g} [degrees]")
+        psi = _angle(
+            "psi", self.psi, 0.0, phi, f"must be an angle 0 <= psi <= phi = {phi:g} [degrees]"
+        )
+        if isinstance(self.softening, dict):
+            try:
+                object.__setattr__(self, "softening", Softening(**self.softening))
+            except TypeError as exc:
+                raise CmpmInputError("softening", self.softening, str(exc)) from None
+        if self.softening is not None:
+            self.softening.check(c, phi, psi)
 
     @property
     def symmetric_tangent(self) -> bool:
-        """Associated flow (ψ = φ) gives a symmetric tangent."""
-        return float(self.psi) == float(self.phi)
+        """Associated flow (ψ = φ) without softening gives a symmetric tangent."""
+        return float(self.psi) == float(self.phi) and self.softening is None
 
-    def _strength(self) -> tuple[float, float, float]:
-        return float(self.c), np.radians(float(self.phi)), np.radians(float(self.psi))
+    def strength(self) -> Strength:
+        """Peak c, φ, ψ (radians) and their softening."""
+        peak = (float(self.c), np.radians(float(self.phi)), np.radians(float(self.psi)))
+        s = self.softening
+        if s is None:
+            return Strength(*peak)
+        residual = (float(s.c), np.radians(float(s.phi)), np.radians(float(s.psi)))
+        return Strength(*peak, residual=residual, start=float(s.start), end=float(s.end))
 
 
 @MATERIALS.register("tresca")
@@ -241,8 +430,9 @@ class Tresca(_PrincipalReturn):
         LinearElastic(self.E, self.nu)
         require_positive("su", self.su)
 
-    def _strength(self) -> tuple[float, float, float]:
-        return float(self.su), 0.0, 0.0
+    def strength(self) -> Strength:
+        """c = su, φ = ψ = 0."""
+        return Strength(float(self.su), 0.0, 0.0)
 
 
 #: Drucker–Prager cones matched to Mohr–Coulomb (de Souza Neto et al. 2008, §6.4.2)
@@ -299,8 +489,8 @@ class DruckerPrager(_PrincipalReturn):
         return float(self.psi) == float(self.phi)
 
     def principal_return(
-        self, vals: FloatArray, K: float, G: float
-    ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+        self, vals: FloatArray, kappa_n: FloatArray, K: float, G: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:
         """Cone or apex return of trial principal stresses (n, 3) in slot order."""
         n = vals.shape[0]
         eta, xi = dp_constants(np.radians(float(self.phi)), self.match)
@@ -337,4 +527,5 @@ class DruckerPrager(_PrincipalReturn):
             lam = K - 2.0 * G / 3.0
             Dp = lam * np.ones((3, 3)) + 2.0 * G * np.eye(3)
             dep[j] = (vals[j] - p_apex) @ np.linalg.inv(Dp).T
-        return sig, J, dep, plastic
+        dev = dep - dep.mean(axis=1, keepdims=True)
+        return sig, J, dep, kappa_n + np.sqrt(2.0 / 3.0 * np.sum(dev**2, axis=1)), plastic
