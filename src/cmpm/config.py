@@ -304,6 +304,7 @@ METHOD = table(
         "integration": (choice("mp", "gauss"), "mp"),
         "rhs": (choice("incremental", "equilibrium"), "incremental"),
         "volume_update": (choice("det_f", "linear"), "det_f"),
+        "locking": (choice("none", "bbar"), "none"),
         "cmpm": (CMPM, {"layers": 1, "variant": "lagrange", "q8": "serendipity8"}),
     }
 )
@@ -617,6 +618,7 @@ def _consistency(case: dict[str, Any]) -> None:
 
 #: where a Settings field lives in a case file
 _SETTING_KEYS = {
+    "locking": "method.locking",
     "recovery": "method.recovery",
     "integration": "method.integration",
     "rhs": "method.rhs",
@@ -708,6 +710,7 @@ def settings(case: dict[str, Any], stage: int | None = None) -> Settings:
         recovery_options=opts,
         solver=solver["linear"],
         volume_update=m["volume_update"],
+        locking=m["locking"],
         rhs=m["rhs"],
         integration=m["integration"],
         tolerance=solver["tolerance"],

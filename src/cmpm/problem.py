@@ -20,6 +20,7 @@ VOLUME_UPDATES = ("det_f", "linear")
 SOLUTIONS = ("newton", "paper")
 TANGENTS = ("consistent", "elastic")
 REFRESH = ("iteration", "step")
+LOCKING = ("none", "bbar")
 #: recoveries that can be the strain operator of a Newton step (interaction recoveries)
 STRAIN_OPERATORS = ("standard", "cmpm")
 RHS_FORMS = ("incremental", "equilibrium")
@@ -237,6 +238,8 @@ class Settings:
         second iteration on
     line_search : backtracking line search on the residual norm
     max_cutbacks : times a step's increment may be halved before the run fails
+    locking : ``none`` or ``bbar`` (Newton, standard basis: the volumetric strain averaged
+        over each cell, against the locking of Q4 under isochoric flow; ``cmpm.locking``)
     """
 
     stiffness: str = "kconst"
@@ -256,6 +259,7 @@ class Settings:
     correction_tolerance: float = 1e-12
     line_search: bool = True
     max_cutbacks: int = 5
+    locking: str = "none"
 
     def __post_init__(self) -> None:
         for name, allowed in (
@@ -273,6 +277,19 @@ class Settings:
                 raise CmpmInputError(name, v, "must be a number in (0, 1)")
         if not isinstance(self.line_search, bool):
             raise CmpmInputError("line_search", self.line_search, "must be true or false")
+        if self.locking not in LOCKING:
+            raise CmpmInputError("locking", self.locking, f"one of {LOCKING}")
+        if self.locking == "bbar":
+            if self.solution != "newton":
+                raise CmpmInputError(
+                    "locking", "bbar", "needs solution = 'newton' (the paper mode has no B-bar)"
+                )
+            if self.basis != "standard":
+                raise CmpmInputError(
+                    "locking",
+                    "bbar",
+                    f"needs the standard basis (one node set per cell), not {self.basis!r}",
+                )
         if self.solution == "newton":
             if self.rhs != "incremental":
                 raise CmpmInputError(

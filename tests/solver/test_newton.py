@@ -82,18 +82,25 @@ def _increment_system(problem, settings):
 
 
 @pytest.mark.parametrize(
-    ("recovery", "material"),
-    [("cmpm", LinearElastic(2500.0, 0.35)), ("cmpm", VonMises(2500.0, 0.35, 1.0)),
-     ("standard", VonMises(2500.0, 0.35, 1.0))],
+    ("recovery", "material", "locking"),
+    [("cmpm", LinearElastic(2500.0, 0.35), "none"), ("cmpm", VonMises(2500.0, 0.35, 1.0), "none"),
+     ("standard", VonMises(2500.0, 0.35, 1.0), "none"),
+     ("standard", VonMises(2500.0, 0.45, 1.0), "bbar"),
+     ("cmpm", MohrCoulomb(2500.0, 0.45, 1.0, 25.0, 5.0), "bbar")],
 )  # fmt: skip
-def test_tangent_is_the_derivative_of_the_internal_force(recovery, material, rng):
+def test_tangent_is_the_derivative_of_the_internal_force(recovery, material, locking, rng):
     """K du = d f_int / d(Δu) · du by central differences, at a plastic trial state."""
+    from cmpm.locking import CellAverage
+
     base = build_cylinder(CylinderCase(stiffness="knon", steps=1))
     prob = Problem(base.grid, base.points, base.kinematics, material, base.displacements)
-    system = _increment_system(prob, Settings("knon", recovery=recovery))
+    system = _increment_system(prob, Settings("knon", recovery=recovery, locking=locking))
+    if locking == "bbar":
+        cells = prob.grid.locate(prob.points.position).cell
+        system.average = CellAverage.of(cells, prob.points.volume)
     u0 = rng.normal(size=prob.grid.n_dofs) * 2e-3
     trial = system.evaluate(u0)
-    if isinstance(material, VonMises):
+    if not material.linear:
         assert np.any(trial.state["eps_q"] > 0)  # some points are plastic at u0
     K = system.tangent(trial)
     assert system.petrov_galerkin == (recovery == "cmpm")
@@ -103,6 +110,8 @@ def test_tangent_is_the_derivative_of_the_internal_force(recovery, material, rng
     assert np.linalg.norm(K @ v - fd) < 1e-6 * np.linalg.norm(fd)
     if recovery == "cmpm":  # Petrov-Galerkin: not symmetric, and the solver is told so
         assert abs(spla.norm(K - K.T)) > 1e-3 * spla.norm(K) and not system.symmetric
+    elif material.symmetric_tangent:
+        assert abs(spla.norm(K - K.T)) < 1e-12 * spla.norm(K) and system.symmetric
 
 
 def test_cmpm_strain_operator_converges_at_once_on_the_elastic_cylinder():
@@ -214,3 +223,28 @@ def test_kconst_under_newton_is_a_modified_newton_to_the_same_equilibrium():
     b = run(prob, Settings("knon"))
     assert np.allclose(a.points.stress, b.points.stress, rtol=0, atol=1e-7 * RHO * 30)
     assert all(s.iterations >= 1 for s in a.steps)
+
+
+@pytest.mark.parametrize("recovery", ["standard", "cmpm"])
+def test_bbar_passes_the_patch_test_and_is_linear_in_one_iteration(recovery, rng):
+    """A homogeneous field is reproduced exactly (the cell average of a constant volumetric
+    strain is itself) and linear elasticity needs one iteration."""
+    kin = get_kinematics("plane_strain")
+    grid = StructuredGrid.rectangle(0.0, 2.0, 0.0, 1.5, 4, 3, "q4")
+    pts = MaterialPoints.fill(grid, kin, per_cell=3, placement="regular")
+    G = rng.normal(size=(2, 2)) * 1e-3
+    u = grid.nodes @ G.T
+    edge = np.unique(np.concatenate([grid.nodes_on(s) for s in ("left", "right", "bottom", "top")]))
+    bcs = [PrescribedDisplacement(edge, c, u[edge, c]) for c in (0, 1)]
+    prob = Problem(grid, pts, kin, LinearElastic(1.0e4, 0.49), bcs)
+    res = run(prob, Settings("knon", recovery=recovery, locking="bbar"))
+    s = res.steps[0]
+    exact = np.array([G[0, 0], G[1, 1], 0.0, G[0, 1] + G[1, 0]])
+    assert s.iterations == 1 and np.allclose(s.dstrain, exact, atol=1e-13)
+
+
+def test_bbar_is_refused_where_it_cannot_act():
+    with pytest.raises(CmpmInputError, match="standard basis"):
+        Settings("knon", basis="gimp", locking="bbar")
+    with pytest.raises(CmpmInputError, match="newton"):
+        Settings("knon", solution="paper", locking="bbar")

@@ -45,3 +45,14 @@ def test_cmpm_strain_removes_most_of_the_plastic_stress_error_on_q4():
 def test_cmpm_plastic_error_decreases_with_refinement():
     errors = [run_plastic_cylinder(cells, "q4", "cmpm").rms_sigma_r for cells in (9, 18, 36)]
     assert errors[0] > errors[1] > errors[2]
+
+
+@pytest.mark.parametrize("recovery", ["standard", "cmpm"])
+def test_bbar_removes_the_q4_locking(recovery):
+    """B-bar (the cell-average volumetric strain) takes standard Q4 from ≈ 1 su to ≈ 0.04 su
+    at 18 cells; with CMPM it improves the coarse grids further."""
+    plain = run_plastic_cylinder(18, "q4", recovery)
+    bbar = run_plastic_cylinder(18, "q4", recovery, locking="bbar")
+    assert bbar.rms_sigma_r < 0.05 and bbar.rms_sigma_theta < 0.05
+    assert bbar.rms_sigma_r < plain.rms_sigma_r
+    assert abs(bbar.plastic_radius - bbar.plastic_radius_exact) < bbar.cell_size

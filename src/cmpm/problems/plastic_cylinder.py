@@ -43,6 +43,7 @@ def run_plastic_cylinder(
     re: float = 1.1,
     fraction: float = 0.9,
     steps: int = 10,
+    locking: str = "none",
 ) -> PlasticCylinderRun:
     """Pressure ramped to ``fraction`` × p_lim in ``steps``; knon, Newton, 2×2 points.
 
@@ -59,7 +60,7 @@ def run_plastic_cylinder(
     load = SurfaceTraction.on_side(grid, "left", pressure=p / steps)
     prob = Problem(grid, pts, kin, Tresca(E, nu, su), bcs, tractions=[load], n_steps=steps)
     opts: dict[str, object] = {"q8": "quartic17"} if element == "q8" and recovery == "cmpm" else {}
-    res = run(prob, Settings("knon", recovery=recovery, recovery_options=opts))
+    res = run(prob, Settings("knon", recovery=recovery, recovery_options=opts, locking=locking))
     r = res.points.position[:, 0]
     err = (res.points.stress[:, [0, 2]] - ana.stress(r, p)[:, [0, 2]]) / su
     plastic = res.points.state["eps_q"] > 0
@@ -71,13 +72,17 @@ def run_plastic_cylinder(
 
 def main() -> None:
     """Print the refinement table of docs/plasticity.md."""
-    cols = [("q4", "standard"), ("q4", "cmpm"), ("q8", "standard")]
+    cols = [("q4", "standard", "none"), ("q4", "standard", "bbar"), ("q4", "cmpm", "none"),
+            ("q4", "cmpm", "bbar"), ("q8", "standard", "none")]  # fmt: skip
     print("RMS(sigma_r error) / su after the last step; cells 9 / 18 / 36")
-    print("| E/su | " + " | ".join(f"{e} {r}" for e, r in cols) + " |")
+    print("| E/su | " + " | ".join(f"{e} {r} {lk}" for e, r, lk in cols) + " |")
     for E in (5000.0, 50000.0, 500000.0):
         row = [
-            " / ".join(f"{run_plastic_cylinder(n, e, r, E).rms_sigma_r:.4g}" for n in (9, 18, 36))
-            for e, r in cols
+            " / ".join(
+                f"{run_plastic_cylinder(n, e, r, E, locking=lk).rms_sigma_r:.4g}"
+                for n in (9, 18, 36)
+            )
+            for e, r, lk in cols
         ]
         print(f"| {E / 10.0:g} | " + " | ".join(row) + " |")
 

@@ -30,6 +30,13 @@ from ..constraints import StepConstraints
 from ..errors import SolverError
 from ..grid.structured import StructuredGrid
 from ..kinematics import Kinematics
+from ..locking import (
+    CellAverage,
+    bbar_strain,
+    bbar_stress,
+    bbar_tangent_correction,
+    deviatoric_projection,
+)
 from ..points import MaterialPoints
 from .linear import Factorization, check_residual, factorize
 from .step import Clock, Method
@@ -86,6 +93,7 @@ class IncrementSystem:
     strain: Interactions  # trial functions B* of the strain operator
     f_ext: FloatArray  # (n_dof,) total external force at the end of the increment
     fixed_tangent: sp.csr_matrix | None = None  # kconst under Newton
+    average: CellAverage | None = None  # B-bar: the cells' volumetric averages
 
     @property
     def petrov_galerkin(self) -> bool:
@@ -105,9 +113,12 @@ class IncrementSystem:
         p, kin = self.points, self.kinematics
         nodal = du.reshape(-1, 2)
         dstrain = kin.strain(self.strain.N, self.strain.dN, self.strain.gather(nodal), p.position)
+        if self.average is not None:
+            dstrain = bbar_strain(dstrain, self.average)
         stress, state, D = self.method.materials.update(p.stress, dstrain, p.state, p.material)
+        sig_f = stress if self.average is None else bbar_stress(stress, self.average)
         f_int = internal_force(
-            self.basis, kin, p.position, stress, p.volume, self.grid.n_nodes
+            self.basis, kin, p.position, sig_f, p.volume, self.grid.n_nodes
         ).ravel()
         return Trial(du, dstrain, stress, state, D, f_int, self.f_ext - f_int)
 
@@ -121,14 +132,23 @@ class IncrementSystem:
             if self.method.settings.tangent == "consistent"
             else self.method.materials.elastic_tangents(p.material)
         )
+        D_point = D if self.average is None else deviatoric_projection(D)
         if self.petrov_galerkin:
-            return petrov_galerkin_stiffness(
-                self.basis, self.strain, self.kinematics, p.position, D, p.volume,
+            K = petrov_galerkin_stiffness(
+                self.basis, self.strain, self.kinematics, p.position, D_point, p.volume,
                 self.grid.n_dofs,
             )  # fmt: skip
-        return assemble_stiffness(
-            self.basis, self.kinematics, p.position, D, p.volume, self.grid.n_dofs, self.grid
-        )
+        else:
+            K = assemble_stiffness(
+                self.basis, self.kinematics, p.position, D_point, p.volume, self.grid.n_dofs,
+                self.grid,
+            )  # fmt: skip
+        if self.average is not None:  # the cells' rank-two B-bar blocks
+            K = K + bbar_tangent_correction(
+                self.basis, self.strain, self.kinematics, p.position, D, p.volume,
+                self.average, self.grid.n_dofs,
+            )  # fmt: skip
+        return K
 
 
 def relative_residual(system: IncrementSystem, con: StepConstraints, trial: Trial) -> float:

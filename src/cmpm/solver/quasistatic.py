@@ -28,6 +28,7 @@ from ..basis.base import Interactions
 from ..constraints import StepConstraints, solve_constrained
 from ..errors import CmpmInputError, SolverError
 from ..loads import SurfaceTraction
+from ..locking import CellAverage, check_cell_node_sets
 from ..points import MaterialPoints
 from ..problem import Problem, Settings, Stage
 from ..recovery.base import RecoveryContext
@@ -280,7 +281,11 @@ def newton_increment(
     con = StepConstraints(grid.n_dofs, dofs, values, active_nodes, C, g)
     _check_strain_operator(method, strain, con, n)
     clock.lap("loads")
-    system = IncrementSystem(grid, kin, method, points, inter, strain, f_ext, fixed_K)
+    average = None
+    if method.settings.locking == "bbar":
+        average = CellAverage.of(loc.cell, points.volume)
+        check_cell_node_sets(strain, average, f"recovery {method.settings.recovery!r}")
+    system = IncrementSystem(grid, kin, method, points, inter, strain, f_ext, fixed_K, average)
     eq = solve_increment(system, con, f"step {n}, load factor {lam:.6g}")
     clock.lap("newton")
     for k, v in eq.timings.items():  # where the Newton time went

@@ -1,0 +1,167 @@
+"""B-bar for material-point integration: the volumetric strain averaged over each cell.
+
+Isochoric plastic flow (and ν → ½) locks Q4 with 2×2 points: the points' volumetric
+strains over-constrain the displacement.  B-bar (Hughes 1980) replaces each point's
+volumetric strain by the volume-weighted average over the points of its cell,
+
+  B̄_p = B_p + ⅓ m (b̄_e − mᵀ B_p),   b̄_e = Σ_{q∈e} V_q mᵀ B_q / Σ_{q∈e} V_q,
+
+m = [1, 1, 1, 0] (the hoop strain counts in axisymmetry).  The average follows the points
+(the cells that hold them this step), so it works with moving points.  Everything is
+expressed without forming B̄:
+
+* strain: ε̄_p = ε_p + ⅓ m (ε̄_v,e − ε_v,p)  (the cell-average volumetric strain);
+* internal force: Σ B̄_pᵀ σ_p V_p = Σ B_pᵀ [σ_p + m (p̄_e − p_p)] V_p with p = tr σ / 3
+  (the cell-average mean stress);
+* consistent tangent Σ B̄_pᵀ D_p B̄*_p V_p = Σ B_pᵀ Pᵀ D_p P B*_p V_p plus, per cell, the
+  rank-two block u_e ⊗ b̄*_e + b̄_e ⊗ w_e + s_e b̄_e ⊗ b̄*_e (P = I − ⅓ m mᵀ), with B* the
+  strain operator's own matrices (the basis, or CMPM's composite functions: then B̄* is
+  built the same way from them).
+
+It needs the same node set at every point of a cell (the standard basis, the composite
+strain); GIMP, CPDI and B-spline points of one cell have different supports.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ._types import FloatArray, IntArray
+from .basis.base import Interactions
+from .errors import CmpmInputError
+from .kinematics import Kinematics
+
+_M = np.array([1.0, 1.0, 1.0, 0.0])
+_P = np.eye(4) - np.outer(_M, _M) / 3.0
+_CHUNK = 1 << 15
+
+
+@dataclass(frozen=True)
+class CellAverage:
+    """Volume-weighted averages over the points of each occupied cell.
+
+    Attributes
+    ----------
+    group : (n,) index of each point's cell among the occupied ones.
+    weight : (n,) V_p / Σ_{q∈e} V_q.
+    first : (n_groups,) one point of each group.
+    """
+
+    group: IntArray
+    weight: FloatArray
+    first: IntArray
+
+    @classmethod
+    def of(cls, cell: IntArray, volume: FloatArray) -> CellAverage:
+        """From the points' cells (n,) and volumes (n,)."""
+        uniq, first, group = np.unique(cell, return_index=True, return_inverse=True)
+        W = np.bincount(group, weights=volume, minlength=uniq.size)
+        return cls(group.astype(np.intp), volume / W[group], first.astype(np.intp))
+
+    @property
+    def n_groups(self) -> int:
+        """Number of occupied cells."""
+        return int(self.first.size)
+
+    def mean(self, values: FloatArray) -> FloatArray:
+        """The cell average of ``values`` (n,) at every point (n,)."""
+        sums = np.bincount(self.group, weights=self.weight * values, minlength=self.n_groups)
+        return np.asarray(sums[self.group], dtype=float)
+
+    def sum_rows(self, rows: FloatArray) -> FloatArray:
+        """Σ over each cell of point rows (n, c) -> (n_groups, c)."""
+        out = np.zeros((self.n_groups, rows.shape[1]))
+        for j in range(rows.shape[1]):  # the few columns, not the points
+            out[:, j] = np.bincount(self.group, weights=rows[:, j], minlength=self.n_groups)
+        return out
+
+
+def check_cell_node_sets(inter: Interactions, avg: CellAverage, what: str) -> None:
+    """Refuse interactions whose node sets differ between points of one cell."""
+    same = np.all(inter.node == inter.node[avg.first][avg.group], axis=1)
+    if not same.all():
+        raise CmpmInputError(
+            "locking",
+            "bbar",
+            f"needs one node set per cell, but the {what} gives points of one cell different "
+            "supports (GIMP, CPDI, B-spline); use the standard basis",
+        )
+
+
+def bbar_strain(strain: FloatArray, avg: CellAverage) -> FloatArray:
+    """ε̄ (n, 4): each point's volumetric strain replaced by its cell's average."""
+    vol = strain[:, :3].sum(axis=1)
+    return strain + np.outer(avg.mean(vol) - vol, _M) / 3.0
+
+
+def bbar_stress(stress: FloatArray, avg: CellAverage) -> FloatArray:
+    """σ with its mean stress replaced by the cell average: Σ Bᵀ (this) V = Σ B̄ᵀ σ V."""
+    p = stress[:, :3].sum(axis=1) / 3.0
+    return stress + np.outer(avg.mean(p) - p, _M)
+
+
+def _volumetric_rows(inter: Interactions, kin: Kinematics, x: FloatArray) -> FloatArray:
+    """mᵀ B_p (n, 2k): the volumetric strain per nodal DOF."""
+    n, k = inter.N.shape
+    rows = np.zeros((n, 2 * k))
+    rows[:, 0::2] = inter.dN[:, :, 0]
+    rows[:, 1::2] = inter.dN[:, :, 1]
+    if kin.axisymmetric:
+        rows[:, 0::2] += inter.N / x[:, 0:1]
+    return rows
+
+
+def bbar_tangent_correction(
+    test: Interactions,
+    trial: Interactions,
+    kin: Kinematics,
+    x: FloatArray,
+    D: FloatArray,
+    volume: FloatArray,
+    avg: CellAverage,
+    n_dofs: int,
+) -> sp.csr_matrix:
+    """The per-cell blocks of Σ B̄ᵀ D B̄* V beyond the point part Σ Bᵀ PᵀDP B* V.
+
+    D : (4, 4) or (n, 4, 4) tangent; volume : (n,) V_p.
+    """
+    n = test.n_points
+    Dp = np.broadcast_to(D, (n, 4, 4))
+    vt, vs = _volumetric_rows(test, kin, x), _volumetric_rows(trial, kin, x)
+    b_test = avg.sum_rows(vt * avg.weight[:, None])  # (g, 2k)
+    b_trial = avg.sum_rows(vs * avg.weight[:, None])  # (g, 2k*)
+    u = np.zeros((avg.n_groups, vt.shape[1]))
+    w = np.zeros((avg.n_groups, vs.shape[1]))
+    for a in range(0, n, _CHUNK):  # B matrices in chunks: bounded memory
+        p = slice(a, min(a + _CHUNK, n))
+        Bt = kin.b_matrix(test.N[p], test.dN[p], x[p])
+        Bs = kin.b_matrix(trial.N[p], trial.dN[p], x[p])
+        PDm = np.einsum("ij,pjk,k->pi", _P.T, Dp[p], _M) / 3.0  # Pᵀ D m / 3
+        mDP = np.einsum("j,pjk,kl->pl", _M, Dp[p], _P) / 3.0  # mᵀ D P / 3
+        ut = np.einsum("pik,pi->pk", Bt, PDm) * volume[p, None]
+        ws = np.einsum("pi,pik->pk", mDP, Bs) * volume[p, None]
+        sub = CellAverage(avg.group[p], avg.weight[p], avg.first)
+        u += sub.sum_rows(ut)
+        w += sub.sum_rows(ws)
+    s = np.bincount(avg.group, weights=np.einsum("i,pij,j->p", _M, Dp, _M) * volume / 9.0,
+                    minlength=avg.n_groups)  # fmt: skip
+    blocks = (
+        u[:, :, None] * b_trial[:, None, :]
+        + b_test[:, :, None] * w[:, None, :]
+        + s[:, None, None] * b_test[:, :, None] * b_trial[:, None, :]
+    )
+    rd = (2 * test.node[avg.first][:, :, None] + np.array([0, 1])).reshape(avg.n_groups, -1)
+    cd = (2 * trial.node[avg.first][:, :, None] + np.array([0, 1])).reshape(avg.n_groups, -1)
+    rows = np.broadcast_to(rd[:, :, None], blocks.shape).ravel()
+    cols = np.broadcast_to(cd[:, None, :], blocks.shape).ravel()
+    K = sp.coo_matrix((blocks.ravel(), (rows, cols)), shape=(n_dofs, n_dofs)).tocsr()
+    K.sum_duplicates()
+    return K
+
+
+def deviatoric_projection(D: FloatArray) -> FloatArray:
+    """Pᵀ D P for a (4, 4) or (n, 4, 4) tangent."""
+    return _P.T @ D @ _P
