@@ -145,6 +145,21 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", type=Path, default=Path("cmpm-out/compare"), help="output folder")
     cp.add_argument("--markdown", type=Path, default=None, help="also write the tables here")
     cp.add_argument("--steps", type=_int("--steps"), default=5, help="cylinder steps")
+    lb = sub.add_parser(
+        "lab",
+        help="one material point through a laboratory path (triaxial, biaxial, shear, oedometer)",
+    )
+    lb.add_argument("case", type=Path, help="a case file: its materials are used")
+    lb.add_argument("--material", default=None, help="material name (default: the first)")
+    lb.add_argument("--path", default="triaxial_compression",
+                    choices=["triaxial_compression", "triaxial_extension", "biaxial",
+                             "simple_shear", "oedometer"])  # fmt: skip
+    lb.add_argument("--confining", type=_float("--confining"), default=100.0,
+                    help="initial isotropic pressure p0 [kPa], compression positive")  # fmt: skip
+    lb.add_argument("--strain", type=_float("--strain"), default=0.1,
+                    help="total driven strain (magnitude)")  # fmt: skip
+    lb.add_argument("--steps", type=_int("--steps"), default=200)
+    lb.add_argument("--out", type=Path, default=Path("cmpm-out/lab"))
     pl = sub.add_parser("plot", help="plot a stress profile or a point history from a run folder")
     pl.add_argument("folder", type=Path)
     pl.add_argument("--field", default=None, help="column of points_*.csv (default: first stress)")
@@ -189,6 +204,30 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if status == 0:
         print(f"wrote {out} (summary.json)")
     return status
+
+
+def _cmd_lab(args: argparse.Namespace) -> int:
+    from . import config
+    from .errors import did_you_mean
+    from .lab import run_path, write_lab
+    from .materials.base import MATERIALS
+
+    case = config.load(args.case)
+    names = [m["name"] for m in case["materials"]]
+    name = args.material or names[0]
+    if name not in names:
+        raise CmpmInputError(
+            "--material", name, f"must be one of {', '.join(names)}{did_you_mean(name, names)}"
+        )
+    m = case["materials"][names.index(name)]
+    material = MATERIALS.get(
+        m["type"], **{k: v for k, v in m.items() if k not in config.MATERIAL_BASE}
+    )
+    result = run_path(material, args.path, args.confining, args.strain, args.steps)
+    files = write_lab(result, args.out, args.path)
+    print(f"{name} ({m['type']}), {args.path}: q from {result.q[0]:.4g} to {result.q[-1]:.4g} "
+          f"kPa (max {result.q.max():.4g}); wrote {', '.join(str(f) for f in files)}")  # fmt: skip
+    return 0
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
@@ -293,6 +332,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_run(args)
         if args.command == "plot":
             return _cmd_plot(args)
+        if args.command == "lab":
+            return _cmd_lab(args)
         if args.command == "compare":
             from .errors import require_int
             from .study import compare, write

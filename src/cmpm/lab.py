@@ -1,0 +1,141 @@
+"""A single material point through a laboratory strain or stress path (``cmpm lab``).
+
+Each path controls, per Voigt slot [xx, yy, zz, xy], either the strain increment or the
+stress (held at its initial value); the unknown strain increments are found by Newton with
+the material's consistent tangent, so the controlled stresses hold to round-off.  y is the
+axial direction.  Initial stress: isotropic −p0 (p0 > 0 is compression).
+
+=======================  ====================================================  ===========
+path                     controlled                                            driven
+=======================  ====================================================  ===========
+triaxial_compression     σ_xx = σ_zz = −p0 (drained, radial), γ_xy = 0         ε_yy < 0
+triaxial_extension       σ_xx = σ_zz = −p0, γ_xy = 0                           ε_yy > 0
+biaxial                  σ_xx = −p0, ε_zz = 0 (plane strain), γ_xy = 0         ε_yy < 0
+simple_shear             σ_yy = −p0, ε_xx = ε_zz = 0                           γ_xy > 0
+oedometer                ε_xx = ε_zz = 0, γ_xy = 0                             ε_yy < 0
+=======================  ====================================================  ===========
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._types import FloatArray
+from .errors import CmpmInputError, SolverError, require_int, require_positive
+from .io import write_csv
+from .materials.base import Material
+from .voigt import pressure, von_mises
+
+#: per path: (driven slot, sign of the driven strain, slots whose stress is held)
+PATHS: dict[str, tuple[int, float, tuple[int, ...]]] = {
+    "triaxial_compression": (1, -1.0, (0, 2)),
+    "triaxial_extension": (1, 1.0, (0, 2)),
+    "biaxial": (1, -1.0, (0,)),
+    "simple_shear": (3, 1.0, (1,)),
+    "oedometer": (1, -1.0, ()),
+}
+MAX_ITERATIONS = 50
+
+
+@dataclass(frozen=True)
+class LabResult:
+    """The path: strains (m+1, 4) (engineering shear), stresses (m+1, 4), state history."""
+
+    strain: FloatArray
+    stress: FloatArray
+    state: dict[str, FloatArray]
+
+    @property
+    def p(self) -> FloatArray:
+        """Mean pressure (compression positive) [kPa]."""
+        return pressure(self.stress)
+
+    @property
+    def q(self) -> FloatArray:
+        """Von Mises deviator stress [kPa]."""
+        return von_mises(self.stress)
+
+
+def run_path(material: Material, path: str, p0: float, strain: float, steps: int) -> LabResult:
+    """Drive one point from σ = −p0 1 along ``path`` to |driven strain| = ``strain``."""
+    if path not in PATHS:
+        raise CmpmInputError("path", path, f"must be one of {', '.join(PATHS)}")
+    p0 = require_positive("confining pressure", p0)
+    strain = require_positive("strain", strain)
+    steps = require_int("steps", steps, 1)
+    driven, sign, held = PATHS[path]
+    free = np.array(held, dtype=np.intp)
+    sig = np.array([[-p0, -p0, -p0, 0.0]])
+    state = material.initial_state(1)
+    eps = np.zeros((1, 4))
+    target = sig[0, free].copy()
+    out_eps, out_sig = [eps[0].copy()], [sig[0].copy()]
+    hist: dict[str, list[FloatArray]] = {k: [np.asarray(v[0]).copy()] for k, v in state.items()}
+    for n in range(steps):
+        de = np.zeros((1, 4))
+        de[0, driven] = sign * strain / steps
+        for _ in range(MAX_ITERATIONS):  # solve the held stresses for the free strains
+            new, st, D = material.update(sig, de, state)
+            r = new[0, free] - target
+            if free.size == 0 or np.all(np.abs(r) <= 1e-11 * max(p0, np.abs(new).max())):
+                break
+            Dn = np.broadcast_to(D, (1, 4, 4))[0]
+            # least squares: on a corner of a perfectly plastic surface the held block of
+            # the tangent is singular (the split of the free strains is then the symmetric one)
+            de[0, free] -= np.linalg.lstsq(Dn[np.ix_(free, free)], r, rcond=1e-12)[0]
+        else:
+            raise SolverError(f"lab step {n + 1}: the held stresses did not converge ({r})")
+        if not np.all(np.isfinite(new)):
+            raise SolverError(f"lab step {n + 1}: the material returned non-finite stresses")
+        sig, state, eps = new, st, eps + de
+        out_eps.append(eps[0].copy())
+        out_sig.append(sig[0].copy())
+        for k, v in state.items():
+            hist[k].append(np.asarray(v[0]).copy())
+    return LabResult(
+        np.array(out_eps), np.array(out_sig), {k: np.array(v) for k, v in hist.items()}
+    )
+
+
+def write_lab(result: LabResult, out: Path, path: str) -> list[Path]:
+    """``lab.csv`` (and ``lab.png`` with matplotlib: p–q and driven strain–q)."""
+    out.mkdir(parents=True, exist_ok=True)
+    header = ["step", "eps_xx", "eps_yy", "eps_zz", "gamma_xy", "sigma_xx", "sigma_yy",
+              "sigma_zz", "sigma_xy", "p", "q"]  # fmt: skip
+    cols: list[Any] = [np.arange(result.strain.shape[0]), *result.strain.T, *result.stress.T,
+                       result.p, result.q]  # fmt: skip
+    for k, v in sorted(result.state.items()):
+        arr = v.reshape(v.shape[0], -1)
+        for j in range(arr.shape[1]):
+            header.append(f"{k}_{j}" if arr.shape[1] > 1 else k)
+            cols.append(arr[:, j])
+    written = [write_csv(out / "lab.csv", header, cols)]
+    from .plots import have_matplotlib
+
+    if have_matplotlib():
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        driven = PATHS[path][0]
+        fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
+        ax[0].plot(result.p, result.q, "-")
+        ax[0].set_xlabel("p [kPa] (compression +)")
+        ax[0].set_ylabel("q [kPa]")
+        ax[1].plot(np.abs(result.strain[:, driven]), result.q, "-")
+        ax[1].set_xlabel(f"|{header[1 + driven]}|")
+        ax[1].set_ylabel("q [kPa]")
+        fig.suptitle(path.replace("_", " "))
+        fig.tight_layout()
+        png = out / "lab.png"
+        tmp = out / ".lab.png.tmp.png"
+        fig.savefig(tmp, dpi=120)
+        plt.close(fig)
+        tmp.replace(png)
+        written.append(png)
+    return written
