@@ -424,10 +424,6 @@ def _boundary(path: str, v: dict[str, Any]) -> dict[str, Any]:
                 )
         if "components" in out:
             raise ConfigError(f"{path}.components", out["components"], "only for type = fixed")
-        if out["type"] == "surface" and "side" not in out:
-            raise ConfigError(
-                f"{path}.side", "(missing)", "a surface condition starts on a grid side"
-            )
     return out
 
 
@@ -774,14 +770,8 @@ def _build_stage(
                 )
             )
         else:
-            axis = 1 if bc["side"] in ("left", "right") else 0
-            levels = np.unique(grid.nodes[nodes, axis])
-            fixed = grid.nodes[nodes[0], 1 - axis]
-            pos = np.column_stack(
-                [np.full(levels.size, fixed), levels]
-                if axis == 1
-                else [levels, np.full(levels.size, fixed)]
-            )
+            # markers start at the selected nodes and then follow the material
+            pos = np.unique(grid.nodes[nodes], axis=0)
             surfaces.append(
                 SurfaceDisplacement(
                     pos, COMPONENTS.index(bc["component"]), float(per(bc, bc["value"]))

@@ -2,6 +2,7 @@ import copy
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cmpm import config
@@ -244,3 +245,13 @@ def test_softening_table_of_a_mohr_coulomb_material():
     assert "materials[0].softening.end" in _error(raw)
     raw["materials"][0]["softening"]["tension"] = 1.0
     assert "materials[0].softening.tension" in _error(raw)
+
+
+def test_a_surface_condition_can_start_at_a_box_of_nodes():
+    raw = _raw("cylinder")
+    surf = next(b for b in raw["boundary"] if b["type"] == "surface")
+    ref = config.build_problem(config.resolve(copy.deepcopy(raw))).surfaces[0].markers
+    del surf["side"]
+    surf["box"] = [0.5, 0.5, 0.0, 1.0]  # the inner surface r = 0.5, as a coordinate box
+    got = config.build_problem(config.resolve(raw)).surfaces[0].markers
+    assert np.array_equal(got, ref)  # the same markers as side = "left"
