@@ -210,34 +210,30 @@ MATERIAL_BASE: dict[str, tuple[Check, Any]] = {
     "type": (choice(*MATERIALS.names()), "linear_elastic"),
     "density": (number(0.0), 0.0),
 }
+ELASTIC: dict[str, tuple[Check, Any]] = {
+    "E": (number(0.0, lo_open=True), _MISSING),
+    "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
+}
+FRICTION: dict[str, tuple[Check, Any]] = {  # c, phi, psi as for Mohr–Coulomb
+    "c": (number(0.0), _MISSING),
+    "phi": (number(0.0, 90.0, lo_open=True, hi_open=True), _MISSING),
+    "psi": (number(0.0, 90.0, hi_open=True), _MISSING),
+}
 MATERIAL_PARAMS: dict[str, dict[str, tuple[Check, Any]]] = {
-    "linear_elastic": {
-        "E": (number(0.0, lo_open=True), _MISSING),
-        "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
-    },
+    "linear_elastic": ELASTIC,
     "von_mises": {
-        "E": (number(0.0, lo_open=True), _MISSING),
-        "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
+        **ELASTIC,
         "sigma_y": (number(0.0, lo_open=True), _MISSING),
         "H": (number(0.0), 0.0),
     },
-    "tresca": {
-        "E": (number(0.0, lo_open=True), _MISSING),
-        "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
-        "su": (number(0.0, lo_open=True), _MISSING),
-    },
+    "tresca": {**ELASTIC, "su": (number(0.0, lo_open=True), _MISSING)},
     "mohr_coulomb": {
-        "E": (number(0.0, lo_open=True), _MISSING),
-        "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
-        "c": (number(0.0), _MISSING),
-        "phi": (number(0.0, 90.0, lo_open=True, hi_open=True), _MISSING),
-        "psi": (number(0.0, 90.0, hi_open=True), _MISSING),
+        **ELASTIC,
+        **FRICTION,
         "softening": (
             table(
                 {
-                    "c": (number(0.0), _MISSING),
-                    "phi": (number(0.0, 90.0, lo_open=True, hi_open=True), _MISSING),
-                    "psi": (number(0.0, 90.0, hi_open=True), _MISSING),
+                    **FRICTION,
                     "start": (number(0.0), _MISSING),
                     "end": (number(0.0, lo_open=True), _MISSING),
                 }
@@ -246,11 +242,8 @@ MATERIAL_PARAMS: dict[str, dict[str, tuple[Check, Any]]] = {
         ),
     },
     "drucker_prager": {
-        "E": (number(0.0, lo_open=True), _MISSING),
-        "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
-        "c": (number(0.0), _MISSING),
-        "phi": (number(0.0, 90.0, lo_open=True, hi_open=True), _MISSING),
-        "psi": (number(0.0, 90.0, hi_open=True), _MISSING),
+        **ELASTIC,
+        **FRICTION,
         "match": (choice("plane_strain", "outer", "inner"), "plane_strain"),
     },
 }

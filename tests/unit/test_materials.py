@@ -6,6 +6,7 @@ import pytest
 from cmpm import CmpmInputError
 from cmpm.materials import LinearElastic, MaterialSet, VonMises, get_material
 from cmpm.voigt import von_mises
+from tests.conftest import fd_tangent
 
 MODELS = [
     LinearElastic(1.0e4, 0.3),
@@ -26,23 +27,12 @@ def _states(model, rng, n=300):
     return stress, dstrain, state
 
 
-def _fd_tangent(model, stress, dstrain, state, h=1e-7):
-    D = np.zeros((stress.shape[0], 4, 4))
-    for j in range(4):
-        e = np.zeros(4)
-        e[j] = h
-        sp, _, _ = model.update(stress, dstrain + e, state)
-        sm, _, _ = model.update(stress, dstrain - e, state)
-        D[:, :, j] = (sp - sm) / (2 * h)
-    return D
-
-
 @pytest.mark.parametrize("model", MODELS, ids=lambda m: f"{m.name}-{getattr(m, 'H', '')}")
 def test_algorithmic_tangent_is_the_derivative_of_the_update(model, rng):
     stress, dstrain, state = _states(model, rng)
     _, _, D = model.update(stress, dstrain, state)
     D = np.broadcast_to(D, (stress.shape[0], 4, 4))
-    fd = _fd_tangent(model, stress, dstrain, state)
+    fd = fd_tangent(model, stress, dstrain, state)
     err = np.abs(D - fd).max(axis=(1, 2)) / np.abs(D).max(axis=(1, 2))
     assert err.max() < 1e-6
 

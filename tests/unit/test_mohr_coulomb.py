@@ -7,6 +7,7 @@ import pytest
 from cmpm import CmpmInputError
 from cmpm.materials import principal
 from cmpm.materials.mohr_coulomb import MohrCoulomb, Tresca, _planes
+from tests.conftest import fd_tangent
 
 E, NU = 1.0e4, 0.3
 
@@ -106,13 +107,7 @@ def test_return_lands_on_the_constructed_stress_with_the_flow_rule(name, region,
         expect = sum(mult[:, i : i + 1] * f for i, f in enumerate(flows))
         assert np.allclose(np.sort(dep, axis=1), np.sort(expect, axis=1), atol=1e-12)
     # the consistent tangent against central differences
-    h = 1e-7
-    fd = np.zeros_like(D)
-    for j in range(4):
-        e = np.zeros(4)
-        e[j] = h
-        fd[:, :, j] = (m.update(sig_n, e + 0 * sig_n, state)[0]
-                       - m.update(sig_n, -e + 0 * sig_n, state)[0]) / (2 * h)  # fmt: skip
+    fd = fd_tangent(m, sig_n, np.zeros_like(sig_n), state)
     assert np.abs(D - fd).max() < 1e-6 * np.abs(m.elastic_tangent()).max()
 
 
@@ -191,13 +186,7 @@ def test_drucker_prager_cone_and_apex_returns_and_tangent(match, psi, rng):
     dev -= dev.mean(axis=1, keepdims=True)
     # Δε_p = Δγ (s / (2√J2) + η̄/3 1): |dev| = Δγ/√2, tr = Δγ η̄
     assert np.allclose(vol, eta_b * np.sqrt(2) * np.linalg.norm(dev, axis=1), rtol=1e-9)
-    h = 1e-7
-    fd = np.zeros_like(D)
-    for j in range(4):
-        e = np.zeros(4)
-        e[j] = h
-        fd[:, :, j] = (m.update(sig, e + 0 * sig, state)[0]
-                       - m.update(sig, -e + 0 * sig, state)[0]) / (2 * h)  # fmt: skip
+    fd = fd_tangent(m, sig, np.zeros_like(sig), state)
     err = np.abs(D - fd).max(axis=(1, 2)) / np.abs(m.elastic_tangent()).max()
     assert np.median(err) < 1e-8 and np.mean(err > 1e-5) < 0.01  # FD across a region edge
 
@@ -259,13 +248,7 @@ def test_softening_return_is_consistent_and_its_tangent_exact(rng):
                        rtol=1e-9, atol=1e-15)  # fmt: skip
     apex = plastic & (np.ptp(v, axis=1) < 1e-9)
     assert apex.sum() > 20  # the softening apex is exercised too
-    h = 1e-8
-    fd = np.zeros_like(D)
-    for j in range(4):
-        e = np.zeros(4)
-        e[j] = h
-        fd[:, :, j] = (m.update(sig, dstrain + e, state)[0]
-                       - m.update(sig, dstrain - e, state)[0]) / (2 * h)  # fmt: skip
+    fd = fd_tangent(m, sig, dstrain, state, h=1e-8)
     inside = plastic & (kappa < SOFT["end"])
     err = np.abs(D - fd).max(axis=(1, 2))[inside] / np.abs(m.elastic_tangent()).max()
     assert np.median(err) < 1e-8 and np.percentile(err, 99) < 1e-6
