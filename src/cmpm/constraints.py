@@ -159,9 +159,10 @@ class StepConstraints:
 
     def _eliminate(self, Cf: sp.csr_matrix, g: FloatArray) -> None:
         nf = self.free.size
-        m = Cf.shape[0]
         cols = np.unique(Cf.nonzero()[1])
         Cd = Cf[:, cols].toarray()  # (m, n_c): only the few DOFs the constraints touch
+        Cd, g = self._independent_rows(Cd, g)
+        m = Cd.shape[0]
         _, R, piv = sla.qr(Cd, pivoting=True, mode="economic")
         diag = np.abs(np.diag(R))
         if diag.size < m or diag[-1] <= 1e-12 * max(diag[0], 1e-300):
@@ -187,6 +188,33 @@ class StepConstraints:
         self.keep = keep
         self.master = master
         self.master_matrix = Cm
+
+    def _independent_rows(self, Cd: FloatArray, g: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Drop constraint rows that depend on others (markers of one surface that share a
+        cell on a line: bilinear functions there span only two), if they are consistent.
+
+        Sets :attr:`rows` (the kept rows); a dropped row carries no multiplier.
+        """
+        m = Cd.shape[0]
+        self.rows = np.arange(m)
+        if m == 0:
+            raise SolverError("surface constraints are linearly dependent or empty")
+        _, R, piv = sla.qr(Cd.T, pivoting=True, mode="economic")
+        diag = np.abs(np.diag(R))
+        rank = int(np.count_nonzero(diag > 1e-12 * max(float(diag[0]), 1e-300)))
+        if rank == m:
+            return Cd, g
+        kept, dropped = np.sort(piv[:rank]), np.sort(piv[rank:])
+        # dropped rows are combinations W of the kept ones: consistent iff g_d = W g_k
+        W = np.linalg.lstsq(Cd[kept].T, Cd[dropped].T, rcond=None)[0].T
+        scale = max(float(np.abs(g).max()), 1e-300)
+        if np.abs(W @ g[kept] - g[dropped]).max() > 1e-9 * scale:
+            raise SolverError(
+                "surface constraints are linearly dependent and contradict each other "
+                f"({m - rank} of {m} marker rows)"
+            )
+        self.rows = kept
+        return Cd[kept], g[kept]
 
     @property
     def n_unknowns(self) -> int:
@@ -249,7 +277,8 @@ class StepConstraints:
         R[self.fixed] = -r[self.fixed]
         if self.T is None:
             return R, np.zeros(0)
-        lam = np.linalg.solve(self.master_matrix.T, -r[self.free][self.master])
+        lam = np.zeros(self.n_constraints)
+        lam[self.rows] = np.linalg.solve(self.master_matrix.T, -r[self.free][self.master])
         return R, lam
 
     def rigid_modes(self, coordinates: FloatArray) -> FloatArray:

@@ -171,3 +171,31 @@ def test_cholesky_is_never_given_a_non_symmetric_matrix(monkeypatch):
     assert fac.name == "superlu" and not calls
     x, _ = fac.solve(np.array([1.0, 1.0]))
     assert np.allclose(A @ x, [1.0, 1.0])
+
+
+def test_dependent_consistent_marker_rows_are_dropped_and_still_hold(rng):
+    """Three markers on one line inside one Q4 cell: bilinear functions along the line span
+    two functions, so one row depends on the others.  With one prescribed value (a surface
+    condition) the rows are consistent: all three still hold after the solve, the dropped
+    row carries no multiplier.  Contradicting values are refused."""
+    from cmpm.constraints import StepConstraints
+    from cmpm.solver.linear import factorize
+
+    g, K, nodes = _system("q4")
+    fixed = np.concatenate([2 * g.nodes_on("bottom"), 2 * g.nodes_on("bottom") + 1])
+    xm = np.array([[1.2, 1.5], [1.5, 1.5], [1.8, 1.5]])  # one cell: x in (1, 2), y in (1, 2)
+    loc = g.locate(xm)
+    assert len(set(loc.cell)) == 1
+    inter = get_basis("standard").interactions(g, xm, loc.cell, loc.local)
+    rows = np.repeat(np.arange(3), inter.node.shape[1])
+    C = sp.csr_matrix((inter.N.ravel(), (rows, (2 * inter.node + 1).ravel())), shape=(3, g.n_dofs))
+    f = rng.normal(size=g.n_dofs)
+    con = StepConstraints(g.n_dofs, fixed, np.zeros(fixed.size), nodes, C, np.full(3, 0.01))
+    v, _ = factorize(con.reduce_matrix(K)).solve(con.reduce_vector(f, K, first=True))
+    du = con.expand(v, first=True)
+    assert np.allclose(C @ du, 0.01, rtol=1e-12) and con.rows.size == 2
+    _, lam = con.reactions(f - K @ du)
+    assert lam.size == 3 and np.count_nonzero(lam) == 2
+    with pytest.raises(SolverError, match="contradict"):
+        StepConstraints(g.n_dofs, fixed, np.zeros(fixed.size), nodes, C,
+                        np.array([0.01, 0.02, 0.01]))  # fmt: skip
