@@ -335,7 +335,14 @@ OUTPUT = table(
 ANALYTIC = table(
     {
         "solution": (
-            choice("lame_displacement", "lame_pressure", "column", "surcharge", "tresca_cylinder"),
+            choice(
+                "lame_displacement",
+                "lame_pressure",
+                "column",
+                "surcharge",
+                "tresca_cylinder",
+                "prandtl_footing",
+            ),
             _MISSING,
         ),
     }
@@ -587,6 +594,14 @@ def _consistency(case: dict[str, Any]) -> None:
         raise ConfigError(
             "analytic.solution", case["analytic"]["solution"], "the Lamé cylinder is axisymmetric"
         )
+    if case.get("analytic") and case["analytic"]["solution"] == "prandtl_footing":
+        surfaces = [b for b in case["boundary"] if b["type"] == "surface"]
+        if case["materials"][0]["type"] != "tresca" or not surfaces:
+            raise ConfigError(
+                "analytic.solution",
+                "prandtl_footing",
+                "needs a tresca first material and the footing base as the first surface condition",
+            )
     if case.get("analytic") and case["analytic"]["solution"] == "tresca_cylinder":
         if a["kinematics"] != "axisymmetric" or case["materials"][0]["type"] != "tresca":
             raise ConfigError(

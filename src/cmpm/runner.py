@@ -256,14 +256,34 @@ def load_checkpoint(path: Path) -> RunState:
 
 # -- analytic comparison ---------------------------------------------------------------
 def analytic_errors(
-    case: dict[str, Any], problem: Problem, steps: list[StepResult], final: MaterialPoints
+    case: dict[str, Any],
+    problem: Problem,
+    steps: list[StepResult],
+    final: MaterialPoints,
+    last: StepResult | None = None,
 ) -> dict[str, Any]:
-    """Errors against the case's ``[analytic]`` solution (empty dict when there is none)."""
+    """Errors against the case's ``[analytic]`` solution (empty dict when there is none).
+
+    ``steps``: every step (the per-step Lamé comparison); ``last``: the last step.
+    """
     spec = case.get("analytic")
     if not spec:
         return {}
     kind = spec["solution"]
     mat = case["materials"][0]
+    if kind == "prandtl_footing":  # the first surface condition is the footing base
+        assert last is not None and last.surface_reactions is not None
+        half = float(
+            problem.surfaces[0].markers[:, 0].max() - problem.surfaces[0].markers[:, 0].min()
+        )
+        q = -float(np.sum(last.surface_reactions[0])) / half / mat["su"]
+        return {
+            "solution": kind,
+            "measure": "footing pressure / su after the last step vs 2 + pi",
+            "limit": q,
+            "prandtl": 2.0 + np.pi,
+            "error": q / (2.0 + np.pi) - 1.0,
+        }
     scale = np.asarray(problem.scale, float)
     total = float(np.sum(scale))
     if kind in ("column", "surcharge"):
@@ -468,6 +488,7 @@ def run_case(
     groups = boundary_groups(case, problem)
     reaction_rows = read_reactions(out / "reactions.csv", state.step) if state else []
     newton_log: list[dict[str, Any]] = []
+    last_step: dict[str, StepResult | None] = {"step": None}
 
     def on_step(s: StepResult, st: RunState) -> None:
         if keep_steps:  # the per-step Lamé comparison needs every step's increments
@@ -514,6 +535,7 @@ def run_case(
         bar.update(s.step, now - t_step[0], s.n_unknowns, s.residual, s.iterations)
         t_step[0] = now
         last_state["final"] = st
+        last_step["step"] = s
 
     try:
         for s, st in steps(problem, settings, state):  # streamed: nothing accumulates
@@ -551,7 +573,7 @@ def run_case(
         "n_points": problem.points.n,
         "newton": newton_log,
         "timings": timings,
-        "errors": analytic_errors(case, problem, done_steps, final.points),
+        "errors": analytic_errors(case, problem, done_steps, final.points, last_step["step"]),
     }
     write_json(out / "status.json", {"status": "complete", "completed_steps": problem.total_steps})
     write_json(out / "summary.json", summary)
