@@ -14,12 +14,14 @@ empty cells above the ground take the heave.  The limit pressure is the footing'
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from .._types import FloatArray
 from ..constraints import PrescribedDisplacement, SurfaceDisplacement
 from ..grid.structured import StructuredGrid
+from ..io import write_csv
 from ..kinematics import get_kinematics
 from ..materials.base import Material
 from ..materials.mohr_coulomb import Tresca
@@ -106,15 +108,46 @@ def run_footing(
     )
 
 
-def main() -> None:
-    """Print the refinement table of docs/plasticity.md."""
-    print(f"q_lim / su (Prandtl {PRANDTL:.4f}); h = B/8, B/16, B/32 graded")
-    for element, locking in (("q4", "bbar"), ("q8", "none")):
+def main(out: Path = Path("cmpm-out/footing")) -> None:
+    """Print the refinement table of docs/plasticity.md; write the load–settlement curves
+    (``footing.csv``, and ``footing.png`` with matplotlib) into ``out``."""
+    print(f"q_lim / su (Prandtl {PRANDTL:.4f}); graded grids")
+    curves: dict[str, FootingRun] = {}
+    for element, locking, hs in (("q4", "bbar", (1 / 8, 1 / 16, 1 / 32)),
+                                 ("q8", "none", (1 / 8, 1 / 16))):  # fmt: skip
         for rough in (False, True):
-            hs = (1 / 8, 1 / 16, 1 / 32) if element == "q4" else (1 / 4, 1 / 8, 1 / 16)
             runs = [run_footing(h, element, locking=locking, rough=rough) for h in hs]
-            cells = ", ".join(f"{r.limit:.4f} ({r.n_points} points)" for r in runs)
-            print(f"{element} {locking} {'rough' if rough else 'smooth'}: {cells}")
+            label = f"{element} {locking} {'rough' if rough else 'smooth'}"
+            cells = ", ".join(
+                f"h=B/{round(1 / h)}: {r.limit:.4f} ({100 * (r.limit / PRANDTL - 1):+.1f} %)"
+                for h, r in zip(hs, runs, strict=True)
+            )
+            print(f"{label}: {cells}", flush=True)
+            curves[f"{label} h=B/{round(1 / hs[-1])}"] = runs[-1]
+    header = ["settlement", *curves]
+    cols = [next(iter(curves.values())).settlement] + [r.pressure / r.su for r in curves.values()]
+    write_csv(out / "footing.csv", header, cols)
+    from ..plots import have_matplotlib
+
+    if have_matplotlib():
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for name, r in curves.items():
+            ax.plot(r.settlement, r.pressure / r.su, label=name)
+        ax.axhline(PRANDTL, color="k", ls="--", lw=0.8, label="2 + π")
+        ax.set_xlabel("settlement [m]")
+        ax.set_ylabel("q / su")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        tmp = out / ".footing.png.tmp.png"
+        fig.savefig(tmp, dpi=120)
+        plt.close(fig)
+        tmp.replace(out / "footing.png")
+    print(f"wrote {out / 'footing.csv'}")
 
 
 if __name__ == "__main__":
