@@ -114,14 +114,10 @@ def write_lab(result: LabResult, out: Path, path: str) -> list[Path]:
             header.append(f"{k}_{j}" if arr.shape[1] > 1 else k)
             cols.append(arr[:, j])
     written = [write_csv(out / "lab.csv", header, cols)]
-    from .plots import have_matplotlib
+    from .plots import _pyplot, have_matplotlib, save_figure
 
     if have_matplotlib():
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        plt = _pyplot()
         driven = PATHS[path][0]
         fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
         ax[0].plot(result.p, result.q, "-")
@@ -132,10 +128,5 @@ def write_lab(result: LabResult, out: Path, path: str) -> list[Path]:
         ax[1].set_ylabel("q [kPa]")
         fig.suptitle(path.replace("_", " "))
         fig.tight_layout()
-        png = out / "lab.png"
-        tmp = out / ".lab.png.tmp.png"
-        fig.savefig(tmp, dpi=120)
-        plt.close(fig)
-        tmp.replace(png)
-        written.append(png)
+        written.append(save_figure(fig, out / "lab.png"))
     return written

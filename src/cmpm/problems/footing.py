@@ -127,14 +127,10 @@ def main(out: Path = Path("cmpm-out/footing")) -> None:
     header = ["settlement", *curves]
     cols = [next(iter(curves.values())).settlement] + [r.pressure / r.su for r in curves.values()]
     write_csv(out / "footing.csv", header, cols)
-    from ..plots import have_matplotlib
+    from ..plots import _pyplot, have_matplotlib, save_figure
 
     if have_matplotlib():
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        plt = _pyplot()
         fig, ax = plt.subplots(figsize=(6, 4))
         for name, r in curves.items():
             ax.plot(r.settlement, r.pressure / r.su, label=name)
@@ -143,10 +139,7 @@ def main(out: Path = Path("cmpm-out/footing")) -> None:
         ax.set_ylabel("q / su")
         ax.legend(fontsize=7)
         fig.tight_layout()
-        tmp = out / ".footing.png.tmp.png"
-        fig.savefig(tmp, dpi=120)
-        plt.close(fig)
-        tmp.replace(out / "footing.png")
+        save_figure(fig, out / "footing.png")
     print(f"wrote {out / 'footing.csv'}")
 
 
