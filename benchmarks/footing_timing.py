@@ -1,0 +1,63 @@
+"""Newton cost on the Prandtl footing (Tresca, Q4 + B-bar): iterations per step and
+seconds per iteration by phase.
+
+Usage::
+
+    python benchmarks/footing_timing.py                 # h = B/32 and B/64 (≈ 9e3, 2.7e4 points)
+    python benchmarks/footing_timing.py --h 32 64 128   # B/128: ≈ 1e5 points
+
+Each size runs in a fresh subprocess (peak resident memory of that case alone).  Phases
+(``StepResult.timings``): ``newton_residual`` = material return maps + internal force (and
+the line search), ``newton_tangent`` = assembly, ``newton_factorize``, ``newton_solve``.
+No timing is asserted anywhere; the table is for the notes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+
+
+def one_case(n: int, recovery: str) -> dict[str, float]:
+    from cmpm.problems.footing import run_footing
+
+    r = run_footing(h=1.0 / n, recovery=recovery, steps=15)
+    steps = r.result.steps
+    its = sum(s.iterations for s in steps)
+    out = {"n_points": r.n_points, "iterations": its, "steps": len(steps), "limit": r.limit}
+    for k in ("newton_residual", "newton_tangent", "newton_factorize", "newton_solve"):
+        out[k] = sum(s.timings.get(k, 0.0) for s in steps) / its
+    out["step_total"] = sum(sum(v for k, v in s.timings.items() if not k.startswith("newton_"))
+                            for s in steps) / len(steps)  # fmt: skip
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--h", nargs="+", type=int, default=[32, 64], help="B/h of the fine zone")
+    p.add_argument("--recovery", default="standard", choices=["standard", "cmpm"])
+    p.add_argument("--case", nargs=2, help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.case:
+        print(json.dumps(one_case(int(args.case[0]), args.case[1])))
+        return
+    print(f"recovery: {args.recovery}; seconds per Newton iteration by phase")
+    print(f"{'B/h':>5} {'points':>7} {'it/step':>7} {'return+f':>9} {'assembly':>9} "
+          f"{'factorize':>9} {'solve':>7} {'s/step':>7} {'peak MB':>8} {'q/su':>7}")  # fmt: skip
+    for n in args.h:
+        out = subprocess.run([sys.executable, __file__, "--case", str(n), args.recovery],
+                             capture_output=True, text=True, check=True)  # fmt: skip
+        t = json.loads(out.stdout.strip().splitlines()[-1])
+        print(f"{n:>5} {t['n_points']:>7d} {t['iterations'] / t['steps']:>7.1f} "
+              f"{t['newton_residual']:>9.3f} {t['newton_tangent']:>9.3f} "
+              f"{t['newton_factorize']:>9.3f} {t['newton_solve']:>7.3f} "
+              f"{t['step_total']:>7.2f} {t['peak_rss_mb']:>8.0f} {t['limit']:>7.3f}",
+              flush=True)  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
