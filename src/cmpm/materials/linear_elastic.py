@@ -56,6 +56,14 @@ class LinearElastic:
         D[3, 3] = mu
         return D
 
+    def predictor(
+        self, stress: FloatArray, dstrain: FloatArray
+    ) -> tuple[float, float, FloatArray, FloatArray]:
+        """(K, G, D, σ + D Δε): the elastic predictor of the plastic models."""
+        lam, G = self.lame
+        D = self.D
+        return lam + 2.0 * G / 3.0, G, D, stress + dstrain @ D.T
+
     def elastic_tangent(self) -> FloatArray:
         """The constant (4, 4) elastic matrix."""
         return self.D

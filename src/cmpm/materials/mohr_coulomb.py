@@ -273,13 +273,10 @@ class _PrincipalReturn:
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
     ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
         """Elastic predictor and principal-space return; D_alg (n, 4, 4)."""
-        lam, G = LinearElastic(self.E, self.nu).lame
-        K = lam + 2.0 * G / 3.0
-        De = self.elastic_tangent()
+        K, G, De, trial = LinearElastic(self.E, self.nu).predictor(stress, dstrain)
         n = stress.shape[0]
         eps_p = state.get("eps_p", np.zeros((n, 4)))
         eps_q = state.get("eps_q", np.zeros(n))
-        trial = stress + dstrain @ De.T
         vals, cos, sin = principal.decompose(trial)
         sig_p, J, dep_p, kappa, plastic = self.principal_return(vals, eps_q, K, G)
         new = principal.recompose(sig_p, cos, sin)

@@ -77,13 +77,10 @@ class VonMises:
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
     ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
         """Elastic predictor, radial return where f_trial > 0; D_alg (n, 4, 4)."""
-        lam, G = LinearElastic(self.E, self.nu).lame
-        K = lam + 2.0 * G / 3.0
-        De = self.elastic_tangent()
+        K, G, De, trial = LinearElastic(self.E, self.nu).predictor(stress, dstrain)
         n = stress.shape[0]
         eps_p = state.get("eps_p", np.zeros((n, 4)))
         eps_q = state.get("eps_q", np.zeros(n))
-        trial = stress + dstrain @ De.T
         p = trial[:, :3].sum(axis=1) / 3.0
         s = trial - p[:, None] * _ONE
         norm = np.sqrt(np.sum(s[:, :3] ** 2, axis=1) + 2.0 * s[:, 3] ** 2)

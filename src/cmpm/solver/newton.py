@@ -76,8 +76,6 @@ class Equilibrium:
     history: list[float]
     reactions: FloatArray  # (n_node, 2)
     multipliers: FloatArray  # (m,)
-    linear_residual: float = 0.0
-    factorizations: int = 0
     timings: dict[str, float] = field(default_factory=dict)
 
 
@@ -173,12 +171,10 @@ def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -
     history: list[float] = []
     K: sp.csr_matrix | None = None
     fac: Factorization | None = None
-    factorizations = 0
-    lin_res = 0.0
     if not con.inhomogeneous:
         res0 = relative_residual(system, con, trial)
         if res0 <= st.residual_tolerance:  # already in equilibrium (a K0 state, a rest)
-            return _done(system, con, trial, 0, [res0], lin_res, 0, clock)
+            return _done(con, trial, 0, [res0], clock)
     for it in range(1, st.max_iterations + 1):
         first = it == 1
         refresh = st.refresh == "iteration" and system.fixed_tangent is None
@@ -186,7 +182,6 @@ def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -
             K = system.tangent(trial)
             clock.lap("tangent")
             fac = _factor(system, con, K)
-            factorizations += 1
             clock.lap("factorize")
         assert K is not None
         rhs = con.reduce_vector(trial.residual, K, first)
@@ -205,7 +200,7 @@ def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -
         if not np.isfinite(res):
             break
         if res <= st.residual_tolerance or (it >= 2 and corr <= st.correction_tolerance):
-            return _done(system, con, trial, it, history, lin_res, factorizations, clock)
+            return _done(con, trial, it, history, clock)
     raise NotConverged(
         f"{label}: Newton did not converge in {st.max_iterations} iterations; relative "
         f"residuals {', '.join(f'{h:.2e}' for h in history)}",
@@ -255,16 +250,7 @@ def _line_search(
 
 
 def _done(
-    system: IncrementSystem,
-    con: StepConstraints,
-    trial: Trial,
-    iterations: int,
-    history: list[float],
-    lin_res: float,
-    factorizations: int,
-    clock: Clock,
+    con: StepConstraints, trial: Trial, iterations: int, history: list[float], clock: Clock
 ) -> Equilibrium:
     R, lam = con.reactions(trial.residual)
-    return Equilibrium(
-        trial, iterations, history, R.reshape(-1, 2), lam, lin_res, factorizations, clock.laps
-    )
+    return Equilibrium(trial, iterations, history, R.reshape(-1, 2), lam, clock.laps)
