@@ -240,6 +240,7 @@ MATERIAL_PARAMS: dict[str, dict[str, tuple[Check, Any]]] = {
             ),
             None,
         ),
+        "tension_cutoff": (number(0.0), None),
     },
     "drucker_prager": {
         **ELASTIC,

@@ -247,6 +247,19 @@ def test_softening_table_of_a_mohr_coulomb_material():
     assert "materials[0].softening.tension" in _error(raw)
 
 
+def test_tension_cutoff_of_a_mohr_coulomb_material():
+    raw = _raw()
+    raw["materials"][0] = {"name": "soil", "type": "mohr_coulomb", "E": 1e4, "nu": 0.3,
+                           "c": 10.0, "phi": 30.0, "psi": 5.0, "tension_cutoff": 2.0}  # fmt: skip
+    raw["solver"] = {"mode": "newton"}
+    case = config.resolve(raw)
+    assert config.loads(config.dumps(case)) == case
+    assert config.build_problem(case).materials.materials[0].strength().tension == 2.0
+    raw["materials"][0]["tension_cutoff"] = 20.0  # above the apex c cot φ = 17.3
+    msg = _error(raw)
+    assert "materials[0].tension_cutoff" in msg and "17.3" in msg
+
+
 def test_a_surface_condition_can_start_at_a_box_of_nodes():
     raw = _raw("cylinder")
     surf = next(b for b in raw["boundary"] if b["type"] == "surface")

@@ -281,3 +281,102 @@ def test_softening_parameters_are_refused():
     assert not MohrCoulomb(
         E, NU, 10.0, 30.0, 30.0, softening={**SOFT, "psi": 0.0}
     ).symmetric_tangent
+
+
+# -- tension cut-off -------------------------------------------------------------------------
+T_CUT = 5.0
+
+
+def _cutoff_targets(m, region, rng, n=40):
+    """Sorted (target σ*, trial) for the returns that involve the cut-off: trial = σ* +
+    De Σ Δγ_i N_i with positive multipliers on the planes active at σ*."""
+    c, phi, psi = _strength(m)
+    sp = np.sin(phi)
+    k = 2 * c * np.cos(phi)
+    nA, nB, nC = _planes(np.array([np.sin(psi)]))[0]
+    e1, e2, e3 = np.eye(3)
+    Dp = _elastic(m)
+    s3_mc = (T_CUT * (1 + sp) - k) / (1 - sp)  # σ3 on the MC plane when σ1 = σ_t
+    u = rng.uniform(0.1, 0.9, n)
+    if region == "tension":  # σ1 = σ_t, σ2 and σ3 inside
+        s3 = s3_mc + u * (T_CUT - s3_mc) * 0.5 + 1.0
+        s2 = s3 + rng.uniform(0.1, 0.9, n) * (T_CUT - s3)
+        target, flows = np.column_stack([np.full(n, T_CUT), s2, s3]), [e1]
+    elif region == "tension_edge":  # σ1 = σ2 = σ_t
+        s3 = s3_mc + 1.0 + u * (T_CUT - s3_mc - 2.0)
+        target, flows = np.column_stack([np.full(n, T_CUT), np.full(n, T_CUT), s3]), [e1, e2]
+    elif region == "tension_apex":
+        target, flows = np.full((n, 3), T_CUT), [e1, e2, e3]
+    elif region == "mc_tension":  # σ1 = σ_t, σ3 on the plane, σ2 between
+        s2 = s3_mc + u * (T_CUT - s3_mc)
+        target = np.column_stack([np.full(n, T_CUT), s2, np.full(n, s3_mc)])
+        flows = [nA, e1]
+    elif region == "mc_tension_edge23":  # σ1 = σ_t, σ2 = σ3 on the plane
+        target = np.column_stack([np.full(n, T_CUT), np.full(n, s3_mc), np.full(n, s3_mc)])
+        flows = [nA, nC, e1]
+    else:  # mc_tension_edge12: σ1 = σ2 = σ_t, σ3 on the plane
+        target = np.column_stack([np.full(n, T_CUT), np.full(n, T_CUT), np.full(n, s3_mc)])
+        flows = [nA, nB, e1, e2]
+    mult = rng.uniform(1e-3, 5e-3, (n, len(flows)))
+    trial = target + sum(mult[:, i : i + 1] * (Dp @ f) for i, f in enumerate(flows))
+    return target, trial, mult, flows
+
+
+CUTOFF_MODELS = {
+    "nonassoc": MohrCoulomb(E, NU, c=10.0, phi=30.0, psi=10.0, tension_cutoff=T_CUT),
+    "assoc": MohrCoulomb(E, NU, c=10.0, phi=25.0, psi=25.0, tension_cutoff=T_CUT),
+}
+CUTOFF_REGIONS = ["tension", "tension_edge", "tension_apex", "mc_tension",
+                  "mc_tension_edge23", "mc_tension_edge12"]  # fmt: skip
+
+
+@pytest.mark.parametrize("region", CUTOFF_REGIONS)
+@pytest.mark.parametrize("name", list(CUTOFF_MODELS))
+def test_tension_cutoff_returns_to_the_constructed_stress_with_its_tangent(name, region, rng):
+    m = CUTOFF_MODELS[name]
+    target, trial, mult, flows = _cutoff_targets(m, region, rng)
+    slots_t, c, s = _to_slots(trial, rng)
+    sig_n = principal.recompose(slots_t, c, s)
+    state = m.initial_state(sig_n.shape[0])
+    new, st, D = m.update(sig_n, np.zeros_like(sig_n), state)
+    got = np.sort(principal.decompose(new)[0], axis=1)[:, ::-1]
+    assert np.allclose(got, target, atol=1e-9 * np.abs(target).max())
+    dep = np.sort(principal.decompose(_tensor_shear(st["eps_p"]))[0], axis=1)
+    expect = sum(mult[:, i : i + 1] * f for i, f in enumerate(flows))
+    assert np.allclose(dep, np.sort(expect, axis=1), atol=1e-12)  # the flow rule, exactly
+    dev = expect - expect.mean(axis=1, keepdims=True)
+    assert np.allclose(st["eps_q"], np.sqrt(2 / 3) * np.linalg.norm(dev, axis=1), rtol=1e-10)
+    fd = fd_tangent(m, sig_n, np.zeros_like(sig_n), state)
+    assert np.abs(D - fd).max() < 1e-6 * np.abs(m.elastic_tangent()).max()
+
+
+@pytest.mark.parametrize("name", list(CUTOFF_MODELS))
+def test_tension_cutoff_keeps_every_state_admissible_and_acts_only_in_tension(name, rng):
+    m = CUTOFF_MODELS[name]
+    plain = MohrCoulomb(E, NU, m.c, m.phi, m.psi)
+    _, phi, _ = _strength(m)
+    n = 4000
+    sig = rng.normal(size=(n, 4)) * 20 - 5
+    dstrain = rng.normal(size=(n, 4)) * 2e-3
+    new, _, D = m.update(sig, dstrain, m.initial_state(n))
+    assert np.isfinite(new).all()
+    v = np.sort(principal.decompose(new)[0], axis=1)[:, ::-1]
+    f = (v[:, 0] - v[:, 2]) + (v[:, 0] + v[:, 2]) * np.sin(phi) - 2 * m.c * np.cos(phi)
+    scale = np.abs(new).max()
+    assert f.max() < 1e-9 * scale and v[:, 0].max() < T_CUT + 1e-9 * scale
+    cut = v[:, 0] > T_CUT - 1e-9 * scale
+    assert 200 < cut.sum() < n - 200  # the cut-off acts on a good share of the states
+    ref, _, D_ref = plain.update(sig, dstrain, plain.initial_state(n))
+    below = np.sort(principal.decompose(ref)[0], axis=1)[:, -1] < T_CUT - 1e-6
+    assert below.sum() > 200  # where plain MC stays below σ_t the cut-off changes nothing
+    assert np.allclose(new[below], ref[below], rtol=1e-12, atol=1e-10)
+    assert np.allclose(D[below], D_ref[below], rtol=1e-8, atol=1e-6)
+
+
+def test_tension_cutoff_is_refused_at_or_above_the_apex_and_below_zero():
+    for bad in (-1.0, 10.0 / np.tan(np.radians(30.0)), 100.0):
+        with pytest.raises(CmpmInputError, match="tension_cutoff"):
+            MohrCoulomb(E, NU, 10.0, 30.0, 10.0, tension_cutoff=bad)
+    with pytest.raises(CmpmInputError, match="tension_cutoff"):  # the residual apex is 0
+        MohrCoulomb(E, NU, 10.0, 30.0, 0.0, softening={**SOFT, "c": 0.0}, tension_cutoff=1.0)
+    MohrCoulomb(E, NU, 10.0, 30.0, 0.0, softening=SOFT, tension_cutoff=1.0)

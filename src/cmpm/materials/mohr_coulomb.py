@@ -39,7 +39,8 @@ class Strength:
 
     Constant (perfect plasticity) unless ``residual`` is given: then linear from the peak
     values at κ = ``start`` to the residual ones at κ = ``end``, constant outside.
-    Angles in radians.
+    Angles in radians.  ``tension``: the tension cut-off σ_t (principal stresses <= σ_t,
+    constant; None: no cut-off).
     """
 
     c: float
@@ -48,6 +49,7 @@ class Strength:
     residual: tuple[float, float, float] | None = None
     start: float = 0.0
     end: float = 1.0
+    tension: float | None = None
 
     def at(self, kappa: FloatArray) -> tuple[FloatArray, ...]:
         """(c, φ, ψ, dc/dκ, dφ/dκ, dψ/dκ), each (n,)."""
@@ -87,6 +89,31 @@ _SQ23 = np.sqrt(2.0 / 3.0)
 LOCAL_ITERATIONS = 50
 
 
+def _surfaces(
+    kappa: FloatArray, strength: Strength
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The six planes of the sorted return at κ: Mohr–Coulomb pairs 1-3, 2-3, 1-2 (0-2) and
+    the tension cut-offs σ1, σ2, σ3 <= σ_t (3-5), f_i = g_i · σ − k_i.
+
+    Returns g, N (m, 6, 3) yield gradients and flow directions (Rankine: associated),
+    dg = ∂g/∂κ, dN = ∂N/∂κ (m, 6, 3), k (m, 6) and dk = ∂k/∂κ (m, 6).  Without a cut-off
+    its planes have k = ∞ and are never active.
+    """
+    c, phi, psi, dc, dphi, dpsi = strength.at(kappa)
+    m = kappa.size
+    eye = np.broadcast_to(np.eye(3), (m, 3, 3))
+    zero = np.zeros((m, 3, 3))
+    g = np.concatenate([_planes(np.sin(phi)), eye], axis=1)
+    N = np.concatenate([_planes(np.sin(psi)), eye], axis=1)
+    dg = np.concatenate([_dplanes(phi) * dphi[:, None, None], zero], axis=1)
+    dN = np.concatenate([_dplanes(psi) * dpsi[:, None, None], zero], axis=1)
+    t = np.inf if strength.tension is None else strength.tension
+    k = np.concatenate([np.repeat((2.0 * c * np.cos(phi))[:, None], 3, 1), np.full((m, 3), t)], 1)
+    dk_mc = 2.0 * np.cos(phi) * dc - 2.0 * c * np.sin(phi) * dphi
+    dk = np.concatenate([np.repeat(dk_mc[:, None], 3, 1), np.zeros((m, 3))], 1)
+    return g, N, dg, dN, k, dk
+
+
 def _plane_return(
     trial: FloatArray,
     kappa_n: FloatArray,
@@ -94,8 +121,8 @@ def _plane_return(
     strength: Strength,
     planes: tuple[int, ...],
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:
-    """Return to the intersection of ``planes`` (indices into 1-3, 2-3, 1-2) with κ-dependent
-    strength: unknowns x = (Δγ_planes, κ), residuals f_i = 0 and
+    """Return to the intersection of ``planes`` (indices into :func:`_surfaces`) with
+    κ-dependent strength: unknowns x = (Δγ_planes, κ), residuals f_i = 0 and
     κ − κ_n − √(⅔)|dev Σ Δγ_i N_i| = 0, solved by Newton per point.
 
     Returns σ (m, 3), J = dσ/dσ^tr (m, 3, 3), Δε_p (m, 3), κ (m,), Δγ (m, k), converged.
@@ -106,34 +133,27 @@ def _plane_return(
     dgam = np.zeros((m, k))
     ok = np.zeros(m, dtype=bool)
     for _ in range(LOCAL_ITERATIONS):
-        c, phi, psi, dc, dphi, dpsi = strength.at(kappa)
-        g = _planes(np.sin(phi))[:, pl]  # (m, k, 3) yield gradients
-        N = _planes(np.sin(psi))[:, pl]  # flow directions
-        dg = _dplanes(phi)[:, pl]
-        dN = _dplanes(psi)[:, pl]
+        g_all, N_all, dg_all, dN_all, k_all, dk_all = _surfaces(kappa, strength)
+        g, N, dg, dN = g_all[:, pl], N_all[:, pl], dg_all[:, pl], dN_all[:, pl]
+        kk, dk = k_all[:, pl], dk_all[:, pl]
         DN = N @ Dp  # (m, k, 3): rows De N_i (De symmetric)
         sig = trial - np.einsum("pi,pij->pj", dgam, DN)
         e = np.einsum("pi,pij->pj", dgam, N)
         dev = e - e.mean(axis=1, keepdims=True)
         norm = np.linalg.norm(dev, axis=1)
         unit = np.where(norm[:, None] > 0, dev / np.where(norm > 0, norm, 1.0)[:, None], 0.0)
-        kcos = 2.0 * c * np.cos(phi)
         R = np.empty((m, k + 1))
-        R[:, :k] = np.einsum("pij,pj->pi", g, sig) - kcos[:, None]
+        R[:, :k] = np.einsum("pij,pj->pi", g, sig) - kk
         R[:, k] = kappa - kappa_n - _SQ23 * norm
         # Jacobian ∂R/∂(Δγ, κ)
-        dsig_dk = -np.einsum("pi,pij->pj", dgam, dN @ Dp) * dpsi[:, None]  # (m, 3)
+        dsig_dk = -np.einsum("pi,pij->pj", dgam, dN @ Dp)  # (m, 3)
         A = np.zeros((m, k + 1, k + 1))
         A[:, :k, :k] = -np.einsum("pij,plj->pil", g, DN)
-        A[:, :k, k] = (
-            np.einsum("pij,pj->pi", g, dsig_dk)
-            + (np.einsum("pij,pj->pi", dg, sig) + (2.0 * c * np.sin(phi))[:, None]) * dphi[:, None]
-            - (2.0 * np.cos(phi) * dc)[:, None]
-        )
+        A[:, :k, k] = np.einsum("pij,pj->pi", g, dsig_dk) + np.einsum("pij,pj->pi", dg, sig) - dk
         A[:, k, :k] = -_SQ23 * np.einsum("pj,pij->pi", unit, N)
-        de_dk = np.einsum("pi,pij->pj", dgam, dN) * dpsi[:, None]
+        de_dk = np.einsum("pi,pij->pj", dgam, dN)
         A[:, k, k] = 1.0 - _SQ23 * np.einsum("pj,pj->p", unit, de_dk)
-        scale = np.abs(trial).max(axis=1) + np.abs(kcos) + 1e-300
+        scale = np.abs(trial).max(axis=1) + np.abs(kk).max(axis=1) + 1e-300
         ok = np.all(np.abs(R[:, :k]) <= TOLERANCE * scale[:, None], axis=1)
         ok &= np.abs(R[:, k]) <= TOLERANCE * (np.abs(kappa) + 1e-12)
         if ok.all():
@@ -153,6 +173,61 @@ def _plane_return(
     return sig, J, e, kappa, dgam, ok
 
 
+#: active sets of the return with a tension cut-off, tried in this order (indices into
+#: :func:`_surfaces`); a trial stress none of them accepts returns to σ1 = σ2 = σ3 = σ_t
+CUTOFF_SETS = ((0,), (3,), (0, 1), (0, 2), (0, 3), (3, 4), (0, 2, 3), (0, 3, 4))
+
+
+def _cutoff_return(
+    trial: FloatArray, kappa_n: FloatArray, Dp: FloatArray, strength: Strength, G: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:
+    """:func:`mohr_coulomb_return` with the Rankine cut-off σ_i <= σ_t.
+
+    Multi-surface return (Koiter): each active set of :data:`CUTOFF_SETS` is solved for the
+    points no earlier set accepted; a set is accepted where its multipliers lie in the
+    normal cone, the order σ1 >= σ2 >= σ3 holds and no plane is violated.  At σ1 = σ2 = σ_t
+    on the Mohr–Coulomb plane (set 0, 3, 4) the planes 1-3 and 2-3 coincide, so the cone
+    test uses the flow of the 2-3 plane, N_23 = N_13 + (1 + sin ψ)(e2 − e1).  σ_t is below
+    the apex c cot φ (checked by the model), so the apex is never reached.
+    """
+    n = trial.shape[0]
+    t = float(strength.tension)  # type: ignore[arg-type]
+    c, phi, _, _, _, _ = strength.at(kappa_n)
+    tol = TOLERANCE * (np.maximum(np.abs(trial).max(axis=1), np.maximum(c, abs(t))) + 1e-300)
+    f_main = np.einsum("pj,pj->p", _planes(np.sin(phi))[:, 0], trial) - 2 * c * np.cos(phi)
+    plastic = (f_main > tol) | (trial[:, 0] > t + tol)
+    sigma = trial.copy()
+    J = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    deps = np.zeros((n, 3))
+    kappa = kappa_n.copy()
+    rest = np.flatnonzero(plastic)
+    for planes in (*CUTOFF_SETS, (3, 4, 5)):
+        if rest.size == 0:
+            break
+        sig, Jr, e, kap, dg, ok = _plane_return(trial[rest], kappa_n[rest], Dp, strength, planes)
+        if planes == (3, 4, 5):  # the last region: whatever is left
+            good = ok
+        else:
+            tl = tol[rest]
+            cr, phr, psr, _, _, _ = strength.at(kap)
+            f0 = (sig[:, 0] - sig[:, 2]) + (sig[:, 0] + sig[:, 2]) * np.sin(phr)
+            good = ok & (f0 - 2 * cr * np.cos(phr) <= tl) & (sig[:, 0] <= t + tl)
+            good &= (sig[:, 0] - sig[:, 1] >= -tl) & (sig[:, 1] - sig[:, 2] >= -tl)
+            gt = tl[:, None] / max(G, 1e-300)
+            if planes == (0, 3, 4):
+                s1 = 1.0 + np.sin(psr)
+                a0, a3, a4 = dg.T
+                good &= (a0 >= -gt[:, 0]) & (a4 >= -gt[:, 0]) & (a3 + a4 >= -gt[:, 0])
+                good &= a3 + s1 * a0 >= -gt[:, 0]
+            else:
+                good &= np.all(dg >= -gt, axis=1)
+        j = rest[good]
+        sigma[j], J[j], deps[j], kappa[j] = sig[good], Jr[good], e[good], kap[good]
+        rest = rest[~good]
+    sigma[rest] = np.nan  # no set converged and was admissible: Newton cuts the step
+    return sigma, J, deps, kappa, plastic
+
+
 def mohr_coulomb_return(
     trial: FloatArray, kappa_n: FloatArray, K: float, G: float, strength: Strength
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:
@@ -169,6 +244,8 @@ def mohr_coulomb_return(
     n = trial.shape[0]
     lam = K - 2.0 * G / 3.0
     Dp = lam * np.ones((3, 3)) + 2.0 * G * np.eye(3)
+    if strength.tension is not None:
+        return _cutoff_return(trial, kappa_n, Dp, strength, G)
     c, phi, _, _, _, _ = strength.at(kappa_n)
     scale = np.maximum(np.abs(trial).max(axis=1), c) + 1e-300
     tol = TOLERANCE * scale
@@ -366,12 +443,16 @@ class MohrCoulomb(_PrincipalReturn):
     softening : :class:`Softening` (or a dict of its fields): c, φ, ψ fall linearly from
         these peak values to the residual ones between two equivalent plastic shear
         strains.  Without it, perfect plasticity.
+    tension_cutoff : σ_t [kPa], the largest principal stress (Rankine planes σ_i <= σ_t,
+        associated flow, no softening), 0 <= σ_t < c cot φ at peak and residual strength
+        (at or above the apex it would never act).  None: no cut-off.
     """
 
     c: float = 0.0
     phi: float = 30.0
     psi: float = 0.0
     softening: Softening | None = None
+    tension_cutoff: float | None = None
     name: str = "mohr_coulomb"
     linear: ClassVar[bool] = False
 
@@ -391,20 +472,39 @@ class MohrCoulomb(_PrincipalReturn):
                 raise CmpmInputError("softening", self.softening, str(exc)) from None
         if self.softening is not None:
             self.softening.check(c, phi, psi)
+        if self.tension_cutoff is not None:
+            apex = self._lowest_apex()
+            what = (
+                f"must be a number in [0, {apex:g}): below the lowest apex c cot phi, "
+                "where a cut-off would never act"
+            )
+            t = _number("tension_cutoff", self.tension_cutoff, 0.0, np.inf, what)
+            if not t < apex:
+                raise CmpmInputError("tension_cutoff", self.tension_cutoff, what)
+
+    def _lowest_apex(self) -> float:
+        """min over κ of c(κ) cot φ(κ) (sampled along the softening branch; c and φ are
+        linear in κ there, their product need not be monotone)."""
+        st = self.strength()
+        kappa = np.linspace(st.start, st.end, 201) if st.residual else np.zeros(1)
+        c, phi, *_ = st.at(kappa)
+        return float(np.min(c / np.tan(phi)))
 
     @property
     def symmetric_tangent(self) -> bool:
-        """Associated flow (ψ = φ) without softening gives a symmetric tangent."""
+        """Associated flow (ψ = φ) without softening gives a symmetric tangent (the
+        cut-off's Rankine planes are associated)."""
         return float(self.psi) == float(self.phi) and self.softening is None
 
     def strength(self) -> Strength:
         """Peak c, φ, ψ (radians) and their softening."""
         peak = (float(self.c), np.radians(float(self.phi)), np.radians(float(self.psi)))
+        t = None if self.tension_cutoff is None else float(self.tension_cutoff)
         s = self.softening
         if s is None:
-            return Strength(*peak)
+            return Strength(*peak, tension=t)
         residual = (float(s.c), np.radians(float(s.phi)), np.radians(float(s.psi)))
-        return Strength(*peak, residual=residual, start=float(s.start), end=float(s.end))
+        return Strength(*peak, residual=residual, start=float(s.start), end=float(s.end), tension=t)
 
 
 @MATERIALS.register("tresca")
