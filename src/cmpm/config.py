@@ -266,6 +266,8 @@ BOUNDARY = table(
         "component": (choice(*COMPONENTS), None),
         "value": (number(), None),
         "per_step": (boolean, False),
+        "markers": (choice("nodes", "points"), None),
+        "slide": (boolean, None),
     }
 )
 LOAD_SCHEMAS: dict[str, dict[str, tuple[Check, Any]]] = {
@@ -425,6 +427,10 @@ def _boundary(path: str, v: dict[str, Any]) -> dict[str, Any]:
                 )
         if "components" in out:
             raise ConfigError(f"{path}.components", out["components"], "only for type = fixed")
+    if out["type"] != "surface":
+        for k in ("markers", "slide"):
+            if k in out:
+                raise ConfigError(f"{path}.{k}", out[k], "only for type = surface")
     return out
 
 
@@ -750,10 +756,37 @@ def boundary_nodes(grid: StructuredGrid, bc: dict[str, Any]) -> np.ndarray:
     return np.flatnonzero(inside)
 
 
+def surface_points(grid: StructuredGrid, nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Marker positions for ``markers = "points"``: the layer of material points (positions
+    x (n, 2)) nearest to the selected nodes, which must lie on one grid line, among the
+    points whose coordinate along that line falls within the nodes' extent (open at the
+    ends, where a point belongs to the next span)."""
+    lo, hi = grid.nodes[nodes].min(axis=0), grid.nodes[nodes].max(axis=0)
+    tol = 1e-9 * float(np.ptp(grid.nodes[:, 0]) + np.ptp(grid.nodes[:, 1]))
+    flat = hi - lo <= tol
+    if flat.sum() != 1:
+        raise ConfigError(
+            "boundary.markers", "points", "needs surface nodes on one grid line (x or y const)"
+        )
+    normal, along = int(np.flatnonzero(flat)[0]), int(np.flatnonzero(~flat)[0])
+    within = (x[:, along] > lo[along] - tol) & (x[:, along] < hi[along] - tol)
+    if not within.any():
+        raise ConfigError("boundary.markers", "points", "no material point lies along the nodes")
+    dist = np.abs(x[:, normal] - lo[normal])
+    near = within & (dist <= dist[within].min() + tol)
+    return x[near].copy()
+
+
 def _build_stage(
-    table_: dict[str, Any], grid: StructuredGrid, name: str = "", ramped: bool = True
+    table_: dict[str, Any],
+    grid: StructuredGrid,
+    name: str = "",
+    ramped: bool = True,
+    points: np.ndarray | None = None,
 ) -> Stage:
-    """The :class:`~cmpm.problem.Stage` of one stage table (conditions, loads, steps)."""
+    """The :class:`~cmpm.problem.Stage` of one stage table (conditions, loads, steps);
+    ``points``: the initial point positions (n, 2), for surface markers on points (first
+    stage only)."""
     steps = table_["steps"]
     factors = np.asarray(table_.get("factors", [1.0] * steps), float)
     total = float(np.sum(factors)) if ramped else 1.0
@@ -779,11 +812,24 @@ def _build_stage(
                 )
             )
         else:
-            # markers start at the selected nodes and then follow the material
-            pos = np.unique(grid.nodes[nodes], axis=0)
+            # markers start at the selected nodes (or the nearest layer of points) and
+            # then follow the material
+            if bc.get("markers", "nodes") == "points":
+                if points is None:
+                    raise ConfigError(
+                        "stages.boundary.markers", "points",
+                        "is allowed in the first stage only (later stages start from moved "
+                        "points); use markers = \"nodes\"",
+                    )  # fmt: skip
+                pos = surface_points(grid, nodes, points)
+            else:
+                pos = np.unique(grid.nodes[nodes], axis=0)
             surfaces.append(
                 SurfaceDisplacement(
-                    pos, COMPONENTS.index(bc["component"]), float(per(bc, bc["value"]))
+                    pos,
+                    COMPONENTS.index(bc["component"]),
+                    float(per(bc, bc["value"])),
+                    bool(bc.get("slide", False)),
                 )
             )
     loads, tractions, gravity = [], [], np.zeros(2)
@@ -853,7 +899,10 @@ def build_problem(case: dict[str, Any]) -> Problem:
     )
     stages = []
     for k, (_, st) in enumerate(stage_tables(case)):
-        stage = _build_stage(st, grid, st.get("name", ""), "initial_stress" not in st)
+        stage = _build_stage(
+            st, grid, st.get("name", ""), "initial_stress" not in st,
+            points.position if k == 0 else None,
+        )  # fmt: skip
         if case["stages"] and "solver" in st:
             stage.settings = settings(case, k)
         stages.append(stage)

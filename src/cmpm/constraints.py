@@ -69,11 +69,16 @@ class SurfaceDisplacement:
         0 (x/r) or 1 (y/z).
     increment : float
         Δu per step [m].
+    slides : bool
+        False: the markers follow the material in both directions (a rough or glued
+        surface).  True: they move only along ``component`` and the material slides past
+        them (a smooth rigid footing keeps its width while the soil spreads under it).
     """
 
     markers: FloatArray
     component: int
     increment: float
+    slides: bool = False
 
     def __post_init__(self) -> None:
         self.markers = np.array(self.markers, dtype=float).reshape(-1, 2)

@@ -92,16 +92,21 @@ class Method:
     recovery: str  # standard | cmpm | cmpm-q17 | dm | dm_cmpm
     basis: str = "standard"
     integration: str = "mp"
+    locking: str = "none"  # none | bbar (Newton only)
+    solution: str = "paper"  # paper (one solve per step, elastic) | newton
 
     @property
     def label(self) -> str:
-        """e.g. ``q4-kconst-cmpm``, ``q4-knon-gimp-cmpm``, ``q4-knon-dm-gauss``."""
+        """e.g. ``q4-kconst-cmpm``, ``q4-knon-gimp-cmpm``, ``q4-knon-dm-gauss``,
+        ``q4-knon-standard-bbar``."""
         parts = [self.element, self.stiffness]
         if self.basis != "standard":
             parts.append(self.basis)
         parts.append(self.recovery)
         if self.integration != "mp":
             parts.append(self.integration)
+        if self.locking != "none":
+            parts.append(self.locking)
         return "-".join(parts)
 
     def settings(self) -> Settings:
@@ -109,8 +114,9 @@ class Method:
         rec, q8 = self.rec
         opts: dict[str, object] = {"q8": q8} if rec in ("cmpm", "dm_cmpm") else {}
         return Settings(
-            self.stiffness, self.basis, rec, opts, integration=self.integration, solution="paper"
-        )
+            self.stiffness, self.basis, rec, opts, integration=self.integration,
+            solution=self.solution, locking=self.locking,
+        )  # fmt: skip
 
     @property
     def rec(self) -> tuple[str, str]:
@@ -138,6 +144,16 @@ def all_methods() -> list[Method]:
     return out
 
 
+def plastic_methods() -> list[Method]:
+    """The methods of the elasto-plastic benchmarks (Newton, knon): Q4 with the standard
+    and the CMPM strain, each with and without B-bar, and Q8 at the reduced points."""
+    return [
+        Method("q4", "knon", rec, locking=lk, solution="newton")
+        for rec in ("standard", "cmpm")
+        for lk in ("none", "bbar")
+    ] + [Method("q8", "knon", "standard", solution="newton")]
+
+
 @dataclass(frozen=True)
 class Measure:
     """Errors of one run (relative, see each benchmark)."""
@@ -159,6 +175,7 @@ class Benchmark:
     quick_levels: tuple[int, ...]
     run: Callable[[int, Method], Measure]
     measures: str
+    methods: Callable[[], list[Method]] | None = None  # None: every elastic method
 
 
 # -- benchmark runners --------------------------------------------------------------------
@@ -322,6 +339,72 @@ def _patch_quadratic(level: int, m: Method) -> Measure:
     )
 
 
+# -- elasto-plastic benchmarks (Newton; docs/plasticity.md) -------------------------------
+def _plastic_patch(level: int, m: Method) -> Measure:
+    """Plane-strain unconfined compression of a Mohr–Coulomb square (c = 10 kPa, φ = 30°,
+    ψ = 10°) on level × level cells, the top pushed to 3× the failure strain in 8 steps:
+    every point must end at σ_yy = −2 c tan(45° + φ/2), σ_xx = σ_xy = 0."""
+    from .materials.mohr_coulomb import MohrCoulomb
+
+    c, phi = 10.0, 30.0
+    mat = MohrCoulomb(1.0e4, 0.3, c, phi, 10.0)
+    fail = 2.0 * c * np.tan(np.radians(45.0 + phi / 2))
+    steps, total = 8, 3.0 * fail * (1 - 0.3**2) / 1.0e4
+    grid = StructuredGrid.rectangle(0.0, 1.0, 0.0, 1.0, level, level, m.element)
+    kin = get_kinematics("plane_strain")
+    pts = MaterialPoints.fill(grid, kin)
+    bcs = [
+        PrescribedDisplacement(grid.nodes_on("left"), 0),
+        PrescribedDisplacement(grid.nodes_on("bottom"), 1),
+        PrescribedDisplacement(grid.nodes_on("top"), 1, -total / steps),
+    ]
+    res = run(Problem(grid, pts, kin, mat, bcs, n_steps=steps), m.settings())
+    sig = res.points.stress
+    e = np.column_stack([sig[:, 0], sig[:, 1] + fail, sig[:, 3]]) / fail
+    line = res.points.position[:, 1] < 0.5 / level
+    return Measure(
+        1.0 / level, rms(e), max_abs(e), l2_volume(np.abs(e).max(axis=1), res.points.volume),
+        oscillation(e[line, 1], res.points.position[line, 0]),
+    )  # fmt: skip
+
+
+def _plastic_cylinder(level: int, m: Method) -> Measure:
+    """Hill's Tresca tube at 0.9 p_lim (E/su = 500, ν = 0.49); displacement column: the
+    plastic radius error / (re − ri)."""
+    from .analytic.plastic_cylinder import TrescaCylinder
+    from .problems.plastic_cylinder import run_plastic_cylinder
+
+    r = run_plastic_cylinder(level, m.element, m.recovery, locking=m.locking)
+    ana = TrescaCylinder(0.5, 1.1, 10.0)
+    pos = r.result.points.position
+    e = r.result.points.stress[:, 0] - ana.stress(pos[:, 0], 0.9 * ana.limit_pressure)[:, 0]
+    e = e / 10.0
+    line = pos[:, 1] < 0.5 * r.cell_size
+    return Measure(
+        r.cell_size, rms(e), max_abs(e), l2_volume(e, r.result.points.volume),
+        oscillation(e[line], pos[line, 0]),
+        abs(r.plastic_radius - r.plastic_radius_exact) / 0.6,
+    )  # fmt: skip
+
+
+def _footing(rough: bool, phi: float = 0.0, psi: float = 0.0) -> Callable[[int, Method], Measure]:
+    """Strip footing, h = B/level: |q_lim / (strength × N_c) − 1| (Tresca: N_c = 2 + π;
+    Mohr–Coulomb: Prandtl–Reissner)."""
+
+    def runner(level: int, m: Method) -> Measure:
+        from .problems.footing import bearing_factor_nc, drained_footing, run_footing
+
+        if phi == 0.0:
+            r = run_footing(1.0 / level, m.element, m.recovery, m.locking, rough=rough)
+        else:
+            r = drained_footing(1.0 / level, phi, psi, m.element, m.recovery, m.locking, rough)
+        err = abs(r.limit / bearing_factor_nc(phi) - 1.0)
+        nan = float("nan")
+        return Measure(1.0 / level, err, err, err, nan)
+
+    return runner
+
+
 BENCHMARKS: dict[str, Benchmark] = {
     b.name: b
     for b in [
@@ -381,6 +464,49 @@ BENCHMARKS: dict[str, Benchmark] = {
             _patch_quadratic,
             "|Δε − exact| / scale of a quadratic field imposed at all nodes",
         ),
+        Benchmark(
+            "plastic_patch",
+            (1, 2, 4),
+            (1, 2, 4),
+            _plastic_patch,
+            "|σ − σ_failure| / σ_failure, Mohr–Coulomb square in plane-strain compression "
+            "past failure (exact for every method: a plastic patch test)",
+            plastic_methods,
+        ),
+        Benchmark(
+            "plastic_cylinder",
+            (9, 18, 36),
+            (9, 18, 36),
+            _plastic_cylinder,
+            "σ_r error / su, Tresca tube at 0.9 p_lim, E/su = 500, ν = 0.49; displacement "
+            "column: plastic radius error / (re − ri)",
+            plastic_methods,
+        ),
+        Benchmark(
+            "footing",
+            (8, 16, 32),
+            (4, 8, 16),
+            _footing(False),
+            "|q_lim / ((2 + π) su) − 1|, smooth strip on Tresca clay, E/su = 5000, n = B/h",
+            plastic_methods,
+        ),
+        Benchmark(
+            "footing_rough",
+            (8, 16, 32),
+            (4, 8, 16),
+            _footing(True),
+            "as footing, rough",
+            plastic_methods,
+        ),
+        Benchmark(
+            "footing_drained",
+            (8, 16, 32),
+            (4, 8, 16),
+            _footing(False, 20.0, 20.0),
+            "|q_lim / (c N_c) − 1|, smooth strip on weightless Mohr–Coulomb soil, φ = ψ = 20°, "
+            "N_c = 14.83 (Prandtl–Reissner)",
+            plastic_methods,
+        ),
     ]
 }
 
@@ -431,6 +557,8 @@ def run_benchmark(
         )
     b = BENCHMARKS[name]
     rows = []
+    if methods is None and b.methods is not None:  # elasto-plastic: its own methods
+        methods = [m for m in b.methods() if not quick or m.element == "q4"]
     for m in methods or all_methods():
         t = time.perf_counter()
         levels = b.quick_levels if quick else b.levels
@@ -478,11 +606,12 @@ def markdown(rows: list[Row]) -> str:
 def write_outputs(rows: list[Row], out: Path, markdown_path: Path | None = None) -> list[Path]:
     """CSV, Markdown and log-log PNG per benchmark into ``out``."""
     files = []
-    cols: list[list[object]] = [[] for _ in range(11)]
+    cols: list[list[object]] = [[] for _ in range(12)]
     for r in rows:
         for lv, m in enumerate(r.measures):
             vals = [
                 r.benchmark,
+                r.method.label,
                 r.method.element,
                 r.method.stiffness,
                 r.method.recovery,
@@ -498,6 +627,7 @@ def write_outputs(rows: list[Row], out: Path, markdown_path: Path | None = None)
                 c.append(v)
     header = [
         "benchmark",
+        "method",
         "element",
         "stiffness",
         "recovery",
@@ -553,6 +683,7 @@ def verify(
         ]
     rows = []
     for n in names:
-        rows += run_benchmark(n, methods, quick, progress)
+        own = BENCHMARKS[n].methods is not None if n in BENCHMARKS else False
+        rows += run_benchmark(n, None if own else methods, quick, progress)
     write_outputs(rows, out, markdown_path)
     return rows

@@ -268,3 +268,26 @@ def test_a_surface_condition_can_start_at_a_box_of_nodes():
     surf["box"] = [0.5, 0.5, 0.0, 1.0]  # the inner surface r = 0.5, as a coordinate box
     got = config.build_problem(config.resolve(raw)).surfaces[0].markers
     assert np.array_equal(got, ref)  # the same markers as side = "left"
+
+
+def test_surface_markers_on_the_nearest_points_and_sliding():
+    raw = _raw("footing_tresca")
+    surf = next(b for b in raw["boundary"] if b["type"] == "surface")
+    surf["markers"], surf["slide"] = "points", True
+    prob = config.build_problem(config.resolve(raw))
+    s = prob.surfaces[0]
+    top = prob.points.position[:, 1].max()
+    x0, x1 = surf["box"][:2]
+    expect = prob.points.position[
+        (prob.points.position[:, 1] == top)
+        & (prob.points.position[:, 0] > x0)
+        & (prob.points.position[:, 0] < x1)
+    ]
+    assert s.slides and np.array_equal(np.sort(s.markers, axis=0), np.sort(expect, axis=0))
+    surf["box"] = [0.0, 0.5, -0.5, 0.0]  # nodes not on one line: refused when built
+    with pytest.raises(ConfigError, match=r"boundary\.markers.*one grid line"):
+        config.build_problem(config.resolve(raw))
+    raw = _raw("footing_tresca")
+    fixed = next(b for b in raw["boundary"] if b["type"] == "fixed")
+    fixed["slide"] = True
+    assert "only for type = surface" in _error(raw)

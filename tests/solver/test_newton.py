@@ -197,6 +197,27 @@ def test_a_step_that_does_not_converge_is_cut_and_redone():
     assert np.allclose(res.points.stress, ref.points.stress, atol=0.05 * 30.0)
 
 
+def test_a_singular_plastic_tangent_cuts_the_step_and_an_elastic_one_fails(monkeypatch):
+    import cmpm.solver.newton as newton
+
+    real, calls, fail_at = newton.check_residual, [], [2]
+
+    def fails_once(name, residual, tolerance):
+        calls.append(name)
+        if len(calls) == fail_at[0]:  # 2: a plastic tangent in the first step
+            raise SolverError("solver 'x' left a relative residual of 1e-3: singular")
+        real(name, residual, tolerance)
+
+    monkeypatch.setattr(newton, "check_residual", fails_once)
+    res = run(_plastic_cylinder(steps=2, delta=0.01), Settings("knon"))
+    assert res.steps[0].substeps == 2 and res.steps[-1].load_factor == pytest.approx(2.0)
+    calls.clear()
+    fail_at[0] = 1
+    with pytest.raises(SolverError, match="singular") as exc:  # elastic: not supported
+        run(_block(material=None, steps=1), Settings("knon"))
+    assert "no equilibrium" not in str(exc.value)
+
+
 def test_a_step_that_cannot_converge_fails_with_its_history():
     with pytest.raises(SolverError, match=r"step 1: no equilibrium at load factor 1 .*residuals"):
         run(_plastic_cylinder(steps=2, delta=0.01), Settings("knon", max_iterations=1,

@@ -161,3 +161,19 @@ def test_every_benchmark_registered_has_levels():
     for b in BENCHMARKS.values():
         assert len(b.levels) >= 3 and len(b.quick_levels) >= 3
         assert np.all(np.diff(b.levels) > 0)
+
+
+def test_plastic_patch_is_exact_for_every_q4_method_and_runs_its_own_methods():
+    rows = run_benchmark("plastic_patch", quick=True)
+    labels = [r.method.label for r in rows]
+    assert labels == ["q4-knon-standard", "q4-knon-standard-bbar", "q4-knon-cmpm",
+                      "q4-knon-cmpm-bbar"]  # fmt: skip
+    for r in rows:  # a homogeneous plastic state: every point at the failure stress
+        assert max(m.max for m in r.measures) < 1e-12, r.method.label
+
+
+def test_q8_loses_the_plastic_patch_as_its_points_leave_the_gauss_positions():
+    (row,) = run_benchmark("plastic_patch", [Method("q8", "knon", "standard", solution="newton")])
+    # the 2×2 points no longer integrate the quadratic gradients once they move: the
+    # error is of the order of the strain (~1 %) amplified by the plastic redistribution
+    assert 1e-3 < row.measures[0].max < row.measures[-1].max < 0.5

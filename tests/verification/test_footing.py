@@ -28,3 +28,36 @@ def test_q4_bbar_limit_load_converges_to_prandtl(rough):
     errors = [run_footing(h, rough=rough).limit / PRANDTL - 1 for h in (1 / 8, 1 / 16, 1 / 32)]
     assert errors[0] > errors[1] > errors[2] > 0
     assert errors[2] < 0.035  # h = B/32 (graded); B/64 in docs/plasticity.md
+
+
+def test_point_markers_keep_their_grip_where_ground_node_markers_lose_it():
+    # E/su = 500 pushed to a full cell (h = B/8): the ground-node markers end up above the
+    # points of their cell and the pressure collapses; markers on the top point layer hold
+    curves = {
+        base: run_footing(1 / 8, E=5000.0, settlement=0.12, steps=20, base=base).pressure / 10
+        for base in ("nodes", "points")
+    }
+    nodes, points = curves["nodes"], curves["points"]
+    assert nodes[-4:].min() < 0.75 * nodes.max()
+    assert points[-6:].min() > 0.9 * points.max()  # a ~5 % dip as the points cross a cell
+    assert 1.0 < points.max() / PRANDTL < 1.25
+
+
+def test_footing_base_markers_and_a_smooth_base_keeps_its_width():
+    from cmpm.grid.structured import StructuredGrid
+    from cmpm.kinematics import get_kinematics
+    from cmpm.points import MaterialPoints
+    from cmpm.problems.footing import footing_base
+
+    grid = StructuredGrid.rectangle(0.0, 2.0, -1.0, 0.25, 8, 5)
+    pts = MaterialPoints.fill(grid, get_kinematics("plane_strain"), region=(0, 2, -1, 0))
+    on_points = footing_base(grid, pts.position, 0.5, "points")
+    assert np.allclose(on_points[:, 1], pts.position[:, 1].max())
+    assert on_points[:, 0].max() < 0.5 and on_points.shape == (4, 2)  # 2 cells × 2 points
+    on_nodes = footing_base(grid, pts.position, 0.5, "nodes")
+    assert np.allclose(on_nodes, [[0, 0], [0.25, 0], [0.5, 0]])
+    for rough in (False, True):  # smooth: the markers slide; rough: u_x = 0 holds them
+        r = run_footing(1 / 8, steps=5, settlement=0.05, E=5000.0, rough=rough)
+        markers = r.result.state.surface_markers[0]
+        assert np.allclose(markers[:, 0], np.arange(5) * 0.125, atol=1e-12)
+        assert np.allclose(markers[:, 1], -0.05)

@@ -32,6 +32,60 @@ from ..solver.quasistatic import Result, run
 PRANDTL = 2.0 + np.pi
 
 
+def bearing_factor_nc(phi: float) -> float:
+    """Prandtl–Reissner N_c = (N_q − 1) cot φ, N_q = e^{π tan φ} tan²(45° + φ/2) (φ in
+    degrees; φ → 0 gives 2 + π)."""
+    if phi == 0.0:
+        return PRANDTL
+    t = np.tan(np.radians(phi))
+    nq = np.exp(np.pi * t) * np.tan(np.radians(45.0 + 0.5 * phi)) ** 2
+    return float((nq - 1.0) / t)
+
+
+def prandtl_extent(phi: float, B: float = 1.0) -> tuple[float, float]:
+    """(x, depth) reached by Prandtl's mechanism under a strip of width B on weightless
+    soil (φ in degrees), measured from the footing centre: the active wedge under the
+    footing, the log spiral r = r0 e^{θ tan φ} over 90°, the passive wedge to the surface."""
+    f = np.radians(phi)
+    a = np.pi / 4 + f / 2  # active wedge side at 45° + φ/2 to the horizontal
+    r0 = 0.5 * B / np.cos(a)
+    theta = np.linspace(0.0, np.pi / 2, 2001)
+    r = r0 * np.exp(theta * np.tan(f))
+    ang = a + theta  # spiral rays from the footing edge, measured below the horizontal
+    depth = float(np.max(r * np.sin(-ang + np.pi)))  # deepest point of the spiral
+    x = 0.5 * B + 2.0 * r[-1] * np.cos(np.pi / 4 - f / 2)
+    return float(x), depth
+
+
+BASES = ("points", "nodes")
+
+
+def footing_base(
+    grid: StructuredGrid, x: FloatArray, half_width: float, kind: str = "points"
+) -> FloatArray:
+    """Marker positions (m, 2) of the footing base, from the grid (ground at y = 0) and the
+    points' positions x (n, 2).
+
+    ``nodes``: the ground nodes y = 0, 0 <= x <= B/2.  ``points``: the top layer of
+    material points with x < B/2.  The markers follow the soil either way; the difference
+    is where they sit in their cell.  Ground-node markers end up above the points of their
+    cell once the settlement is a good part of h: the top nodes then carry almost no
+    stiffness, the constraint is met by moving them, and the footing loses its grip on the
+    soil (the pressure drops once the settlement passes ~0.7 h).  Markers on points stay
+    where the soil is; the price is an embedment of the top point layer, ~0.2 h with 2×2
+    Gauss points, which vanishes with h.
+    """
+    if kind not in BASES:
+        raise ValueError(f"footing base must be one of {', '.join(BASES)}, got {kind!r}")
+    span = np.ptp(grid.nodes[:, 1])
+    if kind == "nodes":
+        ground = grid.nodes[np.abs(grid.nodes[:, 1]) < 1e-9 * span, 0]
+        xb = np.unique(ground[ground <= half_width * (1 + 1e-12)])
+        return np.column_stack([xb, np.zeros(xb.size)])
+    sel = (x[:, 1] > x[:, 1].max() - 1e-9 * span) & (x[:, 0] < half_width)
+    return x[sel].copy()
+
+
 def graded(fine: float, h: float, total: float, growth: float) -> FloatArray:
     """Edge coordinates 0 .. total: uniform h up to ``fine``, then growing by ``growth``."""
     n = max(1, round(fine / h))
@@ -60,6 +114,11 @@ class FootingRun:
         """The last (plateau) pressure / su."""
         return float(self.pressure[-1] / self.su)
 
+    @property
+    def peak(self) -> float:
+        """The largest pressure / su of the curve."""
+        return float(self.pressure.max() / self.su)
+
 
 def run_footing(
     h: float = 1.0 / 16.0,
@@ -77,10 +136,20 @@ def run_footing(
     steps: int = 30,
     growth: float = 1.25,
     material: Material | None = None,
+    fine: tuple[float, float] | None = None,
+    base: str = "nodes",
 ) -> FootingRun:
-    """One footing run (defaults: Tresca, E/su = 5000, ν = 0.49, Q4 + B-bar, h = B/16)."""
-    xs = graded(B, h, width, growth)
-    ys_down = graded(B, h, depth, growth)
+    """One footing run (defaults: Tresca, E/su = 5000, ν = 0.49, Q4 + B-bar, h = B/16).
+
+    ``fine``: (width, depth) of the uniformly refined region (default B × B, which holds
+    the Tresca mechanism); ``material`` replaces the Tresca soil, ``su`` is then the
+    strength the pressure is divided by (c for Mohr–Coulomb).  ``base``: where the
+    footing's settlement is imposed, ``nodes`` (the ground nodes, default) or ``points``
+    (the top layer of material points under the footing), see :func:`footing_base`.
+    """
+    fx, fy = fine or (B, B)
+    xs = graded(fx, h, width, growth)
+    ys_down = graded(fy, h, depth, growth)
     ys = np.concatenate([-ys_down[::-1], [h, 2 * h]])
     grid = StructuredGrid.from_coordinates(xs, ys, element)
     kin = get_kinematics("plane_strain")
@@ -91,12 +160,11 @@ def run_footing(
         PrescribedDisplacement(grid.nodes_on("bottom"), 0),
         PrescribedDisplacement(grid.nodes_on("bottom"), 1),
     ]
-    ground = grid.nodes[np.abs(grid.nodes[:, 1]) < 1e-9 * h, 0]
-    xb = np.unique(ground[ground <= 0.5 * B + 1e-9 * h])
-    base = np.column_stack([xb, np.zeros(xb.size)])
-    surfaces = [SurfaceDisplacement(base, 1, -settlement / steps)]
-    if rough:  # the symmetry node already has u_x = 0
-        surfaces.append(SurfaceDisplacement(base[1:], 0, 0.0))
+    markers = footing_base(grid, pts.position, 0.5 * B, base)
+    # smooth: the soil slides under a base of fixed width; rough: u_x = 0 holds it anyway
+    surfaces = [SurfaceDisplacement(markers, 1, -settlement / steps, slides=not rough)]
+    if rough:  # a marker on the symmetry line already has u_x = 0
+        surfaces.append(SurfaceDisplacement(markers[markers[:, 0] > 0], 0, 0.0))
     mat = material or Tresca(E, nu, su)
     prob = Problem(grid, pts, kin, mat, bcs, surfaces, n_steps=steps)
     opts: dict[str, object] = {"q8": "quartic17"} if element == "q8" and recovery == "cmpm" else {}
@@ -106,6 +174,35 @@ def run_footing(
     return FootingRun(
         res, settlement * np.arange(1, steps + 1) / steps, force / (0.5 * B), su, pts.n
     )
+
+
+def drained_footing(
+    h: float,
+    phi: float,
+    psi: float,
+    element: str = "q4",
+    recovery: str = "standard",
+    locking: str = "bbar",
+    rough: bool = False,
+    c: float = 10.0,
+    E: float = 1.0e5,
+    nu: float = 0.3,
+    settlement: float = 0.03,
+    steps: int = 30,
+    base: str = "nodes",
+) -> FootingRun:
+    """The strip footing on weightless Mohr–Coulomb soil (c, φ, ψ in degrees): the grid is
+    refined over Prandtl's mechanism (:func:`prandtl_extent`, with a margin) and the domain
+    reaches 1.6× its width and 3× its depth (at least 5 B); the pressure is divided by c,
+    to compare with :func:`bearing_factor_nc`."""
+    from ..materials.mohr_coulomb import MohrCoulomb
+
+    x, d = prandtl_extent(phi)
+    return run_footing(
+        h, element, recovery, locking, rough, su=c, width=max(5.0, 1.6 * x),
+        depth=max(5.0, 3.0 * d), settlement=settlement, steps=steps,
+        material=MohrCoulomb(E, nu, c, phi, psi), fine=(1.15 * x, 1.25 * d), base=base,
+    )  # fmt: skip
 
 
 def main(out: Path = Path("cmpm-out/footing")) -> None:

@@ -178,15 +178,22 @@ def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -
     for it in range(1, st.max_iterations + 1):
         first = it == 1
         refresh = st.refresh == "iteration" and system.fixed_tangent is None
-        if fac is None or refresh:
-            K = system.tangent(trial)
-            clock.lap("tangent")
-            fac = _factor(system, con, K)
-            clock.lap("factorize")
-        assert K is not None
-        rhs = con.reduce_vector(trial.residual, K, first)
-        v, lin_res = fac.solve(rhs)
-        check_residual(fac.name, lin_res, st.tolerance)
+        try:
+            if fac is None or refresh:
+                K = system.tangent(trial)
+                clock.lap("tangent")
+                fac = _factor(system, con, K)
+                clock.lap("factorize")
+            assert K is not None
+            rhs = con.reduce_vector(trial.residual, K, first)
+            v, lin_res = fac.solve(rhs)
+            check_residual(fac.name, lin_res, st.tolerance)
+        except SolverError as exc:
+            if _elastic_tangent(system):
+                raise  # an elastic stiffness is singular: the body is not supported
+            # a plastic tangent can be singular at a corner of the surface or in a mechanism:
+            # a smaller increment may avoid the state, so let the step be cut back
+            raise NotConverged(f"{label}: iteration {it}: {exc}", history) from None
         d = con.expand(v, first)
         clock.lap("solve")
         alpha, new = 1.0, system.evaluate(trial.du + d)
@@ -205,6 +212,15 @@ def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -
         f"{label}: Newton did not converge in {st.max_iterations} iterations; relative "
         f"residuals {', '.join(f'{h:.2e}' for h in history)}",
         history,
+    )
+
+
+def _elastic_tangent(system: IncrementSystem) -> bool:
+    """Whether the tangent is an elastic stiffness (linear materials, the elastic tangent
+    kind or the fixed kconst tangent), whose singularity no smaller increment can cure."""
+    m = system.method
+    return bool(
+        m.materials.linear or m.settings.tangent == "elastic" or system.fixed_tangent is not None
     )
 
 

@@ -125,7 +125,7 @@ def begin_step(
         grid, points.position, loc.cell, loc.local, method.basis.geometry(points)
     )
     surfaces = [
-        SurfaceDisplacement(m.copy(), s.component, s.increment)
+        SurfaceDisplacement(m.copy(), s.component, s.increment, s.slides)
         for s, m in zip(stage.surfaces, surface_markers, strict=True)
     ]
     held_t = [(st, lam, _tractions(st, mk)) for st, lam, mk in (held or [])]
@@ -170,8 +170,13 @@ def move_markers(
     rows: list[Interactions],
     du: FloatArray,
 ) -> tuple[list[FloatArray], list[FloatArray]]:
-    """Surface-condition markers follow the material: their start positions, increments."""
-    return [m.markers.copy() for m in surfaces], [r.interpolate(du) for r in rows]
+    """Surface-condition markers follow the material (along their component only when
+    they slide): their start positions, increments."""
+    incr = [r.interpolate(du) for r in rows]
+    for m, d in zip(surfaces, incr, strict=True):
+        if m.slides:
+            d[:, 1 - m.component] = 0.0
+    return [m.markers.copy() for m in surfaces], incr
 
 
 def move_tractions(
