@@ -5,6 +5,7 @@ Usage::
 
     python benchmarks/footing_timing.py                 # h = B/32 and B/64 (≈ 9e3, 2.7e4 points)
     python benchmarks/footing_timing.py --h 32 64 128   # B/128: ≈ 1e5 points
+    python benchmarks/footing_timing.py --h 128 --steps 3   # its cost per iteration only
 
 Each size runs in a fresh subprocess (peak resident memory of that case alone).  Phases
 (``StepResult.timings``): ``newton_residual`` = material return maps + internal force (and
@@ -21,10 +22,11 @@ import subprocess
 import sys
 
 
-def one_case(n: int, recovery: str) -> dict[str, float]:
+def one_case(n: int, recovery: str, steps: int = 15) -> dict[str, float]:
     from cmpm.problems.footing import run_footing
 
-    r = run_footing(h=1.0 / n, recovery=recovery, steps=15)
+    # the increments of the 15-step run (6 mm in all); fewer steps stop short of the limit
+    r = run_footing(h=1.0 / n, recovery=recovery, steps=steps, settlement=0.006 * steps / 15)
     steps = r.result.steps
     its = sum(s.iterations for s in steps)
     out = {"n_points": r.n_points, "iterations": its, "steps": len(steps), "limit": r.limit}
@@ -40,16 +42,20 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--h", nargs="+", type=int, default=[32, 64], help="B/h of the fine zone")
     p.add_argument("--recovery", default="standard", choices=["standard", "cmpm"])
-    p.add_argument("--case", nargs=2, help=argparse.SUPPRESS)
+    p.add_argument("--steps", type=int, default=15,
+                   help="steps of the 15-step increments to run (fewer: the cost per "
+                        "iteration only; q/su is then not the limit)")  # fmt: skip
+    p.add_argument("--case", nargs=3, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.case:
-        print(json.dumps(one_case(int(args.case[0]), args.case[1])))
+        print(json.dumps(one_case(int(args.case[0]), args.case[1], int(args.case[2]))))
         return
     print(f"recovery: {args.recovery}; seconds per Newton iteration by phase")
     print(f"{'B/h':>5} {'points':>7} {'it/step':>7} {'return+f':>9} {'assembly':>9} "
           f"{'factorize':>9} {'solve':>7} {'s/step':>7} {'peak MB':>8} {'q/su':>7}")  # fmt: skip
     for n in args.h:
-        out = subprocess.run([sys.executable, __file__, "--case", str(n), args.recovery],
+        case = [str(n), args.recovery, str(args.steps)]
+        out = subprocess.run([sys.executable, __file__, "--case", *case],
                              capture_output=True, text=True, check=True)  # fmt: skip
         t = json.loads(out.stdout.strip().splitlines()[-1])
         print(f"{n:>5} {t['n_points']:>7d} {t['iterations'] / t['steps']:>7.1f} "

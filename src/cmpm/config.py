@@ -603,11 +603,19 @@ def _consistency(case: dict[str, Any]) -> None:
         )
     if case.get("analytic") and case["analytic"]["solution"] == "prandtl_footing":
         surfaces = [b for b in case["boundary"] if b["type"] == "surface"]
-        if case["materials"][0]["type"] != "tresca" or not surfaces:
+        first = case["materials"][0]
+        if first["type"] not in ("tresca", "mohr_coulomb") or not surfaces:
             raise ConfigError(
                 "analytic.solution",
                 "prandtl_footing",
-                "needs a tresca first material and the footing base as the first surface condition",
+                "needs a tresca or mohr_coulomb first material and the footing base as the "
+                "first surface condition",
+            )
+        if first["type"] == "mohr_coulomb" and (first.get("softening") or first["c"] <= 0):
+            raise ConfigError(
+                "analytic.solution",
+                "prandtl_footing",
+                "compares with c N_c: needs c > 0 and no softening",
             )
     if case.get("analytic") and case["analytic"]["solution"] == "tresca_cylinder":
         if a["kinematics"] != "axisymmetric" or case["materials"][0]["type"] != "tresca":

@@ -272,17 +272,26 @@ def analytic_errors(
     kind = spec["solution"]
     mat = case["materials"][0]
     if kind == "prandtl_footing":  # the first surface condition is the footing base
+        from .problems.footing import bearing_factor_nc
+
         assert last is not None and last.surface_reactions is not None
-        half = float(
-            problem.surfaces[0].markers[:, 0].max() - problem.surfaces[0].markers[:, 0].min()
-        )
-        q = -float(np.sum(last.surface_reactions[0])) / half / mat["su"]
+        base = next(b for b in case["boundary"] if b["type"] == "surface")
+        xs = problem.grid.nodes[config.boundary_nodes(problem.grid, base), 0]
+        half = float(xs.max() - xs.min())  # the selected nodes, wherever the markers sit
+        tresca = mat["type"] == "tresca"
+        strength = mat["su"] if tresca else mat["c"]
+        nc = bearing_factor_nc(0.0 if tresca else mat["phi"])
+        q = -float(np.sum(last.surface_reactions[0])) / half / strength
         return {
             "solution": kind,
-            "measure": "footing pressure / su after the last step vs 2 + pi",
+            "measure": (
+                "footing pressure / su after the last step vs 2 + pi"
+                if tresca
+                else "footing pressure / c after the last step vs Prandtl-Reissner N_c"
+            ),
             "limit": q,
-            "prandtl": 2.0 + np.pi,
-            "error": q / (2.0 + np.pi) - 1.0,
+            "prandtl": nc,
+            "error": q / nc - 1.0,
         }
     scale = np.asarray(problem.scale, float)
     total = float(np.sum(scale))

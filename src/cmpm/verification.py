@@ -13,7 +13,14 @@ and log-log plots.  Benchmarks (docs/verification.md explains each):
 * ``column_small``      the same with E = 100 MPa (points barely move);
 * ``column_large``      E = 10 kPa, 40 steps (points cross many cells);
 * ``surcharge``         the column under a top pressure;
-* ``patch_quadratic``   a quadratic displacement field imposed at every node.
+* ``patch_quadratic``   a quadratic displacement field imposed at every node;
+
+elasto-plastic, under Newton with their own methods (:func:`plastic_methods`):
+
+* ``plastic_patch``     a Mohr–Coulomb square in plane-strain compression past failure;
+* ``plastic_cylinder``  Hill's Tresca tube at 0.9 of the limit pressure;
+* ``footing``, ``footing_rough``  Prandtl's strip footing on Tresca clay;
+* ``footing_drained``   the strip on weightless Mohr–Coulomb soil (φ = ψ = 20°).
 """
 
 from __future__ import annotations
@@ -80,6 +87,17 @@ stress field whose principal directions rotate across the cells.
   the grid boundary (`SurfaceTraction(follow=False)`) is exact for kconst.
 * **Quadratic patch**: a quadratic field imposed at every node is reproduced exactly by
   CMPM and by Q8 (round-off), and with O(h) error by standard Q4.
+
+## Elasto-plastic benchmarks (Newton, knon; Q4 standard/CMPM strain ± B-bar, Q8)
+* **plastic_patch**: a homogeneous plastic state; every Q4 method ends at the failure
+  stress to round-off.  Q8 does not: its 2×2 points leave the Gauss positions as the
+  square deforms (~1 % strain) and no longer integrate the quadratic gradients, an error
+  of the order of the strain that plastic redistribution amplifies.
+* **plastic_cylinder**: plain Q4 locks (ν = 0.49 and isochoric flow); B-bar and the CMPM
+  strain remove most of it; the last column is the plastic radius error.
+* **footing**, **footing_rough**: the limit pressure error against 2 + π, approached from
+  above (rate about 1 on the graded grids); **footing_drained**: against Prandtl–Reissner
+  N_c, the peak of the load–settlement curve (associated flow keeps rising slowly).
 """
 
 
@@ -388,17 +406,19 @@ def _plastic_cylinder(level: int, m: Method) -> Measure:
 
 
 def _footing(rough: bool, phi: float = 0.0, psi: float = 0.0) -> Callable[[int, Method], Measure]:
-    """Strip footing, h = B/level: |q_lim / (strength × N_c) − 1| (Tresca: N_c = 2 + π;
-    Mohr–Coulomb: Prandtl–Reissner)."""
+    """Strip footing, h = B/level: |q_lim / (strength × N_c) − 1| (Tresca: N_c = 2 + π, the
+    plateau; Mohr–Coulomb: Prandtl–Reissner, the peak of the curve)."""
 
     def runner(level: int, m: Method) -> Measure:
         from .problems.footing import bearing_factor_nc, drained_footing, run_footing
 
         if phi == 0.0:
             r = run_footing(1.0 / level, m.element, m.recovery, m.locking, rough=rough)
+            q = r.limit  # the plateau
         else:
             r = drained_footing(1.0 / level, phi, psi, m.element, m.recovery, m.locking, rough)
-        err = abs(r.limit / bearing_factor_nc(phi) - 1.0)
+            q = r.peak
+        err = abs(q / bearing_factor_nc(phi) - 1.0)
         nan = float("nan")
         return Measure(1.0 / level, err, err, err, nan)
 

@@ -61,3 +61,28 @@ def test_footing_base_markers_and_a_smooth_base_keeps_its_width():
         markers = r.result.state.surface_markers[0]
         assert np.allclose(markers[:, 0], np.arange(5) * 0.125, atol=1e-12)
         assert np.allclose(markers[:, 1], -0.05)
+
+
+@pytest.mark.slow
+def test_drained_footing_example_runs_and_reports_prandtl_reissner(tmp_path):
+    import json
+    from pathlib import Path
+
+    from cmpm.cli import main
+    from cmpm.problems.footing import bearing_factor_nc
+
+    case = Path(__file__).parents[2] / "examples" / "footing_drained.toml"
+    assert main(["run", str(case), "--out", str(tmp_path)]) == 0
+    err = json.loads((tmp_path / "summary.json").read_text())["errors"]
+    assert err["prandtl"] == pytest.approx(bearing_factor_nc(20.0)) == pytest.approx(14.8347, 1e-4)
+    assert 0.0 < err["error"] < 0.3  # h = B/10: from above, the O(h) error of the table
+
+
+def test_prandtl_reissner_factor_and_mechanism_extent():
+    from cmpm.problems.footing import bearing_factor_nc, prandtl_extent
+
+    assert bearing_factor_nc(0.0) == PRANDTL
+    assert bearing_factor_nc(1e-6) == pytest.approx(PRANDTL, rel=1e-5)  # the Tresca limit
+    assert bearing_factor_nc(30.0) == pytest.approx(30.14, abs=0.01)  # textbook value
+    x, d = prandtl_extent(0.0)
+    assert x == pytest.approx(1.5) and d == pytest.approx(np.sqrt(0.5))  # B/2 + B, B/√2
