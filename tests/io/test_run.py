@@ -34,7 +34,8 @@ def test_every_example_runs_and_meets_its_analytic_solution(path, tmp_path):
         assert errors["rms_sigma_r"] < 0.1 and errors["rms_sigma_theta"] < 0.1
         assert abs(errors["plastic_radius"] - errors["plastic_radius_exact"]) < 0.6 / 18
     elif errors["solution"] == "prandtl_footing":  # uniform h = B/10, from above
-        assert 0.0 < errors["error"] < 0.15
+        drained = "N_c" in errors["measure"]  # c N_c converges more slowly (docs/plasticity)
+        assert 0.0 < errors["error"] < (0.3 if drained else 0.15)
     elif errors["solution"] == "surcharge":
         assert errors["rms"] < 1e-10  # kconst, load on the fixed boundary: exact
     else:

@@ -63,21 +63,6 @@ def test_footing_base_markers_and_a_smooth_base_keeps_its_width():
         assert np.allclose(markers[:, 1], -0.05)
 
 
-@pytest.mark.slow
-def test_drained_footing_example_runs_and_reports_prandtl_reissner(tmp_path):
-    import json
-    from pathlib import Path
-
-    from cmpm.cli import main
-    from cmpm.problems.footing import bearing_factor_nc
-
-    case = Path(__file__).parents[2] / "examples" / "footing_drained.toml"
-    assert main(["run", str(case), "--out", str(tmp_path)]) == 0
-    err = json.loads((tmp_path / "summary.json").read_text())["errors"]
-    assert err["prandtl"] == pytest.approx(bearing_factor_nc(20.0)) == pytest.approx(14.8347, 1e-4)
-    assert 0.0 < err["error"] < 0.3  # h = B/10: from above, the O(h) error of the table
-
-
 def test_prandtl_reissner_factor_and_mechanism_extent():
     from cmpm.problems.footing import bearing_factor_nc, prandtl_extent
 
