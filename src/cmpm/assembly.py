@@ -94,7 +94,7 @@ def stiffness(
     n_dofs: int,
     grid: StructuredGrid | None = None,
 ) -> sp.csr_matrix:
-    """K = Σ_p B_pᵀ D_p B_p w_p (spec §2.4 step 3).
+    """K = Σ_p B_pᵀ D_p B_p w_p (docs/algorithm.md).
 
     Parameters
     ----------
@@ -213,7 +213,8 @@ def gauss_internal_force(
     volume: FloatArray,
     n_gauss: int = 2,
 ) -> FloatArray:
-    """Gauss-mapped internal force (spec §5.2): f_int,e = α_e Σ_g B_gᵀ σ_g w_g det J_g [r_g].
+    """Gauss-mapped internal force: f_int,e = α_e Σ_g B_gᵀ σ_g w_g det J_g [r_g]
+    (docs/bases-and-mappings.md).
 
     σ_g = Σ_i N_i(ξ_g) σ_i interpolates the nodal stresses σ_i = Σ_p S_ip V_p σ_p / Σ_p S_ip V_p
     mapped from the points (volume-weighted, as the double mapping); α_e is the cell's fill

@@ -86,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     c.add_argument(
         "--cmpm-q8", choices=["serendipity8", "quartic17"], default="serendipity8",
-        help="CMPM sub-region functions on Q8 grids (quartic17: spec A3)",
+        help="CMPM sub-region functions on Q8 grids (quartic17: docs/recovery.md)",
     )  # fmt: skip
     c.add_argument(
         "--bc",

@@ -4,7 +4,7 @@ Two kinds of kinematic conditions are supported, both removed exactly (no penalt
 
 * **Dirichlet** conditions on grid DOFs (``PrescribedDisplacement``): the DOFs are
   eliminated, their values moved to the right-hand side.
-* **Linear constraints** ``C Δu = g`` (``SurfaceDisplacement``, spec §2.5): a prescribed
+* **Linear constraints** ``C Δu = g`` (``SurfaceDisplacement``, docs/algorithm.md): a prescribed
   displacement at points of a *material surface* that has moved off the grid nodes.  Each
   constraint row is Σ_a N_a(x_s) Δu_{c,a} = δ.  We eliminate one *master* DOF per row
   (chosen by column-pivoted QR, so rows that share DOFs are handled):
@@ -58,7 +58,7 @@ class PrescribedDisplacement:
 
 @dataclass
 class SurfaceDisplacement:
-    """Prescribed Δu_c at points of a material surface that moves with the body (spec §2.5).
+    """Prescribed Δu_c at points of a material surface that moves with the body (docs/algorithm.md).
 
     Attributes
     ----------

@@ -1,8 +1,8 @@
 """Plane-strain and axisymmetric kinematics: B-matrices, strain increments, weights.
 
 Rows of B follow :mod:`cmpm.voigt`: [ε_xx, ε_yy, ε_zz, γ_xy] in plane strain (ε_zz row
-zero) and [ε_r, ε_z, ε_θ, γ_rz] in axisymmetry, where the hoop row is N_a / r (spec §3.4).
-Axisymmetric integrals are per radian: dV = r dr dz (spec §1), so material-point volumes
+zero) and [ε_r, ε_z, ε_θ, γ_rz] in axisymmetry, where the hoop row is N_a / r (docs/conventions.md).
+Axisymmetric integrals are per radian: dV = r dr dz (docs/conventions.md), so material-point volumes
 are V_p = r_p A_p.
 """
 

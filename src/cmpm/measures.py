@@ -1,4 +1,4 @@
-"""Error measures for verification against analytic solutions (one module, spec §6.3).
+"""Error measures for verification against analytic solutions (one module, docs/cylinder.md).
 
 All stress errors are *relative*: divided by a reference magnitude given by the benchmark
 (|Δσ_r^Lamé(r_b)| for the cylinder, ρ g H for the column, q for a surcharge).

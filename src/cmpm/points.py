@@ -1,4 +1,4 @@
-"""Material points as a struct of arrays, and their generators (spec §2.2-2.3)."""
+"""Material points as a struct of arrays, and their generators (docs/algorithm.md)."""
 
 from __future__ import annotations
 
@@ -122,7 +122,7 @@ class MaterialPoints:
         region : (x0, x1, y0, y1), optional
             Cells with centres inside are filled; default the whole grid.
         per_cell : int
-            Points per direction (2 gives the 2×2 Gauss points of spec §2.3).
+            Points per direction (2 gives the 2×2 Gauss points of docs/algorithm.md).
         placement : {"gauss", "regular"}
             Gauss points (V_p = w_g det J) or the centres of equal sub-cells.
         cells : optional

@@ -137,7 +137,7 @@ class Problem:
     displacements : list of PrescribedDisplacement
         Conditions on grid nodes, Δu per step.
     surfaces : list of SurfaceDisplacement
-        Conditions on material surfaces (spec §2.5), Δu per step.
+        Conditions on material surfaces (docs/algorithm.md), Δu per step.
     loads : list of NodalLoad
         Nodal force increments per step.
     tractions : list of SurfaceTraction
@@ -220,12 +220,13 @@ class Settings:
         also ``dm`` and ``dm_cmpm``
     recovery_options : keyword options of the recovery (cmpm: ``layers``, ``variant``, ``q8``)
     solver : linear solver name (``superlu`` | ``auto`` | ...)
-    volume_update : ``det_f`` (V ← V det ΔF) or ``linear`` (V ← V (1 + tr Δε)), spec A12
-    rhs : ``incremental`` (r = Δf_ext, default, spec A10) or ``equilibrium``
+    volume_update : ``det_f`` (V ← V det ΔF) or ``linear`` (V ← V (1 + tr Δε)), docs/algorithm.md
+    rhs : ``incremental`` (r = Δf_ext, default, docs/algorithm.md) or ``equilibrium``
         (r = f_ext^{n+1} − f_int^n, which corrects the drift of the previous steps)
     integration : ``mp`` (knon: stiffness at the material points) or ``gauss`` (knon: Gauss
-        mapping, the cells' Gauss points scaled by their fill fraction, spec §5.2); kconst
-        always uses the Gauss points of the initially filled cells
+        mapping, the cells' Gauss points scaled by their fill fraction,
+        docs/bases-and-mappings.md); kconst always uses the Gauss points of the initially
+        filled cells
     tolerance : relative residual of an iterative linear solver (``pyamg``)
     tangent : Newton: ``consistent`` (the algorithmic tangent of the material) or
         ``elastic`` (D_e at the points)

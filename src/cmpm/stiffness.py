@@ -1,7 +1,7 @@
-"""Stiffness strategies ``kconst`` and ``knon`` (P17 §4.2, spec §2.4 step 3).
+"""Stiffness strategies ``kconst`` and ``knon`` (P17 §4.2, docs/algorithm.md).
 
 * ``kconst``: the FE stiffness from the 2×2 Gauss points (full for Q4, reduced for Q8,
-  spec A7) of the cells filled at the start, assembled once and reused every step.
+  docs/algorithm.md) of the cells filled at the start, assembled once and reused every step.
 * ``knon``: K = Σ_p B(x_p)ᵀ D_p B(x_p) V_p from the current material points, every step.
 
 Both always use the *basis* functions, never the recovery's.
@@ -192,7 +192,8 @@ class KNon:
 @STIFFNESS.register("knon_gauss")
 @dataclass
 class KNonGauss:
-    """Gauss mapping (GM, spec §5.2): K = Σ_e α_e K_e^FE over the cells holding points.
+    """Gauss mapping (GM): K = Σ_e α_e K_e^FE over the cells holding points
+    (docs/bases-and-mappings.md).
 
     K_e^FE is the element stiffness at the cell's 2×2 Gauss points (as kconst) and
     α_e = Σ_{p∈e} V_p / V_e the fill fraction of the cell this step (1 for a full cell,

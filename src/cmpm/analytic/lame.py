@@ -1,4 +1,4 @@
-"""Lamé thick-walled cylinder, axisymmetric plane strain (ε_z = 0), spec §6.2.
+"""Lamé thick-walled cylinder, axisymmetric plane strain (ε_z = 0), docs/cylinder.md.
 
 u(r) = A r + B / r with either a prescribed inner displacement δ and fixed outer radius,
 or an internal pressure p with a free (or fixed) outer radius.  Stresses in the 4-slot
@@ -95,5 +95,5 @@ class LameCylinder:
         return self.stress(r, *self.constants_displacement(delta))
 
     def with_inner_radius(self, ri: float) -> LameCylinder:
-        """The same cylinder with another inner radius (updated geometry, spec §6.3)."""
+        """The same cylinder with another inner radius (updated geometry, docs/cylinder.md)."""
         return LameCylinder(ri, self.re, self.E, self.nu)

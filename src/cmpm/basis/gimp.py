@@ -1,15 +1,16 @@
-"""uGIMP and contiguous GIMP (Bardenhagen & Kober 2004; spec §5.3).
+"""uGIMP and contiguous GIMP (Bardenhagen & Kober 2004; docs/bases-and-mappings.md).
 
 1-D weighting functions S(d) of the distance d = x_p − x_i for a point of half-width l
-(0 < l ≤ h/2) on a uniform grid of spacing h (the table of spec §5.3, cross-checked with
-AMPLE's SvpGIMP), tensor products in 2-D, up to 3×3 nodes per point (padded to 4×4 slots).
+(0 < l ≤ h/2) on a uniform grid of spacing h (the table of docs/bases-and-mappings.md,
+cross-checked with AMPLE's SvpGIMP), tensor products in 2-D, up to 3×3 nodes per point
+(padded to 4×4 slots).
 The half-widths are the lengths of the point's domain vectors (``MaterialPoints.domain``;
 l = h/4 for 2×2 points per cell).
 
-Boundary treatment (spec A16): the domains of points next to the grid boundary stick out of
-it, so Σ_i S_ip < 1 there; the functions are renormalised, S_ip ← S_ip / Σ_j S_jp (with
-the consistent gradient), which keeps the partition of unity but not linear reproduction
-within l of the boundary.
+Boundary treatment (docs/bases-and-mappings.md): the domains of points next to the grid
+boundary stick out of it, so Σ_i S_ip < 1 there; the functions are renormalised,
+S_ip ← S_ip / Σ_j S_jp (with the consistent gradient), which keeps the partition of unity
+but not linear reproduction within l of the boundary.
 
 ``contiguous=True`` (cpGIMP) updates the half-widths with the stretch of each step,
 l ← l (1 + Δε_xx) and likewise in y; uGIMP keeps them constant.

@@ -14,9 +14,9 @@ from .base import BASES, DomainMixin, Interactions
 @BASES.register("standard")
 @dataclass(frozen=True)
 class StandardBasis(DomainMixin):
-    """N_a(ξ_p) of the Q4/Q8 cell that contains the point (spec §3).
+    """N_a(ξ_p) of the Q4/Q8 cell that contains the point (docs/conventions.md).
 
-    On a rectangular cell ∂N/∂x = (2/h_x) ∂N/∂ξ and ∂N/∂y = (2/h_y) ∂N/∂η (spec §3.3).
+    On a rectangular cell ∂N/∂x = (2/h_x) ∂N/∂ξ and ∂N/∂y = (2/h_y) ∂N/∂η (docs/conventions.md).
     Local coordinates outside [-1, 1] extrapolate the cell's polynomial.
     """
 

@@ -1,4 +1,4 @@
-"""Reference elements Q4 (bilinear) and Q8 (quadratic serendipity), spec §3.1-3.2.
+"""Reference elements Q4 (bilinear) and Q8 (quadratic serendipity), docs/conventions.md
 
 Local node order (counter-clockwise corners, then mid-sides):
 
@@ -120,7 +120,7 @@ def cell_points(n: int, placement: str = "gauss") -> tuple[FloatArray, FloatArra
     n : int
         Points per direction.
     placement : {"gauss", "regular"}
-        ``gauss``: Gauss-Legendre points (spec §2.3, P17 §4.2).  ``regular``: centres of
+        ``gauss``: Gauss-Legendre points (docs/algorithm.md, P17 §4.2).  ``regular``: centres of
         the n×n equal sub-cells (for n = 2 the quarter points ±½), each weight 4/n².
 
     Returns

@@ -1,6 +1,6 @@
 """Structured background grid of Q4 or Q8 cells over a rectangle.
 
-Numbering (spec §1)
+Numbering (docs/conventions.md)
 -------------------
 * Corner node ``(ix, iy)``, ``ix = 0..nx``, ``iy = 0..ny``: id ``iy*(nx+1) + ix``.
 * Q8 only, after all corners: mid-side nodes of the horizontal edges

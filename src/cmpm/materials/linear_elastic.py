@@ -1,4 +1,4 @@
-"""Isotropic linear elasticity (spec §3.5)."""
+"""Isotropic linear elasticity (docs/conventions.md)."""
 
 from __future__ import annotations
 

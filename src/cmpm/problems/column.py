@@ -1,4 +1,4 @@
-"""1-D oedometric column under self-weight or a surcharge (plane strain), spec §6.5.
+"""1-D oedometric column under self-weight or a surcharge (plane strain), docs/cylinder.md.
 
 Column of height H, one square cell wide, lateral rollers, fixed base.  Self-weight:
 gravity ramped in equal load steps on the point masses; surcharge: a pressure on the top

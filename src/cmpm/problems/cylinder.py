@@ -1,11 +1,11 @@
-"""The thick-walled cylinder of P17 §4.2 (spec §6): prescribed inner displacement.
+"""The thick-walled cylinder of P17 §4.2 (docs/cylinder.md): prescribed inner displacement.
 
 Axisymmetric section ri ≤ r ≤ re, ``cells_z`` rows of square cells, rollers (Δu_z = 0)
 on top and bottom, Δu_r = 0 at r = re and Δu_r = δ per step at the inner surface, either
 on the grid nodes at r = ri (``bc="grid"``) or at the current material surface
-r_b = ri + (n−1)δ (``bc="surface"``, spec §2.5).
+r_b = ri + (n−1)δ (``bc="surface"``, docs/algorithm.md).
 
-Error measure (spec §6.3): at step n the increment Δσ_r of every point is compared with
+Error measure (docs/cylinder.md): at step n the increment Δσ_r of every point is compared with
 the Lamé increment at its start-of-step radius, for the fixed geometry (``bc="grid"``)
 or the updated geometry with inner radius r_b (``bc="surface"``), normalised by
 |Δσ_r^Lamé(r_b)|.
@@ -33,7 +33,7 @@ BCS = ("grid", "surface")
 
 @dataclass(frozen=True)
 class CylinderCase:
-    """Inputs of the cylinder benchmark; defaults are the paper's (P17 §4.2, spec §6.1)."""
+    """Inputs of the cylinder benchmark; defaults are the paper's (P17 §4.2, docs/cylinder.md)."""
 
     ri: float = 0.5
     re: float = 1.1
@@ -161,7 +161,7 @@ class CylinderRun:
 
 
 def reference_inner_radius(case: CylinderCase, step: int) -> float:
-    """Inner radius of the analytic reference at ``step`` (spec §6.3)."""
+    """Inner radius of the analytic reference at ``step`` (docs/cylinder.md)."""
     return case.ri + (step - 1) * case.delta if case.bc == "surface" else case.ri
 
 
@@ -211,7 +211,7 @@ def csv_columns(run_: CylinderRun) -> tuple[tuple[str, ...], list[FloatArray]]:
 
 
 def mp_a_index(case: CylinderCase) -> int:
-    """Index of MP-A (spec §6.4, A13): the inner radial Gauss point of element 2, bottom row.
+    """Index of MP-A (docs/cylinder.md, A13): the inner radial Gauss point of element 2, bottom row.
 
     With the default data it starts at r = 0.5808 m and is the only point that crosses a
     cell boundary in step 4 (element 2 → 3), so its step-5 stress is the first one
@@ -240,7 +240,7 @@ class CrossingJump:
 
 
 def crossing_jump(run_: CylinderRun, point: int) -> CrossingJump:
-    """The crossing jump of ``point`` (spec §6.3)."""
+    """The crossing jump of ``point`` (docs/cylinder.md)."""
     steps = run_.result.steps
     for k in range(1, len(steps)):
         if steps[k].cell[point] != steps[k - 1].cell[point]:

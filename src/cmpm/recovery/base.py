@@ -2,7 +2,7 @@
 
 The stiffness, forces and position update always use the basis functions (P17 §3: the
 original FE shape functions form the stiffness); a recovery only changes step 5 of
-spec §2.4, Δε_p = B*(x_p) Δu*.
+docs/algorithm.md, Δε_p = B*(x_p) Δu*.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ class Recovery(Protocol):
         ...
 
     def strain(self, ctx: RecoveryContext) -> FloatArray:
-        """Strain increments (n, 4) at the points (spec §2.4 step 5)."""
+        """Strain increments (n, 4) at the points (docs/algorithm.md)."""
         ...
 
 

@@ -1,15 +1,15 @@
-"""CMPM: composite shape functions for stress recovery (P17 §3, spec §4).
+"""CMPM: composite shape functions for stress recovery (P17 §3, docs/recovery.md).
 
 The stiffness keeps the cell's FE functions; only the recovery Δε_p = B*(x_p) Δu* uses
 functions over an enlarged node set of neighbouring cells:
 
-* **Q4 grids** (spec §4.1-4.3): 1-D Lagrange interpolation on the cell's two nodes plus
+* **Q4 grids** (docs/recovery.md): 1-D Lagrange interpolation on the cell's two nodes plus
   ``layers`` neighbour nodes on each side (C^n, P17 uses n = 1), truncated at the grid
   ends and at nodes whose Δu is unknown this step; the 2-D functions are tensor products
   N_(α,β)(x, y) = L_α(x) M_β(y).  ``variant="blend"`` replaces the middle-cell cubic by
-  the partition-of-unity blend N_j^lin Q_IJ + N_k^lin Q_JK of two quadratics (spec §4.2,
+  the partition-of-unity blend N_j^lin Q_IJ + N_k^lin Q_JK of two quadratics (docs/recovery.md,
   the C¹ reading; ``layers = 1`` only).
-* **Q8 grids** (spec §4.4, P17 §3.2 and eq. 6): the 8-node serendipity functions on every
+* **Q8 grids** (docs/recovery.md, P17 §3.2 and eq. 6): the 8-node serendipity functions on every
   2×2-cell sub-region that contains the point's cell (2×1 where the grid is one cell
   across), the strain averaged over the S sub-regions: ε = (1/S) Σ_s B_s a_s.  The average
   is represented as one interaction table with S·8 slots weighted 1/S.
@@ -17,7 +17,7 @@ functions over an enlarged node set of neighbouring cells:
 Everything is vectorised over points with padded slots (zero function, zero gradient).
 Node sets follow each point's current cell, so after a cell crossing they shift.
 
-Truncation at unknown nodes (spec A17, §4.6): a neighbour layer is dropped when any of
+Truncation at unknown nodes (docs/recovery.md, §4.6): a neighbour layer is dropped when any of
 its nodes on the cell's own rows (columns) has no known Δu; a remaining unknown node in a
 corner block then drops the y-layer (x-layer for Q8 sub-regions: the whole sub-region) on
 that side.  The cell's own nodes are always used.
@@ -74,7 +74,7 @@ def lagrange_1d(
 
 
 def blend_1d(nodes: FloatArray, valid: BoolArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """PU-blended quadratics N_j^lin Q_IJ + N_k^lin Q_JK on slots [i, j, k, l] (spec §4.2).
+    """PU-blended quadratics N_j^lin Q_IJ + N_k^lin Q_JK on slots [i, j, k, l] (docs/recovery.md).
 
     A missing outer node (i or l invalid) replaces its quadratic by the other one, which
     gives the plain quadratic of a boundary cell; both missing gives the linear function.
@@ -132,7 +132,7 @@ def q4_extents(
     nL, nR = np.minimum(layers, ex), np.minimum(layers, nx - 1 - ex)
     nB, nT = np.minimum(layers, ey), np.minimum(layers, ny - 1 - ey)
     S = _summed_unknown(~known[grid.lattice])
-    # side strips on the cell's own rows/columns (the 1-D truncation of spec §4.1)
+    # side strips on the cell's own rows/columns (the 1-D truncation of docs/recovery.md)
     for _ in range(layers):
         nL = nL - ((nL > 0) & (_count(S, ex - nL, ex - 1, ey, ey + 1) > 0))
         nR = nR - ((nR > 0) & (_count(S, ex + 2, ex + 1 + nR, ey, ey + 1) > 0))
@@ -181,7 +181,7 @@ def q4_composite(
     layers: int = 1,
     variant: str = "lagrange",
 ) -> Interactions:
-    """Composite interactions of points on a Q4 grid (tensor-product C^n, spec §4.3)."""
+    """Composite interactions of points on a Q4 grid (tensor-product C^n, docs/recovery.md)."""
     ext = q4_extents(grid, location.ex, location.ey, known, layers)
     ix, Lx, dLx = _axis_functions(
         grid.xs, location.ex, ext.left, ext.right, layers, position[:, 0], variant
@@ -255,7 +255,7 @@ def q8_subregions(
     return Interactions(node.reshape(n, 40), N.reshape(n, 40), dN.reshape(n, 40, 2), location.cell)
 
 
-# 17-node quartic serendipity on a 2×2-cell Q8 patch (spec A3): the 16 boundary nodes at
+# 17-node quartic serendipity on a 2×2-cell Q8 patch (docs/recovery.md): the 16 boundary nodes at
 # ξ, η ∈ {-1, -½, 0, ½, 1} and the centre node; space {x^a y^b, a+b <= 4} + {x⁴y, xy⁴}
 _Q17_OFFSETS = np.array(
     [(i, j) for i in range(5) for j in range(5) if i in (0, 4) or j in (0, 4)] + [(2, 2)],
@@ -289,7 +289,7 @@ def _half_linear_map(
 def q8_quartic(
     grid: StructuredGrid, location: Location, position: FloatArray, known: BoolArray
 ) -> Interactions:
-    """Sub-region average with 17-node quartic serendipity on 2×2-cell patches (spec A3).
+    """Sub-region average with 17-node quartic serendipity on 2×2-cell patches (docs/recovery.md).
 
     Needs at least two cells in both directions; the sub-regions are those of
     :func:`q8_subregions` and are skipped when one of their 17 nodes is unknown (then the
@@ -344,14 +344,14 @@ def _inverse_quadratic_map(
 @RECOVERIES.register("cmpm")
 @dataclass(frozen=True)
 class CompositeRecovery:
-    """CMPM recovery: composite functions over neighbouring cells (spec §4).
+    """CMPM recovery: composite functions over neighbouring cells (docs/recovery.md).
 
     Parameters
     ----------
     layers : int
         Neighbour node layers per side for Q4 grids (C^n, default 1).
-    variant : ``"lagrange"`` (default, spec A1) or ``"blend"`` (Q4, layers = 1).
-    q8 : ``"serendipity8"`` (default: P17 §3.2 as read) or ``"quartic17"`` (spec A3, on
+    variant : ``"lagrange"`` (default, docs/recovery.md) or ``"blend"`` (Q4, layers = 1).
+    q8 : ``"serendipity8"`` (default: P17 §3.2 as read) or ``"quartic17"`` (docs/recovery.md, on
         grids with at least two cells in both directions; else serendipity8 is used).
     """
 

@@ -1,4 +1,5 @@
-"""Double mapping (DM) and DM with composite back-mapping (DM-C), spec §5.1 (P20, inferred).
+"""Double mapping (DM) and DM with composite back-mapping (DM-C), after P20 (inferred;
+docs/bases-and-mappings.md).
 
 After the strain increments Δε_p of the basis (the standard recovery) are formed, they are
 mapped to the nodes, volume-weighted with the basis functions S (FE for the standard basis,
@@ -18,7 +19,8 @@ used only for the back map (never as averaging weights).
 
 Boundary bias: the forward map is exact for constant fields and, with a symmetric point
 layout, for linear fields at interior nodes; at boundary nodes it is biased (≈4 % of the
-range of a linear field in 1-D, spec §5.1), so DM smooths but degrades boundary stresses.
+range of a linear field in 1-D, docs/bases-and-mappings.md), so DM smooths but degrades
+boundary stresses.
 """
 
 from __future__ import annotations
@@ -55,7 +57,8 @@ def forward_map(ctx: RecoveryContext, values: FloatArray) -> tuple[FloatArray, n
 @RECOVERIES.register("dm")
 @dataclass(frozen=True)
 class DoubleMapping:
-    """DM: point → node → point with the basis functions (spec §5.1; DM-G with GIMP)."""
+    """DM: point → node → point with the basis functions (DM-G with GIMP;
+    docs/bases-and-mappings.md)."""
 
     name: str = "dm"
 

@@ -13,7 +13,7 @@ from .base import RECOVERIES, RecoveryContext, interaction_strain
 @RECOVERIES.register("standard")
 @dataclass(frozen=True)
 class StandardRecovery:
-    """Δε_p = B_e(x_p) Δu_e with the basis functions of the point (spec §2.4 step 5)."""
+    """Δε_p = B_e(x_p) Δu_e with the basis functions of the point (docs/algorithm.md)."""
 
     name: str = "standard"
 

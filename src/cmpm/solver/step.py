@@ -146,7 +146,7 @@ def new_points(
 ) -> MaterialPoints:
     """The points after a step with nodal increments ``du`` (n_node, 2) (steps 7-9).
 
-    Positions move with the basis functions (spec A11), volumes by det ΔF or 1 + tr Δε,
+    Positions move with the basis functions (docs/algorithm.md), volumes by det ΔF or 1 + tr Δε,
     domains with ΔF, CPDI2 corners with the nodal motion.
     """
     du_p = inter.gather(du)
@@ -197,7 +197,7 @@ def volume_ratio(
     dstrain: FloatArray,
     step: int,
 ) -> FloatArray:
-    """V^{n+1}/V^n: det ΔF (with the hoop stretch) or 1 + tr Δε (spec A12); (n,)."""
+    """V^{n+1}/V^n: det ΔF (with the hoop stretch) or 1 + tr Δε (docs/algorithm.md); (n,)."""
     if settings.volume_update == "det_f":
         ratio = kin.det_increment_gradient(inter.N, inter.dN, du_p, position)
     else:
@@ -285,7 +285,7 @@ def prescribed(stage: Stage, s: float) -> tuple[IntArray, FloatArray]:
 def marker_interactions(
     grid: StructuredGrid, markers: FloatArray, active_cells: BoolArray
 ) -> Interactions:
-    """Basis functions at surface markers (spec §2.5).
+    """Basis functions at surface markers (docs/algorithm.md).
 
     The functions are those of the cell holding the marker when all of its nodes carry
     stiffness, else of the nearest such cell in the same cell row or column, extrapolated to
@@ -318,7 +318,7 @@ def surface_constraints(
     active_cells: BoolArray,
     s: float,
 ) -> tuple[sp.csr_matrix | None, FloatArray | None, list[Interactions]]:
-    """Rows Σ_a N_a(x_m) Δu_{c,a} = δ for every surface marker (spec §2.5)."""
+    """Rows Σ_a N_a(x_m) Δu_{c,a} = δ for every surface marker (docs/algorithm.md)."""
     if not surfaces:
         return None, None, []
     blocks, g, inters = [], [], []
