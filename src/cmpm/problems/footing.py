@@ -187,14 +187,17 @@ def drained_footing(
     c: float = 10.0,
     E: float = 1.0e5,
     nu: float = 0.3,
-    settlement: float = 0.03,
-    steps: int = 30,
+    settlement: float = 0.012,
+    steps: int = 24,
     base: str = "nodes",
 ) -> FootingRun:
     """The strip footing on weightless Mohr–Coulomb soil (c, φ, ψ in degrees): the grid is
     refined over Prandtl's mechanism (:func:`prandtl_extent`, with a margin) and the domain
     reaches 1.6× its width and 3× its depth (at least 5 B); the pressure is divided by c,
-    to compare with :func:`bearing_factor_nc`."""
+    to compare with :func:`bearing_factor_nc`.  The default 12 mm (1.2 % of B, E/c = 10⁴)
+    reaches the flat part of the curve while ground-node markers keep their grip at
+    h = B/32; with associated flow the curve still rises slowly there.
+    """
     from ..materials.mohr_coulomb import MohrCoulomb
 
     x, d = prandtl_extent(phi)

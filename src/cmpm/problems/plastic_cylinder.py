@@ -44,10 +44,14 @@ def run_plastic_cylinder(
     fraction: float = 0.9,
     steps: int = 10,
     locking: str = "none",
+    tangent: str = "consistent",
+    max_iterations: int = 25,
 ) -> PlasticCylinderRun:
     """Pressure ramped to ``fraction`` × p_lim in ``steps``; knon, Newton, 2×2 points.
 
     One cell high (three for Q8 with the CMPM strain, which needs ``quartic17``).
+    ``tangent = "elastic"``: the initial-stiffness iteration (same equilibrium tolerance,
+    linear convergence; raise ``max_iterations``).
     """
     ana = TrescaCylinder(ri, re, su)
     p = fraction * ana.limit_pressure
@@ -60,7 +64,11 @@ def run_plastic_cylinder(
     load = SurfaceTraction.on_side(grid, "left", pressure=p / steps)
     prob = Problem(grid, pts, kin, Tresca(E, nu, su), bcs, tractions=[load], n_steps=steps)
     opts: dict[str, object] = {"q8": "quartic17"} if element == "q8" and recovery == "cmpm" else {}
-    res = run(prob, Settings("knon", recovery=recovery, recovery_options=opts, locking=locking))
+    settings = Settings(
+        "knon", recovery=recovery, recovery_options=opts, locking=locking, tangent=tangent,
+        max_iterations=max_iterations,
+    )  # fmt: skip
+    res = run(prob, settings)
     r = res.points.position[:, 0]
     err = (res.points.stress[:, [0, 2]] - ana.stress(r, p)[:, [0, 2]]) / su
     plastic = res.points.state["eps_q"] > 0
