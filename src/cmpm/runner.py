@@ -1,23 +1,30 @@
 """Run a case file: outputs per step, checkpoints, resume, progress, clean interruption.
 
-Output folder layout (every file written atomically, ``summary.json`` last):
+Output folder layout (every file written atomically; ``status.json`` saying ``complete``
+is written last, after ``summary.json``: it is the run's commit point):
 
 * ``case.resolved.toml`` — the case with every default filled in;
 * ``points_NNNNN.csv`` — material points after step N (every ``output.every`` steps);
 * ``points_NNNNN.vtu``, ``grid_NNNNN.vtu`` and ``points.pvd``, ``grid.pvd`` (``vtu`` format,
   needs ``meshio``) — for ParaView;
 * ``checkpoint.npz`` — the state after the last checkpointed step;
+* ``run_log.json`` — per step: Newton history, timings, the analytic record (saved just
+  before each checkpoint, so a resumed run's summary covers every step);
 * ``status.json`` — ``running`` / ``interrupted`` / ``failed`` / ``complete``;
 * ``summary.json`` — steps, timings and, for cases with ``[analytic]``, the errors.
 
 ``cmpm run --resume FOLDER`` rebuilds the problem from ``case.resolved.toml``, restores
 the checkpoint and continues; the results are bit-for-bit those of an uninterrupted run
-(the algorithm is deterministic and kconst is assembled from the initial points).
+(the algorithm is deterministic and kconst is assembled from the initial points).  A run
+stopped after its last checkpoint but before its commit only writes the missing tail
+(``.pvd``, summary, status); one stopped before its first checkpoint starts again from
+step 0 in the same folder.
 """
 
 from __future__ import annotations
 
 import io
+import json
 import logging
 import os
 import sys
@@ -255,16 +262,49 @@ def load_checkpoint(path: Path) -> RunState:
 
 
 # -- analytic comparison ---------------------------------------------------------------
+def step_record(case: dict[str, Any], problem: Problem, s: StepResult) -> dict[str, Any] | None:
+    """The part of a step's analytic comparison that needs the step itself (kept in the
+    run log, so the summary after a resume covers the whole run): the per-step Lamé error
+    row, the footing force.  None when the case's comparison needs only the final state."""
+    spec = case.get("analytic")
+    kind = spec["solution"] if spec else None
+    if kind == "prandtl_footing":  # the first surface condition is the footing base
+        assert s.surface_reactions is not None
+        return {"footing_force": -float(np.sum(s.surface_reactions[0]))}
+    if kind != "lame_displacement":
+        return None
+    mat = case["materials"][0]
+    ri, re = case["grid"]["x"]
+    scale = np.asarray(problem.scale, float)
+    surf = bool(problem.surfaces)
+    delta = (
+        problem.surfaces[0].increment
+        if surf
+        else next(
+            d.values()[0]
+            for d in problem.displacements
+            if d.component == 0 and np.any(d.values() != 0)
+        )
+    )
+    rb = ri + (s.step - 1) * delta * scale[s.step - 1] if surf else ri
+    lame = LameCylinder(rb, re, mat["E"], mat["nu"])
+    d = delta * scale[s.step - 1]
+    ex = lame.stress_displacement_driven(s.position[:, 0], d)
+    norm = abs(float(lame.stress_displacement_driven(np.array([rb]), d)[0, 0]))
+    e = (s.dstress[:, 0] - ex[:, 0]) / norm
+    return {"step": s.step, "inner_radius": rb, "rms": rms(e), "max": float(np.max(np.abs(e)))}
+
+
 def analytic_errors(
     case: dict[str, Any],
     problem: Problem,
-    steps: list[StepResult],
+    records: list[dict[str, Any]],
     final: MaterialPoints,
-    last: StepResult | None = None,
 ) -> dict[str, Any]:
     """Errors against the case's ``[analytic]`` solution (empty dict when there is none).
 
-    ``steps``: every step (the per-step Lamé comparison); ``last``: the last step.
+    ``records``: the :func:`step_record` of every step of the run (from the run log, so a
+    resumed run is compared as a whole); ``final``: the points after the last step.
     """
     spec = case.get("analytic")
     if not spec:
@@ -274,14 +314,13 @@ def analytic_errors(
     if kind == "prandtl_footing":  # the first surface condition is the footing base
         from .problems.footing import bearing_factor_nc
 
-        assert last is not None and last.surface_reactions is not None
         base = next(b for b in case["boundary"] if b["type"] == "surface")
         xs = problem.grid.nodes[config.boundary_nodes(problem.grid, base), 0]
         half = float(xs.max() - xs.min())  # the selected nodes, wherever the markers sit
         tresca = mat["type"] == "tresca"
         strength = mat["su"] if tresca else mat["c"]
         nc = bearing_factor_nc(0.0 if tresca else mat["phi"])
-        q = -float(np.sum(last.surface_reactions[0])) / half / strength
+        q = float(records[-1]["footing_force"]) / half / strength
         return {
             "solution": kind,
             "measure": (
@@ -314,32 +353,9 @@ def analytic_errors(
             "max": float(np.max(np.abs(err))),
         }
     ri, re = case["grid"]["x"]
-    table = []
     if kind == "lame_displacement":
-        surf = bool(problem.surfaces)
-        delta = (
-            problem.surfaces[0].increment
-            if surf
-            else next(
-                d.values()[0]
-                for d in problem.displacements
-                if d.component == 0 and np.any(d.values() != 0)
-            )
-        )
-        for s in steps:
-            rb = ri + (s.step - 1) * delta * scale[s.step - 1] if surf else ri
-            lame = LameCylinder(rb, re, mat["E"], mat["nu"])
-            ex = lame.stress_displacement_driven(s.position[:, 0], delta * scale[s.step - 1])
-            norm = abs(
-                float(
-                    lame.stress_displacement_driven(np.array([rb]), delta * scale[s.step - 1])[0, 0]
-                )
-            )
-            e = (s.dstress[:, 0] - ex[:, 0]) / norm
-            table.append(
-                {"step": s.step, "inner_radius": rb, "rms": rms(e), "max": float(np.max(np.abs(e)))}
-            )
-        return {"solution": kind, "measure": "per-step dsigma_r / |dsigma_r(r_b)|", "steps": table}
+        measure = "per-step dsigma_r / |dsigma_r(r_b)|"
+        return {"solution": kind, "measure": measure, "steps": records}
     p = sum(float(t.traction[0]) for t in problem.tractions) * total
     if kind == "tresca_cylinder":  # Hill's elastic-plastic tube, outer surface free
         ana = TrescaCylinder(ri, re, mat["su"])
@@ -458,14 +474,18 @@ def run_case(
     problem = config.build_problem(case)
     settings = config.settings(case)
     state = None
+    if resume and not (out / "checkpoint.npz").exists():
+        # stopped before its first checkpoint: nothing to continue, start it again here
+        print(f"{out}: no checkpoint yet, restarting from step 0", file=sys.stderr)
+        _clear_run_files(out)
+        resume = False
+        overwrite = True
     if resume:
-        ck = out / "checkpoint.npz"
-        if not ck.exists():
-            raise CmpmInputError("resume folder", str(out), "has no checkpoint.npz to resume from")
-        state = load_checkpoint(ck)
-        if state.step >= problem.total_steps:
+        state = load_checkpoint(out / "checkpoint.npz")
+        if state.step >= problem.total_steps and _is_complete(out):
             print(f"{out}: already complete ({state.step} steps)")
             return 0
+        # otherwise continue; a run killed after its last checkpoint only finishes its tail
     else:
         if out.exists() and any(out.iterdir()) and not overwrite:
             raise CmpmInputError(
@@ -485,27 +505,23 @@ def run_case(
                 "output.formats", formats, "vtu needs meshio: pip install 'cmpm[io]'"
             ) from None
     bar = Progress(problem.total_steps, progress)
-    done_steps: list[StepResult] = []
-    timings: list[dict[str, float]] = []
     last_state: dict[str, RunState | None] = {"state": state}
     t_step = [time.perf_counter()]
     write_json(
         out / "status.json", {"status": "running", "completed_steps": state.step if state else 0}
     )
 
-    keep_steps = bool(case.get("analytic")) and case["analytic"]["solution"] == "lame_displacement"
     groups = boundary_groups(case, problem)
     reaction_rows = read_reactions(out / "reactions.csv", state.step) if state else []
-    newton_log: list[dict[str, Any]] = []
-    last_step: dict[str, StepResult | None] = {"step": None}
+    # the per-step log (Newton history, timings, analytic records) is saved with every
+    # checkpoint, so the summary of a resumed run covers all of it
+    run_log = read_run_log(out / RUN_LOG, state.step) if state else []
 
     def on_step(s: StepResult, st: RunState) -> None:
-        if keep_steps:  # the per-step Lamé comparison needs every step's increments
-            done_steps.append(s)
-        timings.append({"step": s.step, **s.timings})
-        newton_log.append(
+        run_log.append(
             {"step": s.step, "load_factor": s.load_factor, "iterations": s.iterations,
-             "substeps": s.substeps, "residuals": s.history}
+             "substeps": s.substeps, "residuals": s.history, "timings": s.timings,
+             "analytic": step_record(case, problem, s)}
         )  # fmt: skip
         reaction_rows.extend(reaction_table(groups[s.stage], s))
         last = s.step == problem.total_steps
@@ -530,6 +546,7 @@ def run_case(
                 out / "reactions.csv", REACTION_HEADER, list(zip(*reaction_rows, strict=True))
             )
         if s.step % ck_every == 0 or last:
+            write_json(out / RUN_LOG, run_log)  # before the checkpoint that it must cover
             save_checkpoint(out / "checkpoint.npz", st)
             last_state["state"] = st
         now = time.perf_counter()
@@ -544,7 +561,6 @@ def run_case(
         bar.update(s.step, now - t_step[0], s.n_unknowns, s.residual, s.iterations)
         t_step[0] = now
         last_state["final"] = st
-        last_step["step"] = s
 
     try:
         for s, st in steps(problem, settings, state):  # streamed: nothing accumulates
@@ -555,11 +571,18 @@ def run_case(
         write_json(
             out / "status.json", {"status": "interrupted", "completed_steps": cp.step if cp else 0}
         )
-        print(
-            f"\ninterrupted: results up to step {cp.step if cp else 0} are in {out}; continue with "
-            f"cmpm run --resume {out}",
-            file=sys.stderr,
-        )
+        if cp is None:
+            print(
+                f"\ninterrupted before the first checkpoint; cmpm run --resume {out} starts "
+                "the run again from step 0",
+                file=sys.stderr,
+            )
+        else:
+            print(
+                f"\ninterrupted: results up to step {cp.step} are in {out}; continue with "
+                f"cmpm run --resume {out}",
+                file=sys.stderr,
+            )
         return 130
     except Exception as exc:
         cp = last_state["state"]
@@ -575,15 +598,55 @@ def run_case(
     if "vtu" in formats:
         write_pvd(out, "points", written)
         write_pvd(out, "grid", written)
+    if len(run_log) != problem.total_steps:  # a log lost or from an older version
+        log.warning("the run log covers %d of %d steps", len(run_log), problem.total_steps)
+    records = [r["analytic"] for r in run_log if r.get("analytic") is not None]
     summary = {
         "status": "complete",
         "steps": problem.total_steps,
         "resumed_from": state.step if state else 0,
         "n_points": problem.points.n,
-        "newton": newton_log,
-        "timings": timings,
-        "errors": analytic_errors(case, problem, done_steps, final.points, last_step["step"]),
+        "newton": [{k: r[k] for k in NEWTON_KEYS if k in r} for r in run_log],
+        "timings": [{"step": r["step"], **r.get("timings", {})} for r in run_log],
+        "errors": analytic_errors(case, problem, records, final.points),
     }
-    write_json(out / "status.json", {"status": "complete", "completed_steps": problem.total_steps})
+    # the commit point: status "complete" is written last, after everything it vouches for
     write_json(out / "summary.json", summary)
+    write_json(out / "status.json", {"status": "complete", "completed_steps": problem.total_steps})
     return 0
+
+
+RUN_LOG = "run_log.json"
+NEWTON_KEYS = ("step", "load_factor", "iterations", "substeps", "residuals")
+
+
+def read_run_log(path: Path, up_to: int) -> list[dict[str, Any]]:
+    """The per-step log of the steps up to ``up_to`` (the checkpoint being resumed)."""
+    if not path.exists():
+        return []
+    try:
+        rows = json.loads(path.read_text())
+    except (OSError, ValueError):
+        log.warning("%s is unreadable: the summary will cover the resumed steps only", path)
+        return []
+    if not isinstance(rows, list):
+        return []
+    return [r for r in rows if isinstance(r, dict) and int(r.get("step", 0)) <= up_to]
+
+
+def _is_complete(out: Path) -> bool:
+    """Whether the folder holds a committed, complete run (status written last)."""
+    try:
+        status = json.loads((out / "status.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return status.get("status") == "complete" and (out / "summary.json").exists()
+
+
+def _clear_run_files(out: Path) -> None:
+    """Remove what a run writes, keeping the resolved case (a restart in place)."""
+    patterns = ("points_*.csv", "points_*.vtu", "grid_*.vtu", "*.pvd", "reactions.csv",
+                RUN_LOG, "summary.json", "status.json", "checkpoint.npz")  # fmt: skip
+    for pat in patterns:
+        for f in out.glob(pat):
+            f.unlink()

@@ -315,3 +315,81 @@ def test_interrupt_between_outputs_resumes_with_every_reaction_row(tmp_path, mon
     assert main(["run", "--resume", str(out), "--no-progress"]) == 0
     assert (ref / "reactions.csv").read_bytes() == (out / "reactions.csv").read_bytes()
     assert (ref / "points_00012.csv").read_bytes() == (out / "points_00012.csv").read_bytes()
+
+
+def _short_case(tmp_path, steps=6, checkpoint_every=2):
+    """The Lamé cylinder example (a per-step analytic table) with a few steps."""
+    text = (ROOT / "examples" / "cylinder.toml").read_text()
+    case = config.loads(text)
+    case["analysis"]["steps"] = steps
+    case["output"].update(formats=["csv"], every=1, checkpoint_every=checkpoint_every)
+    path = tmp_path / "short.toml"
+    path.write_text(config.dumps(case))
+    return path
+
+
+def _interrupt_after(monkeypatch, k):
+    from cmpm import runner
+
+    real = runner.steps
+
+    def interrupted(*args, **kwargs):
+        for j, item in enumerate(real(*args, **kwargs), start=1):
+            yield item
+            if j == k:
+                raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "steps", interrupted)
+    return real
+
+
+def _summary(out):
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_a_run_killed_after_its_last_checkpoint_finishes_its_tail_on_resume(tmp_path):
+    case = _short_case(tmp_path)
+    out = tmp_path / "o"
+    assert main(["run", str(case), "--out", str(out), "--no-progress"]) == 0
+    ref = _summary(out)
+    # a kill between the last checkpoint and the commit: no summary, status still running
+    (out / "summary.json").unlink()
+    (out / "status.json").write_text(json.dumps({"status": "running", "completed_steps": 6}))
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    got = _summary(out)
+    assert json.loads((out / "status.json").read_text())["status"] == "complete"
+    assert got["errors"] == ref["errors"] and got["newton"] == ref["newton"]
+    assert [t["step"] for t in got["timings"]] == list(range(1, 7))
+    # a committed run is complete: resuming it again does nothing
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    assert _summary(out) == got
+
+
+def test_the_summary_of_a_resumed_run_covers_every_step(tmp_path, monkeypatch):
+    case = _short_case(tmp_path)
+    ref, out = tmp_path / "ref", tmp_path / "out"
+    assert main(["run", str(case), "--out", str(ref), "--no-progress"]) == 0
+    real = _interrupt_after(monkeypatch, 3)  # checkpoint at 2: steps 3.. are redone
+    assert main(["run", str(case), "--out", str(out), "--no-progress"]) == 130
+    monkeypatch.setattr("cmpm.runner.steps", real)
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    a, b = _summary(ref), _summary(out)
+    assert b["resumed_from"] == 2
+    assert b["errors"] == a["errors"] and len(b["errors"]["steps"]) == 6  # per-step Lamé rows
+    assert b["newton"] == a["newton"] and [t["step"] for t in b["timings"]] == list(range(1, 7))
+
+
+def test_an_interrupt_before_the_first_checkpoint_restarts_on_resume(tmp_path, monkeypatch, capsys):
+    case = _short_case(tmp_path, checkpoint_every=5)
+    out = tmp_path / "o"
+    real = _interrupt_after(monkeypatch, 1)
+    assert main(["run", str(case), "--out", str(out), "--no-progress"]) == 130
+    err = capsys.readouterr().err
+    assert "before the first checkpoint" in err and "from step 0" in err
+    assert not (out / "checkpoint.npz").exists() and (out / "points_00001.csv").exists()
+    monkeypatch.setattr("cmpm.runner.steps", real)
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    assert "restarting from step 0" in capsys.readouterr().err
+    s = _summary(out)
+    assert s["resumed_from"] == 0 and len(s["errors"]["steps"]) == 6
+    assert json.loads((out / "status.json").read_text())["status"] == "complete"
