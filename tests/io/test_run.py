@@ -64,9 +64,10 @@ def test_vtu_reads_back_with_the_same_fields(tmp_path):
     assert pvd.count("<DataSet") == 4 and "points_00005.vtu" in pvd
 
 
-def _long_case(tmp_path):
+def _long_case(tmp_path, steps=60):
     text = (ROOT / "examples" / "column.toml").read_text()
-    text = text.replace("steps = 20", "steps = 60").replace("cells = [1, 32]", "cells = [1, 1500]")
+    text = text.replace("steps = 20", f"steps = {steps}")
+    text = text.replace("cells = [1, 32]", "cells = [1, 1500]")
     text = text.replace("every = 5", "every = 10").replace(
         "checkpoint_every = 5", "checkpoint_every = 1"
     )
@@ -134,7 +135,7 @@ def test_kill_and_resume_is_bit_for_bit(tmp_path):
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT semantics")
 def test_ctrl_c_stops_cleanly_and_resumes(tmp_path):
-    case = _long_case(tmp_path)
+    case = _long_case(tmp_path, steps=200)  # long enough to be stopped on a loaded machine
     out = tmp_path / "int"
     proc = subprocess.Popen(
         _cmpm("run", str(case), "--out", str(out), "--no-progress"),
