@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,10 +19,22 @@ from .errors import CmpmInputError, SolverError
 EXIT_USER_ERROR = 2
 
 
+def printable(text: str) -> str:
+    """``text`` with control characters (terminal escape sequences included) shown as
+    ``\\xNN`` escapes, so echoing an input string cannot drive the terminal."""
+    return "".join(
+        ch if ch.isprintable() or ch == " " else ch.encode("unicode_escape").decode("ascii")
+        for ch in text
+    )
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_USER_ERROR, f"cmpm: error: {message}\n")
+        # one line and a pointer to the help, not the whole usage block
+        prog = self.prog
+        self.exit(
+            EXIT_USER_ERROR, f"{printable(prog)}: error: {printable(message)} (see {prog} --help)\n"
+        )
 
 
 def _float(name: str):  # type: ignore[no-untyped-def]
@@ -44,6 +57,15 @@ def _int(name: str):  # type: ignore[no-untyped-def]
     return conv
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("cmpm")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "unknown"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``cmpm`` command."""
     from .recovery import RECOVERIES
@@ -51,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _Parser(prog="cmpm", description="Quasi-static implicit MPM with CMPM stress recovery.")
     p.add_argument("-v", "--verbose", action="store_true", help="log solver details")
+    p.add_argument("--version", action="version", version=f"cmpm {_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     c = sub.add_parser(
         "cylinder",
@@ -316,6 +339,15 @@ def _cmd_cylinder(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``cmpm`` console command; returns the exit status."""
+    try:
+        return _main(argv)
+    except BrokenPipeError:  # the reader went away (``cmpm ... | head``): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes stdout
+        return 1
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(
@@ -344,10 +376,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"wrote {args.out / 'compare.md'}")
             return 0
     except CmpmInputError as exc:
-        print(f"cmpm: error: {exc}", file=sys.stderr)
+        print(f"cmpm: error: {printable(str(exc))}", file=sys.stderr)
         return EXIT_USER_ERROR
     except SolverError as exc:
-        print(f"cmpm: solver failed: {exc}", file=sys.stderr)
+        print(f"cmpm: solver failed: {printable(str(exc))}", file=sys.stderr)
         return 1
     parser.error(f"unknown command {args.command!r}")
     return EXIT_USER_ERROR

@@ -134,3 +134,49 @@ def test_cylinder_method_flags_reach_the_run(tmp_path):
     e1 = json.loads((out / "summary.json").read_text())["errors"][1]["rms"]
     e0 = json.loads((default / "summary.json").read_text())["errors"][1]["rms"]
     assert e1 != e0
+
+
+def test_version_and_one_line_argument_errors(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.startswith("cmpm ")
+    for argv in (["run", "--bogus"], ["verfy"], ["cylinder", "--element", "q9"]):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        err = capsys.readouterr().err
+        assert exc.value.code == 2
+        assert len(err.strip().splitlines()) == 1 and "--help" in err and "usage:" not in err
+
+
+def test_input_strings_are_echoed_without_terminal_escapes(capsys, tmp_path):
+    bad = tmp_path / "\x1b[31mred\x07.toml"
+    assert main(["run", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "\x1b" not in err and "\x07" not in err and "\\x1b" in err
+    case = tmp_path / "esc.toml"  # a key name from the file, echoed in the key path
+    case.write_text('[analysis]\ntitle = "a"\n"\\u001b[2Jbad" = 1\n')
+    assert main(["run", str(case)]) == 2
+    err = capsys.readouterr().err
+    assert "analysis." in err and "\x1b" not in err and "\\x1b[2Jbad" in err
+
+
+def test_output_piped_into_a_closed_reader_stops_without_a_traceback():
+    # a command whose output (10 MB) cannot fit in the pipe: the reader leaves after a line
+    script = (
+        "import sys, cmpm.cli as c\n"
+        "def chatty(argv):\n"
+        "    for _ in range(100000):\n"
+        "        print('x' * 100)\n"
+        "    return 0\n"
+        "c._main = chatty\n"
+        "sys.exit(c.main([]))\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)  # fmt: skip
+    assert p.stdout is not None and p.stderr is not None
+    p.stdout.readline()
+    p.stdout.close()  # the reader goes away (``| head -1``)
+    err = p.stderr.read().decode()
+    p.stderr.close()
+    assert p.wait(timeout=60) == 1
+    assert "Traceback" not in err and "BrokenPipe" not in err
