@@ -51,36 +51,51 @@ log = logging.getLogger(__name__)
 
 
 class Progress:
-    """A one-line progress bar on stderr; silent when stderr is not a terminal."""
+    """Progress on stderr: a redrawn one-line bar on a terminal; off a terminal (a batch
+    log) a plain line per step, at most one every ``interval`` seconds, and always the last
+    step; nothing when disabled (``--no-progress``)."""
 
-    def __init__(self, total: int, enabled: bool | None = None) -> None:
+    def __init__(self, total: int, enabled: bool | None = None, interval: float = 5.0) -> None:
         self.total = total
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
-        self.t0 = time.perf_counter()
+        self.enabled = True if enabled is None else enabled
+        self.bar = sys.stderr.isatty() if enabled is None else enabled
+        self.interval = interval
+        self.t0 = self.last = time.perf_counter()
 
     def update(
         self, step: int, seconds: float, unknowns: int, residual: float, iterations: int = 1
     ) -> None:
-        """Redraw the bar after ``step``."""
+        """Redraw the bar (or log a line) after ``step``."""
         if not self.enabled:
+            return
+        its = f"{iterations} iteration{'s' if iterations != 1 else ''}"
+        if not self.bar:
+            now = time.perf_counter()
+            if now - self.last < self.interval and step != self.total and step != 1:
+                return
+            self.last = now
+            sys.stderr.write(
+                f"step {step}/{self.total}: {its}, residual {residual:.1e}, "
+                f"{seconds:.2f} s/step, {now - self.t0:.0f} s elapsed\n"
+            )
+            sys.stderr.flush()
             return
         width = 24
         done = int(width * step / self.total)
         bar = "#" * done + "." * (width - done)
         sys.stderr.write(
             f"\r[{bar}] step {step}/{self.total}  {seconds:.2f} s/step  "
-            f"{iterations} iteration{'s' if iterations != 1 else ''}, {unknowns} unknowns, "
-            f"residual {residual:.1e}"
+            f"{its}, {unknowns} unknowns, residual {residual:.1e}"
         )
         sys.stderr.flush()
 
     def close(self) -> None:
         """End the line."""
         if self.enabled:
-            sys.stderr.write(f"\n{self.total} steps in {time.perf_counter() - self.t0:.1f} s\n")
+            lead = "\n" if self.bar else ""
+            sys.stderr.write(f"{lead}{self.total} steps in {time.perf_counter() - self.t0:.1f} s\n")
 
 
-# -- point tables, VTU, checkpoints -------------------------------------------------------------
 def _field_names(axisymmetric: bool) -> tuple[list[str], list[str], list[str]]:
     if axisymmetric:
         return (

@@ -135,13 +135,17 @@ def test_kill_and_resume_is_bit_for_bit(tmp_path):
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT semantics")
 def test_ctrl_c_stops_cleanly_and_resumes(tmp_path):
-    case = _long_case(tmp_path, steps=200)  # long enough to be stopped on a loaded machine
+    case = _long_case(tmp_path)
     out = tmp_path / "int"
     proc = subprocess.Popen(
         _cmpm("run", str(case), "--out", str(out), "--no-progress"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # a shell's background job ignores SIGINT and its children inherit that (Python
+        # then installs no KeyboardInterrupt handler): give the run the default, as a
+        # terminal would
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     assert _wait_for_step(out, 5, proc)
     proc.send_signal(signal.SIGINT)
@@ -394,3 +398,19 @@ def test_an_interrupt_before_the_first_checkpoint_restarts_on_resume(tmp_path, m
     s = _summary(out)
     assert s["resumed_from"] == 0 and len(s["errors"]["steps"]) == 6
     assert json.loads((out / "status.json").read_text())["status"] == "complete"
+
+
+def test_progress_off_a_terminal_logs_plain_lines(capsys):
+    from cmpm.runner import Progress
+
+    p = Progress(50, None, interval=3600.0)  # stderr is captured: not a terminal
+    for k in range(1, 51):
+        p.update(k, 0.1, 100, 1e-10, 3)
+    p.close()
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0].startswith("step 1/50: 3 iterations") and lines[1].startswith("step 50/50")
+    assert len(lines) == 3 and "\r" not in "".join(lines) and lines[2].startswith("50 steps in")
+    quiet = Progress(5, False)
+    quiet.update(5, 0.1, 1, 0.0)
+    quiet.close()
+    assert capsys.readouterr().err == ""
