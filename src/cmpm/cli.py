@@ -201,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from . import config
-    from .runner import default_folder, run_case
+    from .runner import default_folder, preflight, run_case
 
     if args.resume is not None:
         if args.case is not None:
@@ -215,7 +215,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.case is None:
         raise CmpmInputError("case", "(missing)", "give a case file, or --resume FOLDER")
     case = config.load(args.case)
-    if args.check:
+    if args.check:  # refuses whatever run would refuse before its first step
+        preflight(case)
         print(config.dumps(case), end="")
         return 0
     out = args.out or (

@@ -473,6 +473,28 @@ def read_reactions(path: Path, up_to: int) -> list[tuple[Any, ...]]:
 
 
 # -- the run -------------------------------------------------------------------------
+def preflight(case: dict[str, Any]) -> tuple[Problem, Any]:
+    """Everything that can refuse a case before its run: the problem and settings are
+    built, every stage's method is prepared (the checks a run makes before step 1) and the
+    output formats are available.  Used by ``run`` before anything is written and by
+    ``run --check``.  Returns (problem, settings)."""
+    from .solver.step import Method
+
+    problem = config.build_problem(case)
+    settings = config.settings(case)
+    for stage in problem.all_stages:
+        Method.prepare(problem, stage.settings or settings)
+    formats = case["output"]["formats"]
+    if "vtu" in formats:
+        try:
+            import meshio  # noqa: F401
+        except ImportError:
+            raise CmpmInputError(
+                "output.formats", formats, "vtu needs meshio: pip install 'cmpm[io]'"
+            ) from None
+    return problem, settings
+
+
 def default_folder(case_path: Path) -> Path:
     """cmpm-out/<case file stem>."""
     return Path("cmpm-out") / case_path.stem
@@ -486,8 +508,7 @@ def run_case(
     overwrite: bool = False,
 ) -> int:
     """Run a resolved case into ``out``; returns the exit status (0, or 130 if interrupted)."""
-    problem = config.build_problem(case)
-    settings = config.settings(case)
+    problem, settings = preflight(case)
     state = None
     if resume and not (out / "checkpoint.npz").exists():
         # stopped before its first checkpoint: nothing to continue, start it again here
@@ -512,13 +533,6 @@ def run_case(
         write_atomic(out / "case.resolved.toml", config.dumps(case))
     o = case["output"]
     formats, every, ck_every = o["formats"], o["every"], o["checkpoint_every"]
-    if "vtu" in formats:
-        try:
-            import meshio  # noqa: F401
-        except ImportError:
-            raise CmpmInputError(
-                "output.formats", formats, "vtu needs meshio: pip install 'cmpm[io]'"
-            ) from None
     bar = Progress(problem.total_steps, progress)
     last_state: dict[str, RunState | None] = {"state": state}
     t_step = [time.perf_counter()]

@@ -414,3 +414,15 @@ def test_progress_off_a_terminal_logs_plain_lines(capsys):
     quiet.update(5, 0.1, 1, 0.0)
     quiet.close()
     assert capsys.readouterr().err == ""
+
+
+def test_what_run_refuses_before_a_step_is_refused_by_check_and_writes_nothing(
+    tmp_path, monkeypatch, capsys
+):
+    monkeypatch.setitem(sys.modules, "meshio", None)  # vtu output without meshio
+    case = ROOT / "examples" / "column.toml"  # formats = ["csv", "vtu"]
+    assert main(["run", str(case), "--check"]) == 2
+    assert "output.formats" in capsys.readouterr().err
+    out = tmp_path / "never"
+    assert main(["run", str(case), "--out", str(out), "--no-progress"]) == 2
+    assert not out.exists()  # nothing written: the retry is not blocked
