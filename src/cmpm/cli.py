@@ -196,6 +196,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="plot the field of one point over the written steps",
     )
     pl.add_argument("--out", type=Path, default=None, help="PNG path (default in the folder)")
+    for sp in sub.choices.values():  # the global flag after the subcommand too
+        sp.add_argument(
+            "-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+            help="log solver details",
+        )  # fmt: skip
     return p
 
 

@@ -180,3 +180,12 @@ def test_output_piped_into_a_closed_reader_stops_without_a_traceback():
     p.stderr.close()
     assert p.wait(timeout=60) == 1
     assert "Traceback" not in err and "BrokenPipe" not in err
+
+
+def test_the_verbose_flag_is_accepted_before_and_after_the_subcommand():
+    from cmpm.cli import build_parser
+
+    p = build_parser()
+    assert p.parse_args(["-v", "run", "x.toml"]).verbose
+    assert p.parse_args(["run", "x.toml", "-v"]).verbose
+    assert not p.parse_args(["run", "x.toml"]).verbose
