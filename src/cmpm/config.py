@@ -851,9 +851,12 @@ def _build_stage(
                 else {"traction": per(ld, ld["traction"])}
             )
             ext = tuple(ld["extent"]) if "extent" in ld else None
-            tractions.append(
-                SurfaceTraction.on_side(grid, ld["side"], extent=ext, follow=ld["follow"], **kw)
-            )
+            try:
+                tractions.append(
+                    SurfaceTraction.on_side(grid, ld["side"], extent=ext, follow=ld["follow"], **kw)
+                )
+            except CmpmInputError as exc:  # extent -> loads.extent (the key of the file)
+                raise ConfigError(f"loads.{exc.field}", exc.value, exc.allowed) from None
         else:
             nodes = (
                 np.asarray(ld["nodes"], np.intp)
@@ -871,6 +874,25 @@ def _build_stage(
         if k0 else None,
         name=name,
     )  # fmt: skip
+
+
+def _refuse_overlapping_bodies(grid: StructuredGrid, bodies: list[dict[str, Any]]) -> None:
+    """Two bodies filling the same cell would put two sets of points there (twice the
+    mass and stiffness): refuse it, naming the bodies and the cells."""
+    c = grid.cell_centres()
+    owner = np.full(grid.n_cells, -1)
+    for i, b in enumerate(bodies):
+        x0, x1, y0, y1 = b["region"]
+        inside = (c[:, 0] > x0) & (c[:, 0] < x1) & (c[:, 1] > y0) & (c[:, 1] < y1)
+        clash = inside & (owner >= 0)
+        if clash.any():
+            j = int(owner[np.flatnonzero(clash)[0]])
+            raise ConfigError(
+                f"bodies[{i}].region", b["region"],
+                f"overlaps bodies[{j}] in {int(clash.sum())} cell(s): their points would be "
+                "duplicated; make the regions disjoint",
+            )  # fmt: skip
+        owner[inside] = i
 
 
 def build_problem(case: dict[str, Any]) -> Problem:
@@ -898,6 +920,7 @@ def build_problem(case: dict[str, Any]) -> Problem:
                 density=dens,
             )
         )
+    _refuse_overlapping_bodies(grid, case["bodies"])
     points = MaterialPoints(
         np.vstack([p.position for p in parts]),
         np.concatenate([p.volume for p in parts]),

@@ -106,6 +106,13 @@ class SurfaceTraction:
         along_x = side in ("bottom", "top")
         edges = grid.xs if along_x else grid.ys
         a, b = (edges[0], edges[-1]) if extent is None else extent
+        tol = 1e-9 * float(edges[-1] - edges[0])
+        if not (edges[0] - tol <= a < b <= edges[-1] + tol):
+            # a part of the extent off the side would be dropped without a word
+            raise CmpmInputError(
+                "extent", list(extent or ()),
+                f"must be [a, b] with {edges[0]:g} <= a < b <= {edges[-1]:g} (the {side} side)",
+            )  # fmt: skip
         g, w = gauss_1d(n_gauss)
         lo, hi = np.maximum(edges[:-1], a), np.minimum(edges[1:], b)
         keep = hi > lo

@@ -291,3 +291,19 @@ def test_surface_markers_on_the_nearest_points_and_sliding():
     fixed = next(b for b in raw["boundary"] if b["type"] == "fixed")
     fixed["slide"] = True
     assert "only for type = surface" in _error(raw)
+
+
+def test_silent_drops_are_refused_overlapping_bodies_and_a_traction_off_its_side():
+    raw = _raw("column")
+    body = copy.deepcopy(raw["bodies"][0])
+    raw["bodies"].append(body)  # the same region twice: every point duplicated
+    with pytest.raises(ConfigError, match=r"bodies\[1\]\.region.*overlaps bodies\[0\]"):
+        config.build_problem(config.resolve(raw))
+    raw = _raw("surcharge")
+    load = next(ld for ld in raw["loads"] if ld["type"] == "traction")
+    x = raw["grid"]["x"]
+    load["extent"] = [x[0], x[1] + 1.0]  # reaches past the side: that part would be dropped
+    with pytest.raises(ConfigError, match=r"loads\.extent.*side"):
+        config.build_problem(config.resolve(raw))
+    load["extent"] = [x[0], x[1]]
+    config.build_problem(config.resolve(raw))
