@@ -23,6 +23,7 @@ step 0 in the same folder.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import logging
@@ -30,6 +31,7 @@ import os
 import sys
 import tempfile
 import time
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +41,7 @@ from . import config
 from .analytic.lame import LameCylinder
 from .analytic.plastic_cylinder import TrescaCylinder
 from .basis.base import BASES
-from .errors import CmpmInputError
+from .errors import CmpmInputError, SolverError
 from .io import write_atomic, write_csv, write_json
 from .measures import rms
 from .points import MaterialPoints
@@ -236,44 +238,92 @@ def save_checkpoint(path: Path, state: RunState) -> None:
         arrays[f"held_count__{j}"] = np.array(len(markers))
         for i, m in enumerate(markers):
             arrays[f"held__{j}__{i}"] = m
+    arrays["digest"] = np.frombuffer(_digest(arrays), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     write_atomic(path, buf.getvalue())
 
 
-def load_checkpoint(path: Path) -> RunState:
-    """Read a checkpoint written by :func:`save_checkpoint`."""
-    with np.load(path) as z:
-        keys = list(z.keys())
-        pts = MaterialPoints(
-            z["position"],
-            z["volume"],
-            z["stress"],
-            z["strain"],
-            z["material"],
-            {k.split("__", 1)[1]: z[k] for k in keys if k.startswith("state__")},
-            z["mass"],
-            z["domain"],
-            z["corners"],
-        )
-        surf = [z[f"surface__{i}"] for i in range(sum(k.startswith("surface__") for k in keys))]
-        trac = [z[f"traction__{i}"] for i in range(sum(k.startswith("traction__") for k in keys))]
-        if {"load_factor", "stage", "stage_step", "held"} - set(keys):
-            raise CmpmInputError(
-                "checkpoint",
-                str(path),
-                "has no load factor or stage (written by an older cmpm): start the run again",
+def _digest(arrays: dict[str, Any]) -> bytes:
+    """SHA-256 over the names, shapes, dtypes and bytes of the arrays (not "digest")."""
+    h = hashlib.sha256()
+    for k in sorted(a for a in arrays if a != "digest"):
+        v = np.ascontiguousarray(arrays[k])
+        h.update(f"{k}|{v.dtype.str}|{v.shape}|".encode())
+        h.update(v.tobytes())
+    return h.digest()
+
+
+#: the largest array a checkpoint member may declare, per material point: (n, 4, 2) corners
+#: are the widest (8 values); with room for the state variables
+_BYTES_PER_POINT = 8 * 64
+
+
+def _refuse(path: Path, why: str) -> CmpmInputError:
+    return CmpmInputError("checkpoint", str(path), f"{why}; start the run again with --overwrite")
+
+
+def load_checkpoint(path: Path, problem: Problem | None = None) -> RunState:
+    """Read a checkpoint written by :func:`save_checkpoint`.
+
+    Refused with one line (:class:`CmpmInputError`): a file that is not a readable
+    checkpoint (truncated, corrupt), one whose digest does not match its arrays (changed
+    after it was written), members declaring more data than the points can hold (checked
+    from the zip directory before anything is allocated), non-finite values, and — given
+    the ``problem`` — one from another case (point count, step range).
+    """
+    n = problem.points.n if problem is not None else None
+    limit = 1 << 30 if n is None else 4096 + _BYTES_PER_POINT * max(n, 1)
+    try:
+        with zipfile.ZipFile(path) as zf:  # the directory only: nothing is allocated yet
+            big = [i for i in zf.infolist() if i.file_size > limit]
+        if big:
+            raise _refuse(path, f"declares {big[0].file_size} bytes for {big[0].filename}")
+        state, arrays = _read_checkpoint(path)
+    except CmpmInputError:
+        raise
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise _refuse(path, f"is not a readable checkpoint ({type(exc).__name__})") from None
+    if "digest" not in arrays or bytes(arrays["digest"]) != _digest(arrays):
+        raise _refuse(path, "does not match its digest (changed or damaged after it was written)")
+    if not all(np.all(np.isfinite(v)) for v in arrays.values() if v.dtype.kind == "f"):
+        raise _refuse(path, "holds non-finite values")
+    if problem is not None:
+        if state.points.n != problem.points.n:
+            raise _refuse(
+                path, f"is from another case ({state.points.n} points, this case has {n})"
             )
-        lam = float(z["load_factor"])
-        held = [float(x) for x in z["held"]]
-        held_markers = [
-            [z[f"held__{j}__{i}"] for i in range(int(z[f"held_count__{j}"]))]
-            for j in range(len(held))
-        ]
-        return RunState(
-            int(z["step"]), pts, surf, trac, lam, int(z["stage"]), int(z["stage_step"]), held,
-            held_markers,
-        )  # fmt: skip
+        if not 0 <= state.step <= problem.total_steps:
+            raise _refuse(path, f"is at step {state.step} of a {problem.total_steps}-step case")
+    return state
+
+
+def _read_checkpoint(path: Path) -> tuple[RunState, dict[str, Any]]:
+    """The run state of a checkpoint file, and its arrays by name."""
+    with np.load(path, allow_pickle=False) as z:
+        a = {k: z[k] for k in z.files}
+    if {"load_factor", "stage", "stage_step", "held"} - set(a):
+        raise CmpmInputError(
+            "checkpoint",
+            str(path),
+            "has no load factor or stage (written by an older cmpm): start the run again",
+        )
+    pts = MaterialPoints(
+        a["position"], a["volume"], a["stress"], a["strain"], a["material"],
+        {k.split("__", 1)[1]: v for k, v in a.items() if k.startswith("state__")},
+        a["mass"], a["domain"], a["corners"],
+    )  # fmt: skip
+    surf = [a[f"surface__{i}"] for i in range(sum(k.startswith("surface__") for k in a))]
+    trac = [a[f"traction__{i}"] for i in range(sum(k.startswith("traction__") for k in a))]
+    held = [float(x) for x in a["held"]]
+    held_markers = [
+        [a[f"held__{j}__{i}"] for i in range(int(a[f"held_count__{j}"]))] for j in range(len(held))
+    ]
+    state = RunState(
+        int(a["step"]), pts, surf, trac, float(a["load_factor"]), int(a["stage"]),
+        int(a["stage_step"]), held, held_markers,
+    )  # fmt: skip
+    return state, a
 
 
 # -- analytic comparison ---------------------------------------------------------------
@@ -517,7 +567,7 @@ def run_case(
         resume = False
         overwrite = True
     if resume:
-        state = load_checkpoint(out / "checkpoint.npz")
+        state = load_checkpoint(out / "checkpoint.npz", problem)
         if state.step >= problem.total_steps and _is_complete(out):
             print(f"{out}: already complete ({state.step} steps)")
             return 0
@@ -547,6 +597,14 @@ def run_case(
     run_log = read_run_log(out / RUN_LOG, state.step) if state else []
 
     def on_step(s: StepResult, st: RunState) -> None:
+        bad = [
+            name
+            for name, v in (("stress", st.points.stress), ("positions", st.points.position),
+                            ("volumes", st.points.volume), ("residual", np.array(s.residual)))
+            if not np.all(np.isfinite(v))
+        ]  # fmt: skip
+        if bad:  # never written: a NaN in a result file would look like a result
+            raise SolverError(f"step {s.step}: non-finite {', '.join(bad)}; nothing written")
         run_log.append(
             {"step": s.step, "load_factor": s.load_factor, "iterations": s.iterations,
              "substeps": s.substeps, "residuals": s.history, "timings": s.timings,

@@ -426,3 +426,72 @@ def test_what_run_refuses_before_a_step_is_refused_by_check_and_writes_nothing(
     out = tmp_path / "never"
     assert main(["run", str(case), "--out", str(out), "--no-progress"]) == 2
     assert not out.exists()  # nothing written: the retry is not blocked
+
+
+def _resume_error(out, capsys):
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    return err
+
+
+def test_damaged_or_foreign_checkpoints_are_refused_with_one_line(tmp_path, monkeypatch, capsys):
+    from cmpm.runner import _digest
+
+    case = _short_case(tmp_path)
+    out = tmp_path / "o"
+    real = _interrupt_after(monkeypatch, 3)
+    assert main(["run", str(case), "--out", str(out), "--no-progress"]) == 130
+    monkeypatch.setattr("cmpm.runner.steps", real)
+    ck = out / "checkpoint.npz"
+    good = ck.read_bytes()
+    arrays = dict(np.load(ck))
+    capsys.readouterr()
+
+    ck.write_bytes(good[: len(good) // 2])  # truncated
+    assert "not a readable checkpoint" in _resume_error(out, capsys)
+    tampered = {**arrays, "stress": arrays["stress"] * 1.01}  # edited, old digest kept
+    np.savez(ck, **tampered)
+    assert "digest" in _resume_error(out, capsys)
+    nan = {**arrays, "stress": np.where(arrays["stress"] != 0, np.nan, 0.0)}
+    nan["digest"] = np.frombuffer(_digest(nan), dtype=np.uint8)  # consistent, but NaN
+    np.savez(ck, **nan)
+    assert "non-finite" in _resume_error(out, capsys)
+    huge = {**arrays, "stress": np.zeros((arrays["stress"].shape[0] * 100, 4))}
+    huge["digest"] = np.frombuffer(_digest(huge), dtype=np.uint8)
+    np.savez(ck, **huge)  # declares far more than the case's points can hold
+    assert "declares" in _resume_error(out, capsys)
+    # a checkpoint of another case (other point count) in this folder
+    other = tmp_path / "other"
+    c2 = config.loads(case.read_text())
+    c2["grid"]["cells"] = [c2["grid"]["cells"][0] * 2, c2["grid"]["cells"][1]]
+    case2 = tmp_path / "c2.toml"
+    case2.write_text(config.dumps(c2))
+    _interrupt_after(monkeypatch, 3)
+    assert main(["run", str(case2), "--out", str(other), "--no-progress"]) == 130
+    monkeypatch.setattr("cmpm.runner.steps", real)
+    ck.write_bytes((other / "checkpoint.npz").read_bytes())
+    capsys.readouterr()
+    assert "another case" in _resume_error(out, capsys)
+    ck.write_bytes(good)  # the real one resumes
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+
+
+def test_a_non_finite_result_fails_the_run_and_is_not_written(tmp_path, monkeypatch, capsys):
+    from cmpm import runner
+
+    case = _short_case(tmp_path)
+    out = tmp_path / "o"
+    real = runner.steps
+
+    def poisoned(*args, **kwargs):
+        for k, (res, st) in enumerate(real(*args, **kwargs), start=1):
+            if k == 2:
+                st.points.stress[0, 0] = np.nan
+            yield res, st
+
+    monkeypatch.setattr(runner, "steps", poisoned)
+    assert main(["run", str(case), "--out", str(out), "--no-progress"]) == 1
+    assert "non-finite stress" in capsys.readouterr().err
+    assert json.loads((out / "status.json").read_text())["status"] == "failed"
+    assert (out / "points_00001.csv").exists() and not (out / "points_00002.csv").exists()
