@@ -946,13 +946,21 @@ def build_problem(case: dict[str, Any]) -> Problem:
 
 
 # -- writing TOML (the resolved case) -------------------------------------------------------------
+_TOML_ESCAPES = {"\\": "\\\\", '"': '\\"'}
+
+
+def _control(ch: str) -> str:
+    """A character of a TOML basic string: control characters (forbidden raw) as \\uXXXX."""
+    return f"\\u{ord(ch):04X}" if ord(ch) < 0x20 or ord(ch) == 0x7F else ch
+
+
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int | float):
         return repr(float(v)) if isinstance(v, float) else str(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, str):  # a basic string: backslash, quote and control chars escaped
+        return '"' + "".join(_TOML_ESCAPES.get(ch) or _control(ch) for ch in v) + '"'
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise TypeError(type(v))

@@ -307,3 +307,12 @@ def test_silent_drops_are_refused_overlapping_bodies_and_a_traction_off_its_side
         config.build_problem(config.resolve(raw))
     load["extent"] = [x[0], x[1]]
     config.build_problem(config.resolve(raw))
+
+
+def test_the_resolved_case_is_valid_toml_whatever_the_strings_hold():
+    raw = _raw()
+    raw["analysis"]["title"] = 'odd \x01 title\n"quoted" \\ back\x7f ☃\ttab'
+    case = config.resolve(raw)
+    text = config.dumps(case)
+    assert config.loads(text) == case  # round-trips: a resume can read it back
+    assert "\x01" not in text and "\x7f" not in text
