@@ -387,6 +387,12 @@ def _main(argv: Sequence[str] | None = None) -> int:
     except SolverError as exc:
         print(f"cmpm: solver failed: {printable(str(exc))}", file=sys.stderr)
         return 1
+    except OSError as exc:  # reading or writing a file failed (permissions, disk, names)
+        if isinstance(exc, BrokenPipeError):
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"cmpm: error: {printable(where + (exc.strerror or str(exc)))}", file=sys.stderr)
+        return 1
     parser.error(f"unknown command {args.command!r}")
     return EXIT_USER_ERROR
 

@@ -58,7 +58,10 @@ def number(
     def check(path: str, v: Any) -> float:
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise ConfigError(path, v, f"must be a number (got {_type_name(v)})")
-        x = float(v)
+        try:
+            x = float(v)
+        except OverflowError:  # an integer beyond the float range
+            raise ConfigError(path, _short(v), "must be a finite number") from None
         ok = (
             math.isfinite(x)
             and (x > lo if lo_open else x >= lo)
@@ -67,10 +70,22 @@ def number(
         if not ok:
             lb = "(" if lo_open else "["
             rb = ")" if hi_open else "]"
-            raise ConfigError(path, v, f"must be a finite number in {lb}{lo:g}, {hi:g}{rb}")
+            raise ConfigError(path, _short(v), f"must be a finite number in {lb}{lo:g}, {hi:g}{rb}")
         return x
 
     return check
+
+
+#: the largest integer a case file may give (a count of steps, cells, points ...)
+MAX_INTEGER = 2**31 - 1
+
+
+def _short(v: Any) -> str:
+    """A value for a message: huge integers described, not printed (str() of an integer of
+    more than 4300 digits raises)."""
+    if isinstance(v, int) and abs(v).bit_length() > 128:
+        return f"(an integer of {abs(v).bit_length()} bits)"
+    return str(v)
 
 
 def integer(lo: int = 1) -> Check:
@@ -80,7 +95,9 @@ def integer(lo: int = 1) -> Check:
         if isinstance(v, bool) or not isinstance(v, int):
             raise ConfigError(path, v, f"must be an integer >= {lo} (got {_type_name(v)})")
         if v < lo:
-            raise ConfigError(path, v, f"must be an integer >= {lo}")
+            raise ConfigError(path, _short(v), f"must be an integer >= {lo}")
+        if v > MAX_INTEGER:  # counts beyond this cannot be allocated or indexed anyway
+            raise ConfigError(path, _short(v), f"must be an integer <= {MAX_INTEGER}")
         return int(v)
 
     return check
@@ -694,6 +711,11 @@ def load(path: str | Path) -> dict[str, Any]:
         text_ = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError("case file", str(p), f"cannot be read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            "case file", str(p), f"is not UTF-8 text (byte {exc.object[exc.start]:#04x} at "
+            f"offset {exc.start}); TOML files are UTF-8",
+        ) from None  # fmt: skip
     return loads(text_, str(p))
 
 
@@ -703,6 +725,10 @@ def loads(source: str, name: str = "<case>") -> dict[str, Any]:
         raw = tomllib.loads(source)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("case file", name, f"is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError("case file", name, "nests arrays or tables too deeply") from None
+    except ValueError as exc:  # e.g. an integer literal beyond Python's digit limit
+        raise ConfigError("case file", name, f"is not a usable TOML file ({exc})") from None
     return resolve(raw)
 
 

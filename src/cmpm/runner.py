@@ -573,14 +573,22 @@ def run_case(
             return 0
         # otherwise continue; a run killed after its last checkpoint only finishes its tail
     else:
-        if out.exists() and any(out.iterdir()) and not overwrite:
-            raise CmpmInputError(
-                "output folder",
-                str(out),
-                "exists and is not empty: use --resume, --overwrite or another --out",
-            )
-        out.mkdir(parents=True, exist_ok=True)
-        write_atomic(out / "case.resolved.toml", config.dumps(case))
+        try:
+            if out.is_symlink() and not out.exists():
+                raise CmpmInputError("output folder", str(out), "is a link to a missing target")
+            if out.exists() and not out.is_dir():
+                raise CmpmInputError("output folder", str(out), "is a file, not a folder")
+            if out.is_dir() and any(out.iterdir()) and not overwrite:
+                raise CmpmInputError(
+                    "output folder",
+                    str(out),
+                    "exists and is not empty: use --resume, --overwrite or another --out",
+                )
+            out.mkdir(parents=True, exist_ok=True)
+            write_atomic(out / "case.resolved.toml", config.dumps(case))
+        except OSError as exc:  # a file, a dangling link, no permission, a name too long
+            why = exc.strerror or type(exc).__name__
+            raise CmpmInputError("output folder", str(out), f"cannot be used: {why}") from None
     o = case["output"]
     formats, every, ck_every = o["formats"], o["every"], o["checkpoint_every"]
     bar = Progress(problem.total_steps, progress)

@@ -495,3 +495,32 @@ def test_a_non_finite_result_fails_the_run_and_is_not_written(tmp_path, monkeypa
     assert "non-finite stress" in capsys.readouterr().err
     assert json.loads((out / "status.json").read_text())["status"] == "failed"
     assert (out / "points_00001.csv").exists() and not (out / "points_00002.csv").exists()
+
+
+def test_unusable_inputs_and_output_folders_get_one_line_and_exit_2(tmp_path, capsys):
+    bad = {
+        "nonutf8.toml": b"\xff\xfe[analysis]\n",
+        "deep.toml": b"[analysis]\nx = " + b"[" * 3000 + b"]" * 3000 + b"\n",
+        "bigint.toml": (ROOT / "examples" / "column.toml").read_bytes().replace(
+            b"steps = 20", b"steps = " + b"9" * 400),
+        "hugeint.toml": b"[analysis]\nsteps = " + b"9" * 5000 + b"\n",
+    }  # fmt: skip
+    expect = {"nonutf8.toml": "not UTF-8", "deep.toml": "too deeply",
+              "bigint.toml": "analysis.steps", "hugeint.toml": "case file"}  # fmt: skip
+    for name, data in bad.items():
+        path = tmp_path / name
+        path.write_bytes(data)
+        assert main(["run", str(path), "--check"]) == 2, name
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and expect[name] in err, (name, err)
+    case = str(ROOT / "examples" / "surcharge.toml")
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to(tmp_path / "missing")
+    for out, why in ((afile, "is a file"), (dangling, "missing target"),
+                     (tmp_path / ("a" * 300), "cannot be used")):  # fmt: skip
+        assert main(["run", case, "--out", str(out), "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and why in err, err
+    assert afile.read_text() == "x"
