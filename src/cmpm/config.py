@@ -13,6 +13,7 @@ in; it is written next to the results.
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from collections.abc import Callable
 from pathlib import Path
@@ -507,9 +508,61 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
             case[key] = None  # absent, not a table of defaults
         else:
             case[key] = chk(key, {})
+    _size_limits(case)  # first: the other checks may build the grid
     _consistency(case)
     _method_consistency(case)
     return case
+
+
+#: rough resident memory per material point and per grid node in a Newton run (state,
+#: interactions with up to 16 nodes, strain operators, the sparse tangent and its factor),
+#: measured on the footing (660 MB at 8.9·10⁴ points, 1.8·10⁵ DOFs)
+BYTES_PER_POINT, BYTES_PER_NODE = 4_000, 20_000
+
+
+def estimate_memory(case: dict[str, Any]) -> tuple[int, int, float]:
+    """(material points, grid nodes, bytes) a case will need, from its tables alone."""
+    g = case["grid"]
+    nx, ny = g["cells"]
+    (x0, x1), (y0, y1) = g["x"], g["y"]
+    hx, hy = (x1 - x0) / nx, (y1 - y0) / ny
+    points = 0
+    for b in case["bodies"]:
+        bx0, bx1, by0, by1 = b["region"]
+        cx = max(0, min(nx, round((bx1 - x0) / hx)) - max(0, round((bx0 - x0) / hx)))
+        cy = max(0, min(ny, round((by1 - y0) / hy)) - max(0, round((by0 - y0) / hy)))
+        points += cx * cy * b["points_per_cell"] ** 2
+    nodes = (nx + 1) * (ny + 1) + (nx * (ny + 1) + ny * (nx + 1) if g["element"] == "q8" else 0)
+    return points, nodes, float(points * BYTES_PER_POINT + nodes * BYTES_PER_NODE)
+
+
+def _memory_available() -> float:
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return 16e9
+
+
+def _size_limits(case: dict[str, Any]) -> None:
+    """Refuse, before anything is allocated, a case that cannot fit in this machine's
+    memory (with the estimate), and CMPM layers beyond the grid (they would do nothing)."""
+    points, nodes, need = estimate_memory(case)
+    have = _memory_available()
+    if need > 0.8 * have:
+        raise ConfigError(
+            "grid.cells", case["grid"]["cells"],
+            f"with these bodies gives ~{points:.3g} material points and {nodes:.3g} nodes, "
+            f"an estimated {need / 1e9:.3g} GB, more than this machine's {have / 1e9:.3g} GB "
+            "can hold: use fewer cells or points_per_cell",
+        )  # fmt: skip
+    layers = case["method"]["cmpm"]["layers"]
+    most = max(case["grid"]["cells"])
+    if layers > most:
+        raise ConfigError(
+            "method.cmpm.layers", layers,
+            f"must be at most {most} (the cells across the grid): more layers than cells "
+            "have no effect",
+        )  # fmt: skip
 
 
 def stage_tables(case: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:

@@ -316,3 +316,19 @@ def test_the_resolved_case_is_valid_toml_whatever_the_strings_hold():
     text = config.dumps(case)
     assert config.loads(text) == case  # round-trips: a resume can read it back
     assert "\x01" not in text and "\x7f" not in text
+
+
+def test_cases_too_large_for_the_machine_are_refused_before_allocating():
+    raw = _raw("column")
+    raw["grid"]["cells"] = [100_000, 100_000]  # 10^10 cells: would allocate ~75 GB at once
+    msg = _error(raw)
+    assert "grid.cells" in msg and "GB" in msg and "material points" in msg
+    raw = _raw("surcharge")
+    raw["bodies"][0]["points_per_cell"] = 10_000  # 10^8 points per cell
+    assert "points_per_cell" in _error(raw)
+    raw = _raw("cylinder")
+    raw.setdefault("method", {})["cmpm"] = {"layers": 10**9}
+    msg = _error(raw)
+    assert "method.cmpm.layers" in msg and "no effect" in msg
+    points, nodes, need = config.estimate_memory(config.resolve(_raw("column")))
+    assert points == 1 * 32 * 4 and nodes == 2 * 33 and 0 < need < 1e8
