@@ -13,7 +13,6 @@ in; it is written next to the results.
 from __future__ import annotations
 
 import math
-import os
 import tomllib
 from collections.abc import Callable
 from pathlib import Path
@@ -21,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from . import limits
 from .constraints import PrescribedDisplacement, SurfaceDisplacement
 from .errors import CmpmInputError, did_you_mean
 from .grid.structured import StructuredGrid
@@ -514,12 +514,6 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
     return case
 
 
-#: rough resident memory per material point and per grid node in a Newton run (state,
-#: interactions with up to 16 nodes, strain operators, the sparse tangent and its factor),
-#: measured on the footing (660 MB at 8.9·10⁴ points, 1.8·10⁵ DOFs)
-BYTES_PER_POINT, BYTES_PER_NODE = 4_000, 20_000
-
-
 def estimate_memory(case: dict[str, Any]) -> tuple[int, int, float]:
     """(material points, grid nodes, bytes) a case will need, from its tables alone."""
     g = case["grid"]
@@ -533,28 +527,20 @@ def estimate_memory(case: dict[str, Any]) -> tuple[int, int, float]:
         cy = max(0, min(ny, round((by1 - y0) / hy)) - max(0, round((by0 - y0) / hy)))
         points += cx * cy * b["points_per_cell"] ** 2
     nodes = (nx + 1) * (ny + 1) + (nx * (ny + 1) + ny * (nx + 1) if g["element"] == "q8" else 0)
-    return points, nodes, float(points * BYTES_PER_POINT + nodes * BYTES_PER_NODE)
-
-
-def _memory_available() -> float:
-    try:
-        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
-        return 16e9
+    return points, nodes, limits.estimate(points, nodes)
 
 
 def _size_limits(case: dict[str, Any]) -> None:
     """Refuse, before anything is allocated, a case that cannot fit in this machine's
     memory (with the estimate), and CMPM layers beyond the grid (they would do nothing)."""
-    points, nodes, need = estimate_memory(case)
-    have = _memory_available()
-    if need > 0.8 * have:
-        raise ConfigError(
-            "grid.cells", case["grid"]["cells"],
-            f"with these bodies gives ~{points:.3g} material points and {nodes:.3g} nodes, "
-            f"an estimated {need / 1e9:.3g} GB, more than this machine's {have / 1e9:.3g} GB "
-            "can hold: use fewer cells or points_per_cell",
+    points, nodes, _ = estimate_memory(case)
+    try:
+        limits.check_memory(
+            points, nodes, "grid.cells", case["grid"]["cells"],
+            "use fewer cells or a smaller points_per_cell",
         )  # fmt: skip
+    except CmpmInputError as exc:
+        raise ConfigError(exc.field, exc.value, exc.allowed) from None
     layers = case["method"]["cmpm"]["layers"]
     most = max(case["grid"]["cells"])
     if layers > most:

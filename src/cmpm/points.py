@@ -11,6 +11,7 @@ from .errors import CmpmInputError, require_int
 from .grid.elements import cell_points
 from .grid.structured import StructuredGrid
 from .kinematics import Kinematics
+from .limits import check_memory
 
 
 @dataclass
@@ -155,6 +156,10 @@ class MaterialPoints:
             cell_ids = np.flatnonzero(inside)
         if cell_ids.size == 0:
             raise CmpmInputError("region", region, "must contain at least one cell centre")
+        check_memory(
+            cell_ids.size * per_cell**2, grid.n_nodes, "points per cell", per_cell,
+            "use fewer points per cell or fewer cells",
+        )  # fmt: skip
         local, w = cell_points(per_cell, placement)
         h = grid.cell_size(cell_ids)  # (n_c, 2)
         ex, ey = cell_ids % grid.nx, cell_ids // grid.nx

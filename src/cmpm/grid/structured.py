@@ -23,6 +23,7 @@ import numpy as np
 
 from .._types import BoolArray, FloatArray, IntArray
 from ..errors import CmpmInputError, require_int
+from ..limits import check_memory
 from .elements import ReferenceElement, get_element
 
 
@@ -103,6 +104,8 @@ class StructuredGrid:
         """Uniform grid over [x0, x1] × [y0, y1] with nx × ny cells of type ``element``."""
         nx = require_int("cells in x (nx)", nx, 1)
         ny = require_int("cells in y (ny)", ny, 1)
+        # 2×2 points per cell is the least a run uses: refuse what cannot fit before allocating
+        check_memory(4 * nx * ny, (nx + 1) * (ny + 1), "grid cells", (nx, ny), "use fewer cells")
         for name, a, b in (("x", x0, x1), ("y", y0, y1)):
             if not (np.isfinite(a) and np.isfinite(b) and b > a):
                 raise CmpmInputError(

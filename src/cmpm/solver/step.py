@@ -61,6 +61,14 @@ class Method:
                 "one linear solve per step is exact only for linear elasticity; material(s) "
                 f"{', '.join(names)} need solution = 'newton'",
             )
+        layers = settings.recovery_options.get("layers")
+        most = max(grid.nx, grid.ny)
+        if isinstance(layers, int) and not isinstance(layers, bool) and layers > most:
+            raise CmpmInputError(
+                "cmpm layers", layers,
+                f"must be at most {most} (the cells across the grid): more layers than cells "
+                "have no effect",
+            )  # fmt: skip
         method = cls(
             settings,
             basis,
