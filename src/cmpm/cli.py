@@ -126,8 +126,16 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--cells-r", type=_int("--cells-r"), default=9)
     c.add_argument("--cells-z", type=_int("--cells-z"), default=1)
     c.add_argument("--solver", choices=["auto", *LINEAR_SOLVERS], default="superlu")
-    c.add_argument("--out", type=Path, default=Path("cmpm-out/cylinder"), help="output folder")
+    c.add_argument(
+        "--out", type=Path, default=Path("cmpm-out/cylinder-benchmark"),
+        help="output folder (default cmpm-out/cylinder-benchmark: not the folder of "
+        "'cmpm run examples/cylinder.toml')",
+    )  # fmt: skip
     c.add_argument("--no-plot", action="store_true", help="skip the PNG figure")
+    c.add_argument(
+        "--overwrite", action="store_true",
+        help="write into a folder that holds files of another kind of run",
+    )  # fmt: skip
     r = sub.add_parser(
         "reproduce",
         help="every result of the CMPM paper: figures, CSV data and report.md",
@@ -323,11 +331,19 @@ def _cmd_cylinder(args: argparse.Namespace) -> int:
         f"integration={case.integration} bc={case.bc} solution={case.solution} "
         f"nu={case.nu} cells {case.cells_r}x{case.cells_z}, {case.steps} steps"
     )
+    out: Path = args.out
+    own = {"points.csv", "summary.json", "cylinder_dsigma_r.png"}
+    foreign = sorted(f.name for f in out.iterdir() if f.name not in own) if out.is_dir() else []
+    if foreign and not args.overwrite:  # e.g. a case-file run's folder: do not mix them
+        raise CmpmInputError(
+            "--out", str(out),
+            f"holds files of another run ({', '.join(foreign[:3])}"
+            f"{', ...' if len(foreign) > 3 else ''}): use another --out or --overwrite",
+        )  # fmt: skip
     run = run_cylinder(case)
     print(f"{'step':>4} {'r_inner':>8} {'RMS err dsr':>12} {'max err dsr':>12}")
     for e in run.errors:
         print(f"{e.step:>4} {e.inner_radius:>8.4f} {e.rms:>12.5f} {e.max:>12.5f}")
-    out: Path = args.out
     header, cols = csv_columns(run)
     write_csv(out / "points.csv", header, cols)
     figure = None

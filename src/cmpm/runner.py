@@ -23,6 +23,7 @@ step 0 in the same folder.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
@@ -557,15 +558,73 @@ def run_case(
     progress: bool | None = None,
     overwrite: bool = False,
 ) -> int:
-    """Run a resolved case into ``out``; returns the exit status (0, or 130 if interrupted)."""
+    """Run a resolved case into ``out``; returns the exit status (0, or 130 if interrupted).
+
+    The folder is locked for the run (``.lock``, an advisory ``flock`` that the system
+    releases if the process dies): a second run, resume or overwrite while this one is
+    live is refused.
+    """
     problem, settings = preflight(case)
+    try:
+        if out.is_symlink() and not out.exists():
+            raise CmpmInputError("output folder", str(out), "is a link to a missing target")
+        if out.exists() and not out.is_dir():
+            raise CmpmInputError("output folder", str(out), "is a file, not a folder")
+        if resume and not out.is_dir():
+            raise CmpmInputError("resume folder", str(out), "does not exist")
+        out.mkdir(parents=True, exist_ok=True)
+        lock = _lock(out)
+    except OSError as exc:  # no permission, a name too long, ...
+        why = exc.strerror or type(exc).__name__
+        raise CmpmInputError("output folder", str(out), f"cannot be used: {why}") from None
+    try:
+        return _run_locked(case, out, problem, settings, resume, progress, overwrite)
+    finally:
+        _unlock(out, lock)
+
+
+def _lock(out: Path) -> int:
+    """Take the folder's run lock; refuse when another live process holds it."""
+    import fcntl
+
+    fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.read(fd, 64).decode(errors="replace").strip() or "another process"
+        os.close(fd)
+        raise CmpmInputError(
+            "output folder", str(out),
+            f"is in use by a live run (pid {holder}): wait for it, stop it, or use another "
+            "--out",
+        ) from None  # fmt: skip
+    os.ftruncate(fd, 0)
+    os.write(fd, str(os.getpid()).encode())
+    return fd
+
+
+def _unlock(out: Path, fd: int) -> None:
+    """Release the run lock and remove its file."""
+    with contextlib.suppress(OSError):
+        (out / LOCK).unlink()
+    os.close(fd)
+
+
+def _run_locked(
+    case: dict[str, Any],
+    out: Path,
+    problem: Problem,
+    settings: Any,
+    resume: bool,
+    progress: bool | None,
+    overwrite: bool,
+) -> int:
     state = None
+    _remove_temporaries(out)  # left by a write a kill interrupted
     if resume and not (out / "checkpoint.npz").exists():
         # stopped before its first checkpoint: nothing to continue, start it again here
         print(f"{out}: no checkpoint yet, restarting from step 0", file=sys.stderr)
-        _clear_run_files(out)
-        resume = False
-        overwrite = True
+        resume, overwrite = False, True
     if resume:
         state = load_checkpoint(out / "checkpoint.npz", problem)
         if state.step >= problem.total_steps and _is_complete(out):
@@ -573,22 +632,15 @@ def run_case(
             return 0
         # otherwise continue; a run killed after its last checkpoint only finishes its tail
     else:
-        try:
-            if out.is_symlink() and not out.exists():
-                raise CmpmInputError("output folder", str(out), "is a link to a missing target")
-            if out.exists() and not out.is_dir():
-                raise CmpmInputError("output folder", str(out), "is a file, not a folder")
-            if out.is_dir() and any(out.iterdir()) and not overwrite:
+        if any(f.name != LOCK for f in out.iterdir()):
+            if not overwrite:
                 raise CmpmInputError(
                     "output folder",
                     str(out),
                     "exists and is not empty: use --resume, --overwrite or another --out",
                 )
-            out.mkdir(parents=True, exist_ok=True)
-            write_atomic(out / "case.resolved.toml", config.dumps(case))
-        except OSError as exc:  # a file, a dangling link, no permission, a name too long
-            why = exc.strerror or type(exc).__name__
-            raise CmpmInputError("output folder", str(out), f"cannot be used: {why}") from None
+            _clear_run_files(out)  # no step file of the previous run stays behind
+        write_atomic(out / "case.resolved.toml", config.dumps(case))
     o = case["output"]
     formats, every, ck_every = o["formats"], o["every"], o["checkpoint_every"]
     bar = Progress(problem.total_steps, progress)
@@ -706,6 +758,7 @@ def run_case(
         "errors": analytic_errors(case, problem, records, final.points),
     }
     # the commit point: status "complete" is written last, after everything it vouches for
+    _remove_temporaries(out)
     write_json(out / "summary.json", summary)
     write_json(out / "status.json", {"status": "complete", "completed_steps": problem.total_steps})
     return 0
@@ -736,6 +789,16 @@ def _is_complete(out: Path) -> bool:
     except (OSError, ValueError):
         return False
     return status.get("status") == "complete" and (out / "summary.json").exists()
+
+
+LOCK = ".lock"
+
+
+def _remove_temporaries(out: Path) -> None:
+    """Temporary files of atomic writes that a kill left behind."""
+    for f in out.glob(".*.tmp"):
+        with contextlib.suppress(OSError):
+            f.unlink()
 
 
 def _clear_run_files(out: Path) -> None:

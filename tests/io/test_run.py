@@ -524,3 +524,46 @@ def test_unusable_inputs_and_output_folders_get_one_line_and_exit_2(tmp_path, ca
         err = capsys.readouterr().err
         assert len(err.strip().splitlines()) == 1 and why in err, err
     assert afile.read_text() == "x"
+
+
+def test_a_live_run_locks_its_folder(tmp_path, capsys):
+    case = _long_case(tmp_path)
+    out = tmp_path / "live"
+    proc = subprocess.Popen(
+        _cmpm("run", str(case), "--out", str(out), "--no-progress"),
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        assert _wait_for_step(out, 2, proc)
+        for argv in (["run", str(case), "--out", str(out), "--overwrite", "--no-progress"],
+                     ["run", "--resume", str(out), "--no-progress"]):  # fmt: skip
+            assert main(argv) == 2
+            err = capsys.readouterr().err
+            assert "in use by a live run" in err and str(proc.pid) in err
+    finally:
+        proc.kill()
+        proc.wait()
+    # the killed run's lock died with it: the folder resumes
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    assert not (out / ".lock").exists() and not list(out.glob(".*.tmp"))
+
+
+def test_overwrite_removes_the_previous_run_and_files_follow_the_umask(tmp_path):
+    case = _short_case(tmp_path)
+    out = tmp_path / "o"
+    assert main(["run", str(case), "--out", str(out), "--no-progress"]) == 0
+    assert (out / "points_00006.csv").exists()
+    (out / ".points_00099.csv.abc.tmp").write_text("left by a kill")
+    (out / "notes.txt").write_text("mine")
+    short = config.loads(case.read_text())
+    short["analysis"]["steps"] = 3
+    case3 = tmp_path / "three.toml"
+    case3.write_text(config.dumps(short))
+    assert main(["run", str(case3), "--out", str(out), "--overwrite", "--no-progress"]) == 0
+    assert not (out / "points_00006.csv").exists() and (out / "points_00003.csv").exists()
+    assert (out / "notes.txt").read_text() == "mine"  # not a file the run wrote
+    assert not list(out.glob(".*.tmp"))
+    mask = os.umask(0)
+    os.umask(mask)
+    mode = (out / "summary.json").stat().st_mode & 0o777
+    assert mode == 0o666 & ~mask

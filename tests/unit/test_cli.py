@@ -189,3 +189,19 @@ def test_the_verbose_flag_is_accepted_before_and_after_the_subcommand():
     assert p.parse_args(["-v", "run", "x.toml"]).verbose
     assert p.parse_args(["run", "x.toml", "-v"]).verbose
     assert not p.parse_args(["run", "x.toml"]).verbose
+
+
+def test_cylinder_command_does_not_mix_its_files_with_another_runs(tmp_path, capsys):
+    from pathlib import Path
+
+    out = tmp_path / "shared"
+    case = Path(__file__).resolve().parents[2] / "examples" / "surcharge.toml"
+    assert main(["run", str(case), "--out", str(out), "--no-progress"]) == 0
+    before = sorted(p.name for p in out.iterdir())
+    assert main(["cylinder", "--steps", "1", "--out", str(out), "--no-plot"]) == 2
+    assert "holds files of another run" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == before  # nothing replaced
+    from cmpm.cli import build_parser
+
+    cyl = build_parser().parse_args(["cylinder"]).out
+    assert cyl != Path("cmpm-out") / "cylinder"  # not `cmpm run examples/cylinder.toml`'s
