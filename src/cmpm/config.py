@@ -452,6 +452,15 @@ def _boundary(path: str, v: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _nonzero_sum(path: str, factors: list[float]) -> None:
+    """The load of a step is its factor over the sum of the factors (the totals of the
+    stage are reached at its end): a zero sum cannot be divided by."""
+    if abs(math.fsum(factors)) <= 1e-12 * max(1.0, max(abs(f) for f in factors)):
+        raise ConfigError(
+            path, factors, "must not sum to zero (each step applies factor / sum of the loads)"
+        )
+
+
 def _stage(path: str, v: dict[str, Any]) -> dict[str, Any]:
     out = table(
         {
@@ -472,6 +481,8 @@ def _stage(path: str, v: dict[str, Any]) -> dict[str, Any]:
         raise ConfigError(
             f"{path}.factors", out["factors"], f"needs one factor per step ({out['steps']})"
         )
+    if "factors" in out and "initial_stress" not in out:
+        _nonzero_sum(f"{path}.factors", out["factors"])
     return out
 
 
@@ -593,6 +604,8 @@ def _consistency(case: dict[str, Any]) -> None:
             raise ConfigError(
                 "analysis.factors", a["factors"], f"needs one factor per step ({steps})"
             )
+        if "factors" in a:
+            _nonzero_sum("analysis.factors", a["factors"])
     (x0, x1), (y0, y1) = g["x"], g["y"]
     if a["kinematics"] == "axisymmetric" and x0 < 0:
         raise ConfigError("grid.x", g["x"], "axisymmetric grids need r >= 0")

@@ -332,3 +332,12 @@ def test_cases_too_large_for_the_machine_are_refused_before_allocating():
     assert "method.cmpm.layers" in msg and "no effect" in msg
     points, nodes, need = config.estimate_memory(config.resolve(_raw("column")))
     assert points == 1 * 32 * 4 and nodes == 2 * 33 and 0 < need < 1e8
+
+
+def test_load_factors_that_sum_to_zero_are_refused():
+    raw = _raw("column")
+    n = raw["analysis"]["steps"]
+    raw["analysis"]["factors"] = [1.0, -1.0] * (n // 2)
+    assert "analysis.factors" in _error(raw) and "sum to zero" in _error(raw)
+    raw["analysis"]["factors"] = [1.0] * n
+    config.resolve(raw)
