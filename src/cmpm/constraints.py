@@ -97,6 +97,7 @@ class Solution:
     n_unknowns : size of the reduced system.
     residual : relative residual of the reduced system.
     ignored_prescribed : number of prescribed DOFs dropped because their node is inactive.
+    dropped_motion : of those, the ones with a non-zero value (a prescribed motion lost).
     """
 
     du: FloatArray
@@ -104,6 +105,7 @@ class Solution:
     n_unknowns: int
     residual: float
     ignored_prescribed: int
+    dropped_motion: int = 0
 
 
 class StepConstraints:
@@ -141,6 +143,8 @@ class StepConstraints:
         fixed[fixed_dofs] = True
         u[fixed_dofs] = fixed_values
         self.ignored_prescribed = int(np.count_nonzero(fixed & ~active))
+        # of those, the ones that moved something: a load lost with its nodes' material
+        self.dropped_motion = int(np.count_nonzero(fixed & ~active & (u != 0.0)))
         fixed &= active
         u[~active] = 0.0
         self.free = np.flatnonzero(active & ~fixed)
@@ -332,5 +336,6 @@ def solve_constrained(
     )
     du = con.expand(v, first=True)
     return Solution(
-        du.reshape(-1, 2), con.active_nodes.copy(), con.free.size, res, con.ignored_prescribed
-    )
+        du.reshape(-1, 2), con.active_nodes.copy(), con.free.size, res, con.ignored_prescribed,
+        con.dropped_motion,
+    )  # fmt: skip

@@ -655,6 +655,7 @@ def _run_locked(
     # the per-step log (Newton history, timings, analytic records) is saved with every
     # checkpoint, so the summary of a resumed run covers all of it
     run_log = read_run_log(out / RUN_LOG, state.step) if state else []
+    warnings: list[str] = []
 
     def on_step(s: StepResult, st: RunState) -> None:
         bad = [
@@ -665,6 +666,14 @@ def _run_locked(
         ]  # fmt: skip
         if bad:  # never written: a NaN in a result file would look like a result
             raise SolverError(f"step {s.step}: non-finite {', '.join(bad)}; nothing written")
+        if s.dropped_motion and not warnings:
+            warnings.append(
+                f"step {s.step}: {s.dropped_motion} prescribed displacement(s) act on grid "
+                "nodes that no longer carry material, so that part of the loading is lost "
+                '(the points moved away): use a surface condition (type = "surface") that '
+                "follows the material"
+            )
+            log.warning("warning: %s", warnings[-1])
         run_log.append(
             {"step": s.step, "load_factor": s.load_factor, "iterations": s.iterations,
              "substeps": s.substeps, "residuals": s.history, "timings": s.timings,
@@ -756,6 +765,7 @@ def _run_locked(
         "newton": [{k: r[k] for k in NEWTON_KEYS if k in r} for r in run_log],
         "timings": [{"step": r["step"], **r.get("timings", {})} for r in run_log],
         "errors": analytic_errors(case, problem, records, final.points),
+        "warnings": warnings,
     }
     # the commit point: status "complete" is written last, after everything it vouches for
     _remove_temporaries(out)

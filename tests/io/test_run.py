@@ -567,3 +567,24 @@ def test_overwrite_removes_the_previous_run_and_files_follow_the_umask(tmp_path)
     os.umask(mask)
     mode = (out / "summary.json").stat().st_mode & 0o777
     assert mode == 0o666 & ~mask
+
+
+def test_a_grid_node_condition_the_points_left_is_a_loud_warning(tmp_path, caplog):
+    # the knon cylinder with its inner displacement on the grid nodes: after the first step
+    # the points have left the first node column and the prescribed motion acts on nothing
+    case = config.loads((ROOT / "examples" / "cylinder.toml").read_text())
+    inner = next(b for b in case["boundary"] if b["type"] == "surface")
+    inner["type"] = "displacement"
+    case["output"]["formats"] = ["csv"]
+    path = tmp_path / "grid_bc.toml"
+    path.write_text(config.dumps(case))
+    out = tmp_path / "o"
+    with caplog.at_level("WARNING"):
+        assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 0
+    warnings = _summary(out)["warnings"]
+    assert len(warnings) == 1 and "no longer carry material" in warnings[0]
+    assert "no longer carry material" in caplog.text
+    ok = tmp_path / "ok"  # with the surface condition nothing is lost
+    assert main(["run", str(ROOT / "examples" / "cylinder.toml"), "--out", str(ok),
+                 "--no-progress"]) == 0  # fmt: skip
+    assert _summary(ok)["warnings"] == []

@@ -70,6 +70,8 @@ class StepResult:
     iterations : Newton iterations (all sub-steps); 1 in paper mode.
     history : relative residual after every iteration.
     substeps : increments the step was done in (> 1 after cut-backs).
+    dropped_motion : prescribed non-zero displacements that acted on nodes without
+        material this step, and so moved nothing (a grid-node condition the points left).
     reactions : (n_node, 2) forces the prescribed-DOF supports exert on the body at the
         end of the step [kN, kN/rad]; ``surface_reactions`` per SurfaceDisplacement the
         (m,) marker forces.  None in paper mode (no equilibrium is formed).
@@ -98,6 +100,7 @@ class StepResult:
     reactions: FloatArray | None = None
     surface_reactions: list[FloatArray] | None = None
     stage: int = 0
+    dropped_motion: int = 0
 
 
 @dataclass
@@ -300,7 +303,7 @@ def newton_increment(
         n, points.position, loc.cell, t.dstrain, t.stress - points.stress, t.stress, du,
         active_nodes.copy(), con.n_unknowns, eq.history[-1], con.ignored_prescribed, start,
         incr, clock.laps, lam, eq.iterations, eq.history, 1, eq.reactions,
-        np.split(eq.multipliers, split) if start else [],
+        np.split(eq.multipliers, split) if start else [], dropped_motion=con.dropped_motion,
     )  # fmt: skip
     return res, _end_state(state, new, start, incr, trac, held_pairs, du, lam)
 
@@ -378,6 +381,7 @@ def _join(a: StepResult, b: StepResult) -> StepResult:
         iterations=a.iterations + b.iterations,
         history=a.history + b.history,
         substeps=a.substeps + b.substeps,
+        dropped_motion=max(a.dropped_motion, b.dropped_motion),
     )
 
 
@@ -426,5 +430,6 @@ def paper_step(
     res = StepResult(
         n, points.position, loc.cell, dstrain, stress - points.stress, stress, sol.du, sol.known,
         sol.n_unknowns, sol.residual, sol.ignored_prescribed, start, incr, clock.laps, lam,
+        dropped_motion=sol.dropped_motion,
     )  # fmt: skip
     return res, _end_state(state, new, start, incr, trac, held_pairs, sol.du, lam)
