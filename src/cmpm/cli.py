@@ -100,15 +100,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="knon stiffness at the points (mp) or Gauss mapping (gauss)",
     )
     c.add_argument(
-        "--cmpm-layers", type=_int("--cmpm-layers"), default=1,
+        "--cmpm-layers", type=_int("--cmpm-layers"), default=None,
         help="CMPM neighbour node layers per side on Q4 grids (C^n)",
     )  # fmt: skip
     c.add_argument(
-        "--cmpm-variant", choices=["lagrange", "blend"], default="lagrange",
+        "--cmpm-variant", choices=["lagrange", "blend"], default=None,
         help="CMPM 1-D form on Q4 grids",
     )  # fmt: skip
     c.add_argument(
-        "--cmpm-q8", choices=["serendipity8", "quartic17"], default="serendipity8",
+        "--cmpm-q8", choices=["serendipity8", "quartic17"], default=None,
         help="CMPM sub-region functions on Q8 grids (quartic17: docs/recovery.md)",
     )  # fmt: skip
     c.add_argument(
@@ -314,16 +314,41 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _no_effect_options(args: argparse.Namespace) -> None:
+    """Refuse a CMPM option given where it does nothing (a flag that silently does not act
+    is a wrong result waiting to be trusted)."""
+    composite = args.recovery in ("cmpm", "dm_cmpm")
+    given = {
+        "--cmpm-layers": args.cmpm_layers, "--cmpm-variant": args.cmpm_variant,
+        "--cmpm-q8": args.cmpm_q8,
+    }  # fmt: skip
+    for flag, value in given.items():
+        if value is None:
+            continue
+        if not composite:
+            raise CmpmInputError(
+                flag, value, f"has no effect with --recovery {args.recovery} (only cmpm, dm_cmpm)"
+            )
+        on_q8 = flag == "--cmpm-q8"
+        if on_q8 != (args.element == "q8"):
+            raise CmpmInputError(
+                flag, value, f"has no effect on a {args.element} grid (it is a "
+                f"{'Q8' if on_q8 else 'Q4'} option)",
+            )  # fmt: skip
+
+
 def _cmd_cylinder(args: argparse.Namespace) -> int:
     from .io import write_csv, write_json
     from .plots import cylinder_profiles, have_matplotlib
     from .problems.cylinder import CylinderCase, csv_columns, run_cylinder
 
+    _no_effect_options(args)
     case = CylinderCase(
         cells_r=args.cells_r, cells_z=args.cells_z, element=args.element, E=args.E, nu=args.nu,
         delta=args.delta, steps=args.steps, stiffness=args.stiffness, recovery=args.recovery,
-        bc=args.bc, solver=args.solver, cmpm_layers=args.cmpm_layers,
-        cmpm_variant=args.cmpm_variant, cmpm_q8=args.cmpm_q8, basis=args.basis,
+        bc=args.bc, solver=args.solver, cmpm_layers=args.cmpm_layers or 1,
+        cmpm_variant=args.cmpm_variant or "lagrange", cmpm_q8=args.cmpm_q8 or "serendipity8",
+        basis=args.basis,
         integration=args.integration, solution=args.solution,
     )  # fmt: skip
     print(

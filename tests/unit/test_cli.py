@@ -205,3 +205,15 @@ def test_cylinder_command_does_not_mix_its_files_with_another_runs(tmp_path, cap
 
     cyl = build_parser().parse_args(["cylinder"]).out
     assert cyl != Path("cmpm-out") / "cylinder"  # not `cmpm run examples/cylinder.toml`'s
+
+
+def test_cmpm_options_that_would_do_nothing_are_refused(tmp_path, capsys):
+    out = str(tmp_path / "o")
+    for argv, why in (
+        (["--cmpm-q8", "quartic17"], "with --recovery standard"),
+        (["--recovery", "cmpm", "--cmpm-q8", "quartic17"], "on a q4 grid"),
+        (["--recovery", "cmpm", "--element", "q8", "--cmpm-layers", "2"], "on a q8 grid"),
+        (["--recovery", "dm", "--cmpm-variant", "blend"], "with --recovery dm"),
+    ):
+        assert main(["cylinder", *argv, "--no-plot", "--out", out]) == 2
+        assert why in capsys.readouterr().err
