@@ -204,6 +204,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="plot the field of one point over the written steps",
     )
     pl.add_argument("--out", type=Path, default=None, help="PNG path (default in the folder)")
+    ex = sub.add_parser(
+        "examples", help="copy the example case files out of the installed package",
+        description="Copy the example case files (examples/*.toml) into DIR.",
+    )  # fmt: skip
+    ex.add_argument("dir", nargs="?", type=Path, default=Path("cmpm-examples"),
+                    help="target folder (default ./cmpm-examples)")  # fmt: skip
+    ex.add_argument("--overwrite", action="store_true", help="replace files already there")
     for sp in sub.choices.values():  # the global flag after the subcommand too
         sp.add_argument(
             "-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
@@ -241,6 +248,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if status == 0:
         print(f"wrote {out} (summary.json)")
     return status
+
+
+def _cmd_examples(args: argparse.Namespace) -> int:
+    from importlib.resources import files
+
+    from .io import write_atomic
+
+    source = files("cmpm") / "examples"
+    cases = sorted((f for f in source.iterdir() if f.name.endswith(".toml")), key=lambda f: f.name)
+    target: Path = args.dir
+    clash = [f.name for f in cases if (target / f.name).exists()]
+    if clash and not args.overwrite:
+        raise CmpmInputError(
+            "dir", str(target), f"already holds {', '.join(clash[:3])}"
+            f"{', ...' if len(clash) > 3 else ''}: use --overwrite or another folder",
+        )  # fmt: skip
+    for f in cases:
+        write_atomic(target / f.name, f.read_text(encoding="utf-8"))
+    print(f"wrote {len(cases)} case files to {target} (run one: cmpm run {target}/column.toml)")
+    return 0
 
 
 def _cmd_lab(args: argparse.Namespace) -> int:
@@ -413,6 +440,8 @@ def _main(argv: Sequence[str] | None = None) -> int:
             return _cmd_plot(args)
         if args.command == "lab":
             return _cmd_lab(args)
+        if args.command == "examples":
+            return _cmd_examples(args)
         if args.command == "compare":
             from .errors import require_int
             from .study import compare, write

@@ -217,3 +217,22 @@ def test_cmpm_options_that_would_do_nothing_are_refused(tmp_path, capsys):
     ):
         assert main(["cylinder", *argv, "--no-plot", "--out", out]) == 2
         assert why in capsys.readouterr().err
+
+
+def test_examples_are_copied_out_of_the_installed_package(tmp_path, capsys):
+    from pathlib import Path
+
+    from cmpm import config
+
+    repo = Path(__file__).resolve().parents[2] / "examples"
+    target = tmp_path / "ex"
+    assert main(["examples", str(target)]) == 0
+    names = sorted(p.name for p in target.glob("*.toml"))
+    assert names == sorted(p.name for p in repo.glob("*.toml")) and len(names) >= 9
+    for n in names:
+        assert (target / n).read_text() == (repo / n).read_text()
+        config.load(target / n)  # each is a valid case as shipped
+    capsys.readouterr()
+    assert main(["examples", str(target)]) == 2  # never over a user's edited copies
+    assert "--overwrite" in capsys.readouterr().err
+    assert main(["examples", str(target), "--overwrite"]) == 0
