@@ -68,6 +68,7 @@ def _version() -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``cmpm`` command."""
+    from .basis import BASES
     from .recovery import RECOVERIES
     from .solver.linear import LINEAR_SOLVERS
 
@@ -83,9 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--element", choices=["q4", "q8"], default="q4")
     c.add_argument("--stiffness", choices=["kconst", "knon"], default="kconst")
     c.add_argument("--recovery", choices=RECOVERIES.names(), default="standard")
-    c.add_argument(
-        "--basis", choices=["standard", "gimp", "cpdi", "cpdi2", "bspline"], default="standard"
-    )
+    c.add_argument("--basis", choices=BASES.names(), default="standard")
     c.add_argument(
         "--solution",
         choices=["paper", "newton"],

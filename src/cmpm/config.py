@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from . import limits
+from .basis import BASES
 from .constraints import PrescribedDisplacement, SurfaceDisplacement
 from .errors import CmpmInputError, did_you_mean
 from .grid.structured import StructuredGrid
@@ -313,7 +314,7 @@ CMPM = table(
 METHOD = table(
     {
         "stiffness": (choice("kconst", "knon"), "kconst"),
-        "basis": (choice("standard", "gimp", "cpdi", "cpdi2", "bspline"), "standard"),
+        "basis": (choice(*BASES.names()), "standard"),
         "recovery": (choice("standard", "cmpm", "dm", "dm_cmpm"), "standard"),
         "integration": (choice("mp", "gauss"), "mp"),
         "rhs": (choice("incremental", "equilibrium"), "incremental"),
@@ -714,8 +715,6 @@ _SETTING_KEYS = {
 
 
 def _method_consistency(case: dict[str, Any]) -> None:
-    from .basis.base import BASES
-
     nonlinear = [m["name"] for m in case["materials"] if m["type"] != "linear_elastic"]
     for k, st in enumerate(case["stages"] or [None]):
         pre = "solver" if st is None or "mode" not in st.get("solver", {}) else (

@@ -80,7 +80,7 @@ def test_dm_forward_map_exact_for_constants_and_interior_linear_biased_at_bounda
     interior = (xn > 0) & (xn < 6)
     assert np.allclose(lin[interior, 0], xn[interior], atol=1e-12)
     bias = np.abs(lin[~interior, 0] - xn[~interior])
-    assert np.all(bias > 0.1)  # pinned: boundary nodes are biased inwards (spec §5.1)
+    assert np.all(bias > 0.1)  # pinned: boundary nodes biased inwards (bases-and-mappings)
 
 
 def test_gauss_mapping_equals_kconst_for_full_cells():
@@ -132,8 +132,8 @@ def test_gauss_mapped_internal_force_of_a_uniform_stress_is_k_times_u(rng):
 
 def test_equilibrium_rhs_with_gauss_mapping_on_the_small_load_column():
     """Pinned: the Gauss-mapped f_int interpolates nodal stresses whose volume-weighted map is
-    biased at the boundary nodes (spec §5.1), so the equilibrium correction costs accuracy:
-    0.7 % against 0.02 % with material-point f_int (docs/bases-and-mappings.md)."""
+    biased at the boundary nodes (docs/bases-and-mappings.md), so the equilibrium correction
+    costs accuracy: 0.7 % against 0.02 % with material-point f_int."""
     from cmpm.problems.column import ColumnCase, run_column
 
     kw = {

@@ -26,7 +26,7 @@ def test_q4_kconst_mp_a_crossing_jump_at_least_5x_smaller(nu):
     a, b = _pair(nu=nu)
     p = mp_a_index(a.case)
     ja, jb = crossing_jump(a, p), crossing_jump(b, p)
-    assert ja.step == jb.step == 5  # crosses during step 4 (spec §6.4)
+    assert ja.step == jb.step == 5  # crosses during step 4 (docs/cylinder.md)
     assert abs(ja.jump) >= 5 * abs(jb.jump), (ja.jump, jb.jump)
 
 
@@ -48,7 +48,7 @@ def test_q8_kconst_cmpm_accurate_every_step(nu):
 @pytest.mark.xfail(
     strict=True,
     reason="standard Q8 at the reduced Gauss points is superconvergent in step 1 (error ~2e-5); "
-    "the paper's 8-node sub-region serendipity (spec A3) is not, so 'CMPM <= 2x standard' "
+    "the paper's 8-node sub-region serendipity (docs/recovery.md) is not, so 'CMPM <= 2x standard' "
     "fails in steps 1 and 3 (docs/recovery.md)",
 )
 @pytest.mark.parametrize("nu", [0.35, 0.49])
@@ -70,7 +70,7 @@ def test_knon_error_is_not_removed_by_cmpm(nu):
 
 @pytest.mark.parametrize("nu", [0.35, 0.49])
 def test_q8_kconst_quartic17_beats_standard_after_step_1(nu):
-    """spec A3: 17-node quartic sub-regions.  Steps 2-5: >= 10x smaller error than standard
+    """docs/recovery.md: 17-node quartic sub-regions.  Steps 2-5: >= 10x smaller error than standard
     Q8; step 1 (points at the reduced Gauss points, standard superconvergent): both < 5e-5."""
     a, b = _pair(nu=nu, element="q8", cells_z=2, cmpm_q8="quartic17")
     assert b.errors[0].rms < 5e-5 and a.errors[0].rms < 5e-5

@@ -74,7 +74,7 @@ def test_knon_surface_condition_follows_the_material(nu, element, cells_z):
 
 
 def test_knon_grid_condition_loses_the_load_once_column_one_is_empty():
-    """The documented failure of the grid-node condition with knon (spec §2.5)."""
+    """The documented failure of the grid-node condition with knon (docs/algorithm.md)."""
     run = run_cylinder(CylinderCase(stiffness="knon", bc="grid", nu=0.49))
     last = run.result.steps[-1]
     assert np.all(last.cell % 9 != 0) and last.ignored_prescribed > 0

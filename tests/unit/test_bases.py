@@ -1,4 +1,4 @@
-"""Properties of every registered basis (spec §5.3; P20 bases)."""
+"""Properties of every registered basis (docs/bases-and-mappings.md; P20 bases)."""
 
 import numpy as np
 import pytest
@@ -7,7 +7,7 @@ from cmpm import MaterialPoints, StructuredGrid, get_kinematics
 from cmpm.basis import BASES, get_basis
 from cmpm.errors import CmpmInputError
 
-Q4_BASES = ["standard", "gimp", "cpdi", "bspline"]
+Q4_BASES = ["standard", "gimp", "cpgimp", "cpdi", "bspline"]
 
 
 def _grid(nx=6, ny=5):
@@ -266,3 +266,14 @@ def test_cpdi2_advects_corners_with_a_linear_field_exactly(rng):
 
     wf, _, _ = quad_weights(new.corners)
     assert np.allclose(new.position, np.einsum("pc,pck->pk", wf, new.corners))
+
+
+def test_contiguous_gimp_domains_follow_the_stretch_and_ugimp_domains_do_not():
+    dom = np.zeros((3, 2, 2))
+    dom[:, 0, 0], dom[:, 1, 1] = 0.3, 0.2
+    grad = np.zeros((3, 2, 2))
+    grad[:, 0, 0], grad[:, 1, 1] = 0.01, -0.02  # Δu gradient: stretch x, compress y
+    cp = get_basis("cpgimp").update_domain(dom, grad)
+    assert np.allclose(cp[:, 0, 0], 0.3 * 1.01) and np.allclose(cp[:, 1, 1], 0.2 * 0.98)
+    assert np.array_equal(get_basis("gimp").update_domain(dom, grad), dom)
+    assert get_basis("cpgimp").name == "cpgimp"

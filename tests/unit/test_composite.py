@@ -1,4 +1,4 @@
-"""Properties of the CMPM composite functions (spec §4.3-4.5)."""
+"""Properties of the CMPM composite functions (docs/recovery.md)."""
 
 import numpy as np
 import pytest
@@ -20,7 +20,7 @@ def _grid(nx, ny, element):
 
 
 def _uniform(nx, ny, element):
-    # uniform, non-square cells: the structured grids of spec §4.5
+    # uniform, non-square cells: the structured grids of docs/recovery.md
     return StructuredGrid.rectangle(0.2, 0.2 + 1.3 * nx, -1.0, -1.0 + 0.7 * ny, nx, ny, element)
 
 
@@ -115,7 +115,7 @@ def test_q8_documented_values_at_own_nodes(nx, ny):
     own = vals[np.arange(len(x)), g.cells.ravel()]
     allowed = np.array([0.0, 0.5, 0.75, 1.0])
     assert np.all(np.min(np.abs(own[:, None] - allowed), axis=1) < 1e-12)
-    if nx >= 3 and ny >= 3:  # an interior cell: corners 3/4, own mid-sides 0 (spec §4.4)
+    if nx >= 3 and ny >= 3:  # an interior cell: corners 3/4, own mid-sides 0 (docs/recovery.md)
         c = g.nx + 1
         assert np.allclose(own[8 * c : 8 * c + 4], 0.75)
         assert np.allclose(own[8 * c + 4 : 8 * c + 8], 0.0)
@@ -246,7 +246,7 @@ def test_node_set_follows_the_cell():
 
 
 def test_lagrange_1d_closed_forms():
-    # spec §4.1: middle element on ξ nodes -3, -1, 1, 3
+    # docs/recovery.md: middle element on ξ nodes -3, -1, 1, 3
     xi = np.linspace(-1, 1, 7)
     nodes = np.tile([-3.0, -1.0, 1.0, 3.0], (7, 1))
     L, _ = lagrange_1d(nodes, np.ones_like(nodes, bool), xi)

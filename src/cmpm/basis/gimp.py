@@ -151,3 +151,11 @@ class GIMP(DomainMixin):
         out[:, 0] *= (1.0 + grad[:, 0, 0])[:, None]
         out[:, 1] *= (1.0 + grad[:, 1, 1])[:, None]
         return out
+
+
+def _contiguous_gimp(**kwargs: object) -> GIMP:
+    return GIMP(contiguous=True, name="cpgimp", **kwargs)  # type: ignore[arg-type]
+
+
+#: contiguous GIMP: the point domains stretch with the normal strains of every step
+BASES.register("cpgimp")(_contiguous_gimp)
