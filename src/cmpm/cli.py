@@ -202,6 +202,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="POINT",
         help="plot the field of one point over the written steps",
     )
+    pl.add_argument("--at", type=_float("--at"), default=None,
+                    help="the other coordinate of the profile's line of points (default: "
+                         "the middle line)")  # fmt: skip
+    pl.add_argument("--map", action="store_true",
+                    help="a 2-D map: the points coloured by the field, over the grid")  # fmt: skip
     pl.add_argument("--out", type=Path, default=None, help="PNG path (default in the folder)")
     ex = sub.add_parser(
         "examples", help="copy the example case files out of the installed package",
@@ -299,7 +304,10 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     if not have_matplotlib():
         print("cmpm: error: plot needs matplotlib: pip install 'cmpm[plot]'", file=sys.stderr)
         return EXIT_USER_ERROR
-    path = run_plot(args.folder, args.field, args.along, args.step, args.history, args.out)
+    path = run_plot(
+        args.folder, args.field, args.along, args.step, args.history, args.out, args.at,
+        args.map,
+    )  # fmt: skip
     print(f"wrote {path}")
     return 0
 

@@ -90,6 +90,19 @@ def cylinder_profiles(run: Any, path: str | os.PathLike[str]) -> Path | None:
     return save_figure(fig, path)
 
 
+def field_unit(name: str) -> str:
+    """The unit of a point-table column, for axis labels (strains and state: "-")."""
+    if name.startswith("sigma") or name in ("p", "q"):
+        return "kPa"
+    if name in ("x", "y", "r", "z") or name.startswith("u_"):
+        return "m"
+    if name == "volume":
+        return "m³ (per radian in axisymmetry)"
+    if name == "mass":
+        return "t"
+    return "-"
+
+
 def run_plot(
     folder: Path,
     field: str | None = None,
@@ -97,8 +110,13 @@ def run_plot(
     step: int | None = None,
     history: int | None = None,
     out: Path | None = None,
+    at: float | None = None,
+    field_map: bool = False,
 ) -> Path:
-    """Profile of a field along x or y at one step, or the history of one point (``cmpm plot``)."""
+    """A profile of a field along x or y at one step (on one line of points: the row or
+    column nearest ``at``, default the middle one), a 2-D map of it (``field_map``: the
+    points coloured by the field over the grid), or the history of one point
+    (``cmpm plot``)."""
     import csv
 
     from .errors import CmpmInputError
@@ -118,13 +136,14 @@ def run_plot(
     first = read(files[-1])
     names = list(first)
     coords = names[1:3]
-    field = field or names[3]
+    field = field or names[3 + 2 * ("u_x" in first)]  # the first stress
     if field not in first:
         from .errors import did_you_mean
 
         raise CmpmInputError(
             "--field", field, f"must be one of {', '.join(names[3:])}{did_you_mean(field, names)}"
         )
+    label = f"{field} [{field_unit(field)}]"
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     if history is not None:
@@ -133,21 +152,77 @@ def run_plot(
             raise CmpmInputError("--history", history, f"point ids are 0..{len(first[field]) - 1}")
         ax.plot(steps, [d[field][history] for d in series], "o-")
         ax.set_xlabel("step")
+        ax.set_ylabel(label)
         ax.set_title(f"{field} of point {history}")
         target = out or Path(folder) / f"history_{field}_{history}.png"
-    else:
-        n = steps[-1] if step is None else step
-        if n not in steps:
-            raise CmpmInputError("--step", n, f"written steps are {steps}")
-        d = read(files[steps.index(n)])
-        c = coords[0 if (along or "x") == "x" else 1]
-        if along is None:  # the longer direction
-            c = coords[int(np.ptp(d[coords[1]]) > np.ptp(d[coords[0]]))]
-        o = np.argsort(d[c], kind="stable")
-        ax.plot(d[c][o], d[field][o], "o-", ms=3, lw=0.8)
-        ax.set_xlabel(f"{c} [m]")
+        ax.grid(alpha=0.3)
+        return save_figure(fig, target)
+    n = steps[-1] if step is None else step
+    if n not in steps:
+        raise CmpmInputError("--step", n, f"written steps are {steps}")
+    d = read(files[steps.index(n)])
+    if field_map:
+        _draw_grid(ax, Path(folder))
+        sc = ax.scatter(d[coords[0]], d[coords[1]], c=d[field], s=12, cmap="viridis")
+        fig.colorbar(sc, ax=ax, label=label)
+        ax.set_xlabel(f"{coords[0]} [m]")
+        ax.set_ylabel(f"{coords[1]} [m]")
+        ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(f"{field} after step {n}")
-        target = out or Path(folder) / f"profile_{field}_{n:05d}.png"
-    ax.set_ylabel(field)
+        return save_figure(fig, out or Path(folder) / f"map_{field}_{n:05d}.png")
+    line, c, other, nearest, n_lines = profile_line(d, coords, along, at)
+    o = np.argsort(d[c][line], kind="stable")
+    ax.plot(d[c][line][o], d[field][line][o], "o-", ms=3, lw=0.8)
+    ax.set_xlabel(f"{c} [m]")
+    ax.set_ylabel(label)
+    where_txt = f" on the line that started at {other} = {nearest:.4g} m" if n_lines > 1 else ""
+    ax.set_title(f"{field} after step {n}{where_txt}")
+    target = out or Path(folder) / f"profile_{field}_{n:05d}.png"
     ax.grid(alpha=0.3)
     return save_figure(fig, target)
+
+
+def profile_line(
+    d: dict[str, np.ndarray], coords: list[str], along: str | None, at: float | None
+) -> tuple[np.ndarray, str, str, float, int]:
+    """The points of one line for a profile: (mask, coordinate along, the other coordinate,
+    the line's starting value of it, number of lines).  The line is the row (``along`` x) or
+    column of points that started nearest ``at`` (default: the middle one) — the initial
+    coordinate x − u is used, since moved points no longer share the current one.
+    ``along`` None: the longer direction of the point cloud."""
+    from .errors import CmpmInputError
+
+    k = 0 if (along or "x") == "x" else 1
+    if along is None:
+        k = int(np.ptp(d[coords[1]]) > np.ptp(d[coords[0]]))
+    c, other = coords[k], coords[1 - k]
+    u_other = "u_" + ("x" if k == 1 else "y")
+    start = d[other] - d[u_other] if u_other in d else d[other]
+    scale = max(float(np.ptp(start)), 1.0)
+    levels = np.unique(np.round(start / scale, 9)) * scale
+    if at is not None and not levels.min() - 1e-9 * scale <= at <= levels.max() + 1e-9 * scale:
+        raise CmpmInputError(
+            "--at", at, f"must lie within the points' {other} range [{levels.min():g}, "
+            f"{levels.max():g}]",
+        )  # fmt: skip
+    where = float(np.median(levels)) if at is None else float(at)
+    nearest = float(levels[np.argmin(np.abs(levels - where))])
+    gap = float(np.min(np.diff(levels))) if levels.size > 1 else 1.0
+    return np.abs(start - nearest) <= 0.25 * gap, c, other, nearest, int(levels.size)
+
+
+def _draw_grid(ax: Any, folder: Path) -> None:
+    """The background grid of the run (from its resolved case), in light lines."""
+    from . import config
+    from .errors import CmpmInputError
+
+    try:
+        case = config.load(folder / "case.resolved.toml")
+    except CmpmInputError:  # not a case-file run (no resolved case): no grid lines
+        return
+    g = case["grid"]
+    (x0, x1), (y0, y1), (nx, ny) = g["x"], g["y"], g["cells"]
+    for x in np.linspace(x0, x1, nx + 1):
+        ax.plot([x, x], [y0, y1], color="0.85", lw=0.5, zorder=0)
+    for y in np.linspace(y0, y1, ny + 1):
+        ax.plot([x0, x1], [y, y], color="0.85", lw=0.5, zorder=0)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cmpm import config
+from cmpm import CmpmInputError, config
 from cmpm.cli import main
 from cmpm.runner import load_checkpoint
 
@@ -588,3 +588,27 @@ def test_a_grid_node_condition_the_points_left_is_a_loud_warning(tmp_path, caplo
     assert main(["run", str(ROOT / "examples" / "cylinder.toml"), "--out", str(ok),
                  "--no-progress"]) == 0  # fmt: skip
     assert _summary(ok)["warnings"] == []
+
+
+def test_plot_takes_one_line_of_a_2d_cloud_and_draws_maps(tmp_path, capsys, rng):
+    from cmpm.plots import field_unit, profile_line
+
+    # a 6×4 lattice of points, moved by a small random displacement
+    x0, y0 = np.meshgrid(np.arange(6) * 0.5 + 0.25, np.arange(4) * 0.5 + 0.25)
+    u = rng.normal(scale=1e-3, size=(2, 24))
+    d = {"x": x0.ravel() + u[0], "y": y0.ravel() + u[1], "u_x": u[0], "u_y": u[1]}
+    line, c, other, start, n = profile_line(d, ["x", "y"], "x", 0.8)
+    assert (c, other, n) == ("x", "y", 4) and start == pytest.approx(0.75)
+    assert line.sum() == 6 and np.allclose(y0.ravel()[line], 0.75)  # one row, not a zig-zag
+    line, c, *_ = profile_line(d, ["x", "y"], None, None)
+    assert c == "x" and line.sum() == 6  # the longer direction, the middle row
+    with pytest.raises(CmpmInputError, match="--at"):
+        profile_line(d, ["x", "y"], "x", 9.0)
+    assert field_unit("sigma_yy") == "kPa" and field_unit("u_x") == "m"
+    assert field_unit("eps_q") == "-"
+    out = tmp_path / "s"
+    assert main(["run", str(ROOT / "examples" / "surcharge.toml"), "--out", str(out),
+                 "--no-progress"]) == 0  # fmt: skip
+    assert main(["plot", str(out), "--field", "sigma_yy", "--map"]) == 0
+    assert list(out.glob("map_sigma_yy_*.png"))
+    assert main(["plot", str(out), "--field", "sigma_yy", "--along", "y", "--at", "99"]) == 2
