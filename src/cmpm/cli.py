@@ -78,7 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     c = sub.add_parser(
         "cylinder",
-        help="thick-walled cylinder with prescribed inner displacement vs Lamé (P17 §4.2)",
+        help="thick-walled cylinder with prescribed inner displacement vs Lamé "
+        "(González Acosta et al. 2017)",
         description="Thick-walled cylinder (ri 0.5 m, re 1.1 m, E 2500 kPa) against Lamé.",
     )
     c.add_argument("--element", choices=["q4", "q8"], default="q4")
@@ -138,7 +139,8 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser(
         "reproduce",
         help="every result of the CMPM paper: figures, CSV data and report.md",
-        description="Run all cylinder cases of P17 (element x stiffness x recovery x nu).",
+        description="Run all cylinder cases of González Acosta et al. (2017) "
+        "(element x stiffness x recovery x nu).",
     )
     r.add_argument("--out", type=Path, default=Path("cmpm-out/reproduce"), help="output folder")
     r.add_argument("--steps", type=_int("--steps"), default=5)

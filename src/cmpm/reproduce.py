@@ -190,7 +190,7 @@ def _fig2(out: Path, plt: Any) -> list[str]:
             ax.set_ylabel("Δσ_r after step 1 [kPa]")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7)
-    fig.suptitle("Fig. 2: stress inside the cells after one step (P17 §2)")
+    fig.suptitle("Fig. 2 of González Acosta et al. (2017): stress inside the cells after one step")
     save_figure(fig, out / "fig2_in_cell_stress.png")
     write_csv(
         out / "fig2_in_cell_stress.csv",
