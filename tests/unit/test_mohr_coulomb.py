@@ -95,18 +95,25 @@ CASES = [(name, r) for name in MODELS for r in ("main", "edge12", "edge23", "ape
 @pytest.mark.parametrize(("name", "region"), CASES)
 def test_return_lands_on_the_constructed_stress_with_the_flow_rule(name, region, rng):
     m = MODELS[name]
-    target, trial, mult, flows = _targets(m, region, rng)
+    _check_return(m, *_targets(m, region, rng), rng)
+
+
+def _check_return(m, target, trial, mult, flows, rng):
+    """The trial (sorted principal values, placed in random slots and rotated) returns to
+    ``target``, with plastic strain Σ Δγ_i N_i (flow rule, dilatancy exact; skipped when
+    ``mult`` is None), κ of that plastic strain, and the tangent of central differences."""
     slots_t, c, s = _to_slots(trial, rng)
     sig_n = principal.recompose(slots_t, c, s)
     state = m.initial_state(sig_n.shape[0])
     new, st, D = m.update(sig_n, np.zeros_like(sig_n), state)
     got = np.sort(principal.decompose(new)[0], axis=1)[:, ::-1]
     assert np.allclose(got, target, atol=1e-9 * np.abs(target).max())
-    dep = np.sort(principal.decompose(_tensor_shear(st["eps_p"]))[0], axis=1)[:, ::-1]
-    if mult is not None:  # plastic strain = Σ Δγ_i N_i (dilatancy exact)
+    if mult is not None:
+        dep = np.sort(principal.decompose(_tensor_shear(st["eps_p"]))[0], axis=1)
         expect = sum(mult[:, i : i + 1] * f for i, f in enumerate(flows))
-        assert np.allclose(np.sort(dep, axis=1), np.sort(expect, axis=1), atol=1e-12)
-    # the consistent tangent against central differences
+        assert np.allclose(dep, np.sort(expect, axis=1), atol=1e-12)
+        dev = expect - expect.mean(axis=1, keepdims=True)
+        assert np.allclose(st["eps_q"], np.sqrt(2 / 3) * np.linalg.norm(dev, axis=1), rtol=1e-10)
     fd = fd_tangent(m, sig_n, np.zeros_like(sig_n), state)
     assert np.abs(D - fd).max() < 1e-6 * np.abs(m.elastic_tangent()).max()
 
@@ -334,20 +341,7 @@ CUTOFF_REGIONS = ["tension", "tension_edge", "tension_apex", "mc_tension",
 @pytest.mark.parametrize("name", list(CUTOFF_MODELS))
 def test_tension_cutoff_returns_to_the_constructed_stress_with_its_tangent(name, region, rng):
     m = CUTOFF_MODELS[name]
-    target, trial, mult, flows = _cutoff_targets(m, region, rng)
-    slots_t, c, s = _to_slots(trial, rng)
-    sig_n = principal.recompose(slots_t, c, s)
-    state = m.initial_state(sig_n.shape[0])
-    new, st, D = m.update(sig_n, np.zeros_like(sig_n), state)
-    got = np.sort(principal.decompose(new)[0], axis=1)[:, ::-1]
-    assert np.allclose(got, target, atol=1e-9 * np.abs(target).max())
-    dep = np.sort(principal.decompose(_tensor_shear(st["eps_p"]))[0], axis=1)
-    expect = sum(mult[:, i : i + 1] * f for i, f in enumerate(flows))
-    assert np.allclose(dep, np.sort(expect, axis=1), atol=1e-12)  # the flow rule, exactly
-    dev = expect - expect.mean(axis=1, keepdims=True)
-    assert np.allclose(st["eps_q"], np.sqrt(2 / 3) * np.linalg.norm(dev, axis=1), rtol=1e-10)
-    fd = fd_tangent(m, sig_n, np.zeros_like(sig_n), state)
-    assert np.abs(D - fd).max() < 1e-6 * np.abs(m.elastic_tangent()).max()
+    _check_return(m, *_cutoff_targets(m, region, rng), rng)
 
 
 @pytest.mark.parametrize("name", list(CUTOFF_MODELS))
