@@ -8,8 +8,9 @@ is written last, after ``summary.json``: it is the run's commit point):
 * ``points_NNNNN.vtu``, ``grid_NNNNN.vtu`` and ``points.pvd``, ``grid.pvd`` (``vtu`` format,
   needs ``meshio``) — for ParaView;
 * ``checkpoint.npz`` — the state after the last checkpointed step;
-* ``run_log.json`` — per step: Newton history, timings, the analytic record (saved just
-  before each checkpoint, so a resumed run's summary covers every step);
+* ``run_log.jsonl`` — a line per step: Newton history, timings, the analytic record
+  (appended every step and synced before each checkpoint, so a resumed run's summary
+  covers every step);
 * ``status.json`` — ``running`` / ``interrupted`` / ``failed`` / ``complete``;
 * ``summary.json`` — steps, timings and, for cases with ``[analytic]``, the errors.
 
@@ -655,6 +656,9 @@ def _run_locked(
     # the per-step log (Newton history, timings, analytic records) is saved with every
     # checkpoint, so the summary of a resumed run covers all of it
     run_log = read_run_log(out / RUN_LOG, state.step) if state else []
+    # appended one line per step; the steps after the checkpoint are redone, so drop them
+    write_atomic(out / RUN_LOG, "".join(json.dumps(r, default=_jsonable) + "\n" for r in run_log))
+    log_file = open(out / RUN_LOG, "a", encoding="utf-8")  # noqa: SIM115 - closed below
     warnings: list[str] = []
 
     def on_step(s: StepResult, st: RunState) -> None:
@@ -679,6 +683,7 @@ def _run_locked(
              "substeps": s.substeps, "residuals": s.history, "timings": s.timings,
              "analytic": step_record(case, problem, s)}
         )  # fmt: skip
+        log_file.write(json.dumps(run_log[-1], default=_jsonable) + "\n")
         reaction_rows.extend(reaction_table(groups[s.stage], s))
         last = s.step == problem.total_steps
         if s.step % every == 0 or last:
@@ -702,7 +707,8 @@ def _run_locked(
                 out / "reactions.csv", REACTION_HEADER, list(zip(*reaction_rows, strict=True))
             )
         if s.step % ck_every == 0 or last:
-            write_json(out / RUN_LOG, run_log)  # before the checkpoint that it must cover
+            log_file.flush()  # before the checkpoint that it must cover
+            os.fsync(log_file.fileno())
             save_checkpoint(out / "checkpoint.npz", st)
             last_state["state"] = st
         now = time.perf_counter()
@@ -747,6 +753,8 @@ def _run_locked(
             {"status": "failed", "message": str(exc), "completed_steps": cp.step if cp else 0},
         )
         raise
+    finally:
+        log_file.close()
     bar.close()
     final = last_state.get("final") or state
     assert final is not None
@@ -774,22 +782,38 @@ def _run_locked(
     return 0
 
 
-RUN_LOG = "run_log.json"
+RUN_LOG = "run_log.jsonl"
 NEWTON_KEYS = ("step", "load_factor", "iterations", "substeps", "residuals")
 
 
+def _jsonable(o: Any) -> Any:
+    if isinstance(o, np.integer | np.floating):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
+
+
 def read_run_log(path: Path, up_to: int) -> list[dict[str, Any]]:
-    """The per-step log of the steps up to ``up_to`` (the checkpoint being resumed)."""
+    """The per-step log (one JSON object per line) of the steps up to ``up_to`` (the
+    checkpoint being resumed); a line a kill cut short is skipped."""
     if not path.exists():
         return []
+    rows: list[dict[str, Any]] = []
     try:
-        rows = json.loads(path.read_text())
+        lines = path.read_text(encoding="utf-8").splitlines()
     except (OSError, ValueError):
         log.warning("%s is unreadable: the summary will cover the resumed steps only", path)
         return []
-    if not isinstance(rows, list):
-        return []
-    return [r for r in rows if isinstance(r, dict) and int(r.get("step", 0)) <= up_to]
+    for line in lines:
+        try:
+            r = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(r, dict) and isinstance(r.get("step"), int) and r["step"] <= up_to:
+            rows.append(r)
+    last: dict[int, dict[str, Any]] = {r["step"]: r for r in rows}  # a redone step: the last
+    return [last[k] for k in sorted(last)]
 
 
 def _is_complete(out: Path) -> bool:
