@@ -612,3 +612,18 @@ def test_plot_takes_one_line_of_a_2d_cloud_and_draws_maps(tmp_path, capsys, rng)
     assert main(["plot", str(out), "--field", "sigma_yy", "--map"]) == 0
     assert list(out.glob("map_sigma_yy_*.png"))
     assert main(["plot", str(out), "--field", "sigma_yy", "--along", "y", "--at", "99"]) == 2
+
+
+def test_a_run_log_line_cut_short_by_a_kill_is_skipped_on_resume(tmp_path, monkeypatch):
+    case = _short_case(tmp_path)
+    out = tmp_path / "o"
+    real = _interrupt_after(monkeypatch, 3)
+    assert main(["run", str(case), "--out", str(out), "--no-progress"]) == 130
+    monkeypatch.setattr("cmpm.runner.steps", real)
+    with open(out / "run_log.jsonl", "a") as fh:
+        fh.write('{"step": 4, "iterations": ')  # the kill cut the line
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    steps = [r["step"] for r in _summary(out)["newton"]]
+    assert steps == list(range(1, 7))
+    lines = (out / "run_log.jsonl").read_text().splitlines()
+    assert [json.loads(x)["step"] for x in lines] == list(range(1, 7))
