@@ -20,6 +20,7 @@ import numpy as np
 
 from .._types import FloatArray
 from ..constraints import PrescribedDisplacement, SurfaceDisplacement
+from ..errors import CmpmInputError
 from ..grid.structured import StructuredGrid
 from ..io import write_csv
 from ..kinematics import get_kinematics
@@ -52,7 +53,7 @@ def prandtl_extent(phi: float, B: float = 1.0) -> tuple[float, float]:
     theta = np.linspace(0.0, np.pi / 2, 2001)
     r = r0 * np.exp(theta * np.tan(f))
     ang = a + theta  # spiral rays from the footing edge, measured below the horizontal
-    depth = float(np.max(r * np.sin(-ang + np.pi)))  # deepest point of the spiral
+    depth = float(np.max(r * np.sin(ang)))  # the deepest point of the spiral
     x = 0.5 * B + 2.0 * r[-1] * np.cos(np.pi / 4 - f / 2)
     return float(x), depth
 
@@ -76,7 +77,7 @@ def footing_base(
     Gauss points, which vanishes with h.
     """
     if kind not in BASES:
-        raise ValueError(f"footing base must be one of {', '.join(BASES)}, got {kind!r}")
+        raise CmpmInputError("base", kind, f"must be one of {', '.join(BASES)}")
     span = np.ptp(grid.nodes[:, 1])
     if kind == "nodes":
         ground = grid.nodes[np.abs(grid.nodes[:, 1]) < 1e-9 * span, 0]
