@@ -41,22 +41,58 @@ class Factorization:
     shape : the matrix shape.
     """
 
-    def __init__(self, K: sp.csr_matrix, name: str, symmetric: bool, apply: Callable[..., Any]):
+    def __init__(
+        self,
+        K: sp.csr_matrix,
+        name: str,
+        symmetric: bool,
+        apply: Callable[..., Any],
+        fallback: bool = False,
+    ):
         self.K = K
         self.name = name
         self.symmetric = symmetric
         self.shape = K.shape
         self._apply = apply
+        self._fallback = fallback  # chosen by "auto": an iterative failure falls back
 
     def solve(self, f: FloatArray) -> tuple[FloatArray, float]:
-        """u with K u = f and the relative residual ‖K u − f‖ / ‖f‖ (checked, see module)."""
-        u = np.asarray(self._apply(f))
-        norm_f = float(np.linalg.norm(f))
-        r = float(np.linalg.norm(self.K @ u - f))
-        res = r / norm_f if norm_f > 0 else r
+        """u with K u = f and the relative residual ‖K u − f‖ / ‖f‖ (checked, see module).
+
+        A solver that ``auto`` chose and that fails here (an iterative solve that stalls,
+        non-finite values) is replaced by SuperLU for this matrix, said once in the log:
+        ``auto`` never leaves a solve to a solver that failed on it."""
+        u, res = self._try(f)
+        if (
+            self._fallback
+            and self.name != "superlu"
+            and not (np.isfinite(res) and res <= RESIDUAL_LIMIT)
+        ):
+            _warn_fallback(self.name, res)
+            self.name, self._apply = "superlu", _superlu(self.K, self.symmetric, None, 0.0)
+            self._fallback = False
+            u, res = self._try(f)
         if not np.all(np.isfinite(u)):
             raise SolverError(f"solver {self.name!r} returned non-finite values (singular system?)")
         return u, res
+
+    def _try(self, f: FloatArray) -> tuple[FloatArray, float]:
+        u = np.asarray(self._apply(f))
+        norm_f = float(np.linalg.norm(f))
+        r = float(np.linalg.norm(self.K @ u - f)) if np.all(np.isfinite(u)) else np.inf
+        return u, (r / norm_f if norm_f > 0 else r)
+
+
+_WARNED: set[str] = set()
+
+
+def _warn_fallback(name: str, res: float) -> None:
+    if name not in _WARNED:  # once per solver and process
+        _WARNED.add(name)
+        log.warning(
+            "solver %r (chosen by auto) left a relative residual of %.1e: using superlu for "
+            "this matrix and any other it fails on", name, res,
+        )  # fmt: skip
 
 
 def _superlu(K: sp.csr_matrix, symmetric: bool, modes: FloatArray | None, tol: float) -> Any:
@@ -166,7 +202,8 @@ def factorize(
         log.info("solver %r needs a symmetric matrix: using superlu for this one", name)
         name = "superlu"
     A = sp.csr_matrix(K)
-    return Factorization(A, name, symmetric, LINEAR_SOLVERS[name](A, symmetric, modes, tolerance))
+    apply = LINEAR_SOLVERS[name](A, symmetric, modes, tolerance)
+    return Factorization(A, name, symmetric, apply, fallback=solver == "auto")
 
 
 def check_residual(name: str, res: float, tolerance: float) -> None:
