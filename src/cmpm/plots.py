@@ -172,7 +172,11 @@ def run_plot(
         return save_figure(fig, out or Path(folder) / f"map_{field}_{n:05d}.png")
     line, c, other, nearest, n_lines = profile_line(d, coords, along, at)
     o = np.argsort(d[c][line], kind="stable")
-    ax.plot(d[c][line][o], d[field][line][o], "o-", ms=3, lw=0.8)
+    ax.plot(d[c][line][o], d[field][line][o], "o-", ms=3, lw=0.8, label="material points")
+    exact = _exact_profile(Path(folder), d, coords, field)
+    if exact is not None:
+        ax.plot(d[c][line][o], exact[line][o], "k--", lw=1.0, label=exact_label(folder))
+        ax.legend(fontsize=8)
     ax.set_xlabel(f"{c} [m]")
     ax.set_ylabel(label)
     where_txt = f" on the line that started at {other} = {nearest:.4g} m" if n_lines > 1 else ""
@@ -209,6 +213,35 @@ def profile_line(
     nearest = float(levels[np.argmin(np.abs(levels - where))])
     gap = float(np.min(np.diff(levels))) if levels.size > 1 else 1.0
     return np.abs(start - nearest) <= 0.25 * gap, c, other, nearest, int(levels.size)
+
+
+def exact_label(folder: Path) -> str:
+    """The legend entry of the analytic curve."""
+    from . import config
+
+    return f"exact ({config.load(Path(folder) / 'case.resolved.toml')['analytic']['solution']})"
+
+
+def _exact_profile(
+    folder: Path, d: dict[str, np.ndarray], coords: list[str], field: str
+) -> np.ndarray | None:
+    """The case's closed-form value of ``field`` at the table's points, when the run folder
+    holds a case with a field solution for it (``runner.exact_stress``), else None."""
+    from . import config
+    from .errors import CmpmInputError
+    from .runner import exact_stress
+
+    try:
+        case = config.load(folder / "case.resolved.toml")
+    except CmpmInputError:
+        return None
+    if not case.get("analytic"):
+        return None
+    pos = np.column_stack([d[coords[0]], d[coords[1]]])
+    disp = ["u_x", "u_y"]  # the table's displacement columns (r, z in axisymmetry)
+    initial = pos - np.column_stack([d[k] for k in disp]) if all(k in d for k in disp) else pos
+    exact, _ = exact_stress(case, config.build_problem(case), pos, initial)
+    return exact.get(field)
 
 
 def _draw_grid(ax: Any, folder: Path) -> None:

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from . import config
+from ._types import FloatArray
 from .analytic.lame import LameCylinder
 from .analytic.plastic_cylinder import TrescaCylinder
 from .basis.base import BASES
@@ -399,19 +400,13 @@ def analytic_errors(
             "prandtl": nc,
             "error": q / nc - 1.0,
         }
-    scale = np.asarray(problem.scale, float)
-    total = float(np.sum(scale))
+    ri, re = case["grid"]["x"]
+    if kind == "lame_displacement":
+        measure = "per-step dsigma_r / |dsigma_r(r_b)|"
+        return {"solution": kind, "measure": measure, "steps": records}
+    exact, scale = exact_stress(case, problem, final.position, problem.points.position)
     if kind in ("column", "surcharge"):
-        Y0 = problem.points.position[:, 1]
-        H = case["grid"]["y"][1]
-        if kind == "column":
-            g = abs(problem.gravity[1]) * total
-            scale = mat["density"] * g * H
-            exact = -mat["density"] * g * (H - Y0)
-        else:
-            scale = abs(sum(t.traction[1] for t in problem.tractions)) * total
-            exact = np.full(Y0.shape, -scale)
-        err = (final.stress[:, 1] - exact) / scale
+        err = (final.stress[:, 1] - exact["sigma_yy"]) / scale
         return {
             "solution": kind,
             "measure": "sigma_yy after the last step / scale",
@@ -419,37 +414,69 @@ def analytic_errors(
             "rms": rms(err),
             "max": float(np.max(np.abs(err))),
         }
-    ri, re = case["grid"]["x"]
-    if kind == "lame_displacement":
-        measure = "per-step dsigma_r / |dsigma_r(r_b)|"
-        return {"solution": kind, "measure": measure, "steps": records}
-    p = sum(float(t.traction[0]) for t in problem.tractions) * total
     if kind == "tresca_cylinder":  # Hill's elastic-plastic tube, outer surface free
         ana = TrescaCylinder(ri, re, mat["su"])
+        err = (
+            np.column_stack(
+                [final.stress[:, 0] - exact["sigma_r"], final.stress[:, 2] - exact["sigma_theta"]]
+            )
+            / mat["su"]
+        )
         r = final.position[:, 0]
-        exact = ana.stress(r, p)
-        err = (final.stress[:, [0, 2]] - exact[:, [0, 2]]) / mat["su"]
         plastic = final.state.get("eps_q", np.zeros(final.n)) > 0
         return {
             "solution": kind,
             "measure": "sigma_r, sigma_theta after the last step / su",
-            "pressure": p,
+            "pressure": scale,
             "rms_sigma_r": rms(err[:, 0]),
             "rms_sigma_theta": rms(err[:, 1]),
             "max": float(np.max(np.abs(err))),
             "plastic_radius": float(r[plastic].max()) if plastic.any() else float(ri),
-            "plastic_radius_exact": ana.plastic_radius(p),
+            "plastic_radius_exact": ana.plastic_radius(scale),
         }
     # lame_pressure: internal pressure from the traction on the left side, outer fixed
-    lame = LameCylinder(ri, re, mat["E"], mat["nu"])
-    A, B = lame.constants_pressure(p, "fixed")
-    err = (final.stress[:, 0] - lame.stress(problem.points.position[:, 0], A, B)[:, 0]) / p
+    err = (final.stress[:, 0] - exact["sigma_r"]) / scale
     return {
         "solution": kind,
         "measure": "sigma_r after the last step / p",
         "rms": rms(err),
         "max": float(np.max(np.abs(err))),
     }
+
+
+#: the analytic solutions whose stress field :func:`exact_stress` gives at the points
+FIELD_SOLUTIONS = ("column", "surcharge", "tresca_cylinder", "lame_pressure")
+
+
+def exact_stress(
+    case: dict[str, Any], problem: Problem, position: FloatArray, initial: FloatArray
+) -> tuple[dict[str, FloatArray], float]:
+    """The closed-form stresses of the case's ``[analytic]`` solution at points with
+    current ``position`` and ``initial`` position (n, 2), by point-table column name, and
+    the solution's scale (ρ g H, the surcharge q, or the pressure p).  Empty when the case
+    has no field solution (see :data:`FIELD_SOLUTIONS`)."""
+    spec = case.get("analytic")
+    kind = spec["solution"] if spec else None
+    if kind not in FIELD_SOLUTIONS:
+        return {}, float("nan")
+    mat = case["materials"][0]
+    total = float(np.sum(np.asarray(problem.scale, float)))
+    if kind in ("column", "surcharge"):
+        H = case["grid"]["y"][1]
+        if kind == "column":
+            g = abs(problem.gravity[1]) * total
+            scale = mat["density"] * g * H
+            return {"sigma_yy": -mat["density"] * g * (H - initial[:, 1])}, scale
+        q = abs(sum(t.traction[1] for t in problem.tractions)) * total
+        return {"sigma_yy": np.full(initial.shape[0], -q)}, q
+    ri, re = case["grid"]["x"]
+    p = sum(float(t.traction[0]) for t in problem.tractions) * total
+    if kind == "tresca_cylinder":  # at the current radii (the tube is small-strain)
+        ex = TrescaCylinder(ri, re, mat["su"]).stress(position[:, 0], p)
+        return {"sigma_r": ex[:, 0], "sigma_theta": ex[:, 2]}, p
+    lame = LameCylinder(ri, re, mat["E"], mat["nu"])
+    A, B = lame.constants_pressure(p, "fixed")
+    return {"sigma_r": lame.stress(initial[:, 0], A, B)[:, 0]}, p
 
 
 # -- reactions -------------------------------------------------------------------------

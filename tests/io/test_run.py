@@ -627,3 +627,28 @@ def test_a_run_log_line_cut_short_by_a_kill_is_skipped_on_resume(tmp_path, monke
     assert steps == list(range(1, 7))
     lines = (out / "run_log.jsonl").read_text().splitlines()
     assert [json.loads(x)["step"] for x in lines] == list(range(1, 7))
+
+
+def test_plot_overlays_the_closed_form_where_the_case_has_one(tmp_path):
+    import csv as csv_
+
+    from cmpm.plots import _exact_profile
+
+    out = tmp_path / "col"
+    case = ROOT / "examples" / "column.toml"
+    text = case.read_text().replace('formats = ["csv", "vtu"]', 'formats = ["csv"]')
+    path = tmp_path / "col.toml"
+    path.write_text(text)
+    assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 0
+    last = sorted(out.glob("points_*.csv"))[-1]
+    with open(last, newline="") as fh:
+        rows = list(csv_.DictReader(fh))
+    d = {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    exact = _exact_profile(out, d, ["x", "y"], "sigma_yy")
+    c = config.load(path)
+    rho, H = c["materials"][0]["density"], c["grid"]["y"][1]
+    g = abs(next(ld for ld in c["loads"] if ld["type"] == "gravity")["g"][1])
+    y0 = d["y"] - d["u_y"]
+    assert np.allclose(exact, -rho * g * (H - y0), rtol=1e-12)  # σ_yy = −ρ g (H − Y)
+    assert _exact_profile(out, d, ["x", "y"], "sigma_xx") is None  # no closed form given
+    assert main(["plot", str(out), "--field", "sigma_yy"]) == 0
