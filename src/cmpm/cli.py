@@ -382,7 +382,8 @@ def _cmd_cylinder(args: argparse.Namespace) -> int:
     case = CylinderCase(
         cells_r=args.cells_r, cells_z=args.cells_z, element=args.element, E=args.E, nu=args.nu,
         delta=args.delta, steps=args.steps, stiffness=args.stiffness, recovery=args.recovery,
-        bc=args.bc, solver=args.solver, cmpm_layers=args.cmpm_layers or 1,
+        bc=args.bc, solver=args.solver,
+        cmpm_layers=1 if args.cmpm_layers is None else args.cmpm_layers,  # 0 stays 0
         cmpm_variant=args.cmpm_variant or "lagrange", cmpm_q8=args.cmpm_q8 or "serendipity8",
         basis=args.basis,
         integration=args.integration, solution=args.solution,

@@ -175,7 +175,8 @@ def run_plot(
     ax.plot(d[c][line][o], d[field][line][o], "o-", ms=3, lw=0.8, label="material points")
     exact = _exact_profile(Path(folder), d, coords, field)
     if exact is not None:
-        ax.plot(d[c][line][o], exact[line][o], "k--", lw=1.0, label=exact_label(folder))
+        values, solution = exact
+        ax.plot(d[c][line][o], values[line][o], "k--", lw=1.0, label=f"exact ({solution})")
         ax.legend(fontsize=8)
     ax.set_xlabel(f"{c} [m]")
     ax.set_ylabel(label)
@@ -215,18 +216,12 @@ def profile_line(
     return np.abs(start - nearest) <= 0.25 * gap, c, other, nearest, int(levels.size)
 
 
-def exact_label(folder: Path) -> str:
-    """The legend entry of the analytic curve."""
-    from . import config
-
-    return f"exact ({config.load(Path(folder) / 'case.resolved.toml')['analytic']['solution']})"
-
-
 def _exact_profile(
     folder: Path, d: dict[str, np.ndarray], coords: list[str], field: str
-) -> np.ndarray | None:
-    """The case's closed-form value of ``field`` at the table's points, when the run folder
-    holds a case with a field solution for it (``runner.exact_stress``), else None."""
+) -> tuple[np.ndarray, str] | None:
+    """The case's closed-form value of ``field`` at the table's points and the solution's
+    name, when the run folder holds a case with a field solution for it
+    (``runner.exact_stress``), else None."""
     from . import config
     from .errors import CmpmInputError
     from .runner import exact_stress
@@ -241,7 +236,7 @@ def _exact_profile(
     disp = ["u_x", "u_y"]  # the table's displacement columns (r, z in axisymmetry)
     initial = pos - np.column_stack([d[k] for k in disp]) if all(k in d for k in disp) else pos
     exact, _ = exact_stress(case, config.build_problem(case), pos, initial)
-    return exact.get(field)
+    return (exact[field], case["analytic"]["solution"]) if field in exact else None
 
 
 def _draw_grid(ax: Any, folder: Path) -> None:

@@ -644,7 +644,8 @@ def test_plot_overlays_the_closed_form_where_the_case_has_one(tmp_path):
     with open(last, newline="") as fh:
         rows = list(csv_.DictReader(fh))
     d = {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
-    exact = _exact_profile(out, d, ["x", "y"], "sigma_yy")
+    exact, solution = _exact_profile(out, d, ["x", "y"], "sigma_yy")
+    assert solution == "column"
     c = config.load(path)
     rho, H = c["materials"][0]["density"], c["grid"]["y"][1]
     g = abs(next(ld for ld in c["loads"] if ld["type"] == "gravity")["g"][1])
