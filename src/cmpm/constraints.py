@@ -26,7 +26,7 @@ import scipy.sparse as sp
 
 from ._types import BoolArray, FloatArray, IntArray
 from .errors import CmpmInputError, SolverError
-from .solver.linear import solve_linear
+from .solver.linear import LinearSolver, solve_linear
 
 
 @dataclass(frozen=True)
@@ -309,7 +309,7 @@ def solve_constrained(
     active_nodes: BoolArray,
     C: sp.csr_matrix | None = None,
     g: FloatArray | None = None,
-    solver: str = "superlu",
+    solver: str | LinearSolver = "superlu",
     coordinates: FloatArray | None = None,
     tolerance: float = 1e-12,
 ) -> Solution:
@@ -322,18 +322,18 @@ def solve_constrained(
     fixed_dofs, fixed_values : prescribed DOFs and their increments (later ones win).
     active_nodes : (n_node,) bool, nodes carrying stiffness.
     C, g : (m, n_dof) constraint matrix and (m,) values, optional.
-    solver : linear solver name.
+    solver : linear solver name, or a :class:`~cmpm.solver.linear.LinearSolver` that keeps
+        its factorisation (and the reduced matrix) while K and the free DOFs are unchanged.
     coordinates : (n_node, 2) node positions; when given, the 2-D rigid-body modes are
         passed to the solver (used by ``pyamg`` as its near-null space).
     tolerance : relative residual for an iterative solver.
     """
     con = StepConstraints(K.shape[0], fixed_dofs, fixed_values, active_nodes, C, g)
+    ls = solver if isinstance(solver, LinearSolver) else LinearSolver(solver, tolerance)
     modes = None
-    if coordinates is not None and solver == "pyamg":
+    if coordinates is not None and ls.name == "pyamg":
         modes = con.rigid_modes(coordinates)
-    v, res = solve_linear(
-        con.reduce_matrix(K), con.reduce_vector(f, K, first=True), solver, modes, tolerance
-    )
+    v, res = solve_linear(ls.reduce(K, con), con.reduce_vector(f, K, first=True), ls, modes)
     du = con.expand(v, first=True)
     return Solution(
         du.reshape(-1, 2), con.active_nodes.copy(), con.free.size, res, con.ignored_prescribed,

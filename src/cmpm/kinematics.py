@@ -92,7 +92,8 @@ class Kinematics:
         -------
         (n, 4) strain increments, engineering shear.
         """
-        grad = np.einsum("pki,pkj->pij", du, dN)  # (n, 2, 2): grad[p, i, j] = ∂Δu_i/∂x_j
+        # (n, 2, 2): grad[p, i, j] = ∂Δu_i/∂x_j (matmul: ~2x faster than einsum here)
+        grad = np.matmul(du.transpose(0, 2, 1), dN)
         eps = np.empty((N.shape[0], 4))
         eps[:, 0] = grad[:, 0, 0]
         eps[:, 1] = grad[:, 1, 1]
@@ -107,7 +108,12 @@ class Kinematics:
 
         Shapes as in :meth:`strain`; returns (n,).
         """
-        g = np.einsum("pki,pkj->pij", du, dN)
+        return self.det_from_gradient(np.matmul(du.transpose(0, 2, 1), dN), N, du, x)
+
+    def det_from_gradient(
+        self, g: FloatArray, N: FloatArray, du: FloatArray, x: FloatArray
+    ) -> FloatArray:
+        """det ΔF from the displacement-increment gradient g (n, 2, 2) already formed."""
         det = (1.0 + g[:, 0, 0]) * (1.0 + g[:, 1, 1]) - g[:, 0, 1] * g[:, 1, 0]
         if self.axisymmetric:
             det = det * (1.0 + np.einsum("pk,pk->p", N, du[:, :, 0]) / x[:, 0])

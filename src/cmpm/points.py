@@ -14,6 +14,18 @@ from .kinematics import Kinematics
 from .limits import check_memory
 
 
+def domain_corners(position: FloatArray, domain: FloatArray) -> FloatArray:
+    """(n, 4, 2) corners x_p ± r1 ± r2 in the order (−,−), (+,−), (+,+), (−,+) of the
+    positions (n, 2) and domain vectors (n, 2, 2) [m]."""
+    r1, r2 = domain[:, 0], domain[:, 1]
+    out = np.empty((position.shape[0], 4, 2))
+    out[:, 0] = position - r1 - r2
+    out[:, 1] = position + r1 - r2
+    out[:, 2] = position + r1 + r2
+    out[:, 3] = position - r1 + r2
+    return out
+
+
 @dataclass
 class MaterialPoints:
     """State carried by the material points.
@@ -77,14 +89,22 @@ class MaterialPoints:
         self.domain = np.zeros((n, 2, 2)) if dom.size == 0 else np.array(dom).reshape(n, 2, 2)
         cor = np.asarray(self.corners, dtype=float)
         if cor.size == 0:
-            signs = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
-            cor = self.position[:, None, :] + signs @ self.domain  # (n, 4, 2): x ± r1 ± r2
+            cor = domain_corners(self.position, self.domain)
         self.corners = np.array(cor).reshape(n, 4, 2)
 
     @property
     def n(self) -> int:
         """Number of material points."""
         return int(self.position.shape[0])
+
+    def evolve(self, **changes: object) -> MaterialPoints:
+        """These points with some fields replaced, without the checks and copies of the
+        constructor: for the solver's own update, whose arrays are new, of the right
+        shape and dtype, and not shared with the caller.  Unchanged fields are shared."""
+        new = object.__new__(MaterialPoints)
+        new.__dict__.update(self.__dict__)
+        new.__dict__.update(changes)
+        return new
 
     def copy(self) -> MaterialPoints:
         """Deep copy (arrays and state)."""

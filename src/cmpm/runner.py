@@ -708,7 +708,7 @@ def _run_locked(
         run_log.append(
             {"step": s.step, "load_factor": s.load_factor, "iterations": s.iterations,
              "substeps": s.substeps, "residuals": s.history, "timings": s.timings,
-             "analytic": step_record(case, problem, s)}
+             "linear_solver": s.linear, "analytic": step_record(case, problem, s)}
         )  # fmt: skip
         log_file.write(json.dumps(run_log[-1], default=_jsonable) + "\n")
         reaction_rows.extend(reaction_table(groups[s.stage], s))

@@ -1,5 +1,6 @@
 import contextlib
 import csv
+import gzip
 import hashlib
 import io
 import json
@@ -46,12 +47,29 @@ def test_reproduce_writes_every_figure_table_and_report(reproduced):
     assert not list(out.glob(".*"))  # no temporary files left
 
 
-def test_paper_mode_reproduces_the_pre_newton_tables_byte_for_byte(reproduced):
-    """The paper's one-solve-per-step mode survived the Newton rewrite unchanged: every CSV
-    of `cmpm reproduce` hashes to what the code wrote before Newton existed (commit
-    daf32fc).  A change here is a change of the paper's numbers, never a refactoring."""
-    ref = json.loads((Path(__file__).parents[1] / "data" / "reproduce_before_newton.json")
-                     .read_text())  # fmt: skip
+def test_paper_mode_reproduces_the_pre_newton_tables(reproduced):
+    """The paper's one-solve-per-step mode survived the Newton rewrite and the performance
+    work unchanged: every CSV of `cmpm reproduce` equals the one the code wrote before
+    Newton existed (commit daf32fc, stored gzipped; each is checked against its recorded
+    sha256 first, so the reference cannot drift).  Text fields must be identical and
+    numbers equal to 1e-9 relative: only round-off (a reordered sum) may differ, never a
+    number of the paper."""
+    data = Path(__file__).parents[1] / "data"
+    ref = json.loads((data / "reproduce_before_newton.json").read_text())
     out, _ = reproduced
     for name, digest in ref["files"].items():
-        assert hashlib.sha256((out / name).read_bytes()).hexdigest() == digest, name
+        old = gzip.decompress((data / "reproduce_before_newton" / f"{name}.gz").read_bytes())
+        assert hashlib.sha256(old).hexdigest() == digest, name
+        new = (out / name).read_bytes()
+        if new == old:
+            continue
+        a, b = old.decode().splitlines(), new.decode().splitlines()
+        assert len(a) == len(b), name
+        for la, lb in zip(a, b, strict=True):
+            fa, fb = la.split(","), lb.split(",")
+            assert len(fa) == len(fb), (name, la, lb)
+            for x, y in zip(fa, fb, strict=True):
+                if x == y:
+                    continue
+                vx, vy = float(x), float(y)  # a differing field must be a number
+                assert abs(vx - vy) <= 1e-9 * max(abs(vx), abs(vy), 1e-300), (name, la, lb)

@@ -37,3 +37,177 @@ def test_auto_solves_to_the_reference_and_marks_its_choice_replaceable():
     u, res = fac.solve(f)
     assert res < 1e-8 and np.allclose(u, ref, rtol=1e-8, atol=1e-10)
     assert fac._fallback or fac.name == "superlu"
+
+
+# -- the solver object: every path to the reference, reuse and its invalidation -------------
+import pytest  # noqa: E402
+
+from cmpm.solver.linear import LinearSolver, available_solvers  # noqa: E402
+
+DIRECT = [n for n in ("superlu", "pardiso", "cholmod") if n in available_solvers()]
+ALL = [*DIRECT, *(["pyamg"] if "pyamg" in available_solvers() else [])]
+
+
+def _stiffness(n=12, seed=0):
+    """A reduced plane-strain Q4 stiffness (SPD, base fixed) and a load."""
+    from cmpm.basis.base import BASES
+    from cmpm.grid.structured import StructuredGrid
+    from cmpm.kinematics import get_kinematics
+    from cmpm.materials import LinearElastic
+    from cmpm.points import MaterialPoints
+    from cmpm.stiffness import STIFFNESS
+
+    g = StructuredGrid.rectangle(0.0, 1.0, 0.0, 1.0, n, n, "q4")
+    kin = get_kinematics("plane_strain")
+    pts = MaterialPoints.fill(g, kin)
+    st = STIFFNESS.get("kconst")
+    mat = LinearElastic(1e4, 0.3)
+    st.prepare(g, pts, kin, mat, BASES.get("standard"))
+    K, _, _ = st.matrix(g, pts, g.locate(pts.position), None, kin, mat)
+    base = g.nodes_on("bottom")
+    free = np.setdiff1d(np.arange(g.n_dofs), np.r_[2 * base, 2 * base + 1])
+    rng = np.random.default_rng(seed)
+    return sp.csr_matrix(K[free][:, free]), rng.normal(size=free.size)
+
+
+def _relerr(u, ref):
+    return float(np.linalg.norm(u - ref) / np.linalg.norm(ref))
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_every_solver_path_gives_the_reference_solution(name):
+    """SPD, symmetric indefinite and non-symmetric matrices, each against a dense solve."""
+    K, f = _stiffness()
+    n = K.shape[0]
+    rng = np.random.default_rng(3)
+    shift = sp.diags(np.where(np.arange(n) % 7 == 0, -2.0 * K.diagonal(), 0.0))
+    indefinite = sp.csr_matrix(K + shift)  # symmetric, some negative eigenvalues
+    skew = sp.csr_matrix(K + 0.05 * sp.diags(K.diagonal()[1:] * rng.uniform(0, 1, n - 1), 1))
+    cases = [("spd", K, True), ("non-symmetric", skew, False)]
+    if name != "pyamg":  # CG needs definiteness; CHOLMOD falls back to SuperLU
+        cases.append(("indefinite", indefinite, True))
+    ls = LinearSolver(name, tolerance=1e-14)
+    for label, A, sym in cases:
+        ref = np.linalg.solve(A.toarray(), f)
+        u, res = ls.factorize(A, symmetric=sym).solve(f)
+        assert _relerr(u, ref) < 1e-10, (name, label, _relerr(u, ref), res)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_the_same_matrix_reuses_its_factor(name):
+    K, f = _stiffness()
+    ls = LinearSolver(name, tolerance=1e-14)
+    a = ls.factorize(K)
+    b = ls.factorize(sp.csr_matrix(K, copy=True))  # equal entries, another object
+    assert a is b and ls.stats["reuses"] == 1 and ls.stats["factorizations"] == 1
+    c = ls.factorize(K * 2.0)  # other values: a new factor, and it solves the new matrix
+    assert c is not a and ls.stats["factorizations"] == 2
+    assert _relerr(c.solve(f)[0], np.linalg.solve(2.0 * K.toarray(), f)) < 1e-10
+
+
+@pytest.mark.parametrize("name", [n for n in DIRECT if n != "superlu"])
+def test_the_ordering_is_kept_while_the_pattern_is_and_redone_when_it_changes(name):
+    K, _ = _stiffness()
+    ls = LinearSolver(name)
+    ls.factorize(K)
+    scaled = K.copy()
+    scaled.data *= 3.0  # the same pattern, other values
+    ls.factorize(scaled)
+    assert ls.stats["analyses"] == 1 and ls.stats["factorizations"] == 2
+    bigger, g = _stiffness(n=13)  # another pattern
+    u, _ = ls.factorize(bigger).solve(g)
+    assert ls.stats["analyses"] == 2
+    assert _relerr(u, np.linalg.solve(bigger.toarray(), g)) < 1e-10
+
+
+@pytest.mark.parametrize("name", DIRECT)
+def test_an_older_factor_still_solves_its_own_matrix(name):
+    """Pardiso keeps one factor per handle: a factor overwritten by a later matrix must
+    refactorise itself rather than solve with the other matrix's factor."""
+    K, f = _stiffness()
+    ls = LinearSolver(name)
+    first = ls.factorize(K)
+    second = ls.factorize(K * 5.0)
+    u1, _ = first.solve(f)
+    u2, _ = second.solve(f)
+    ref = np.linalg.solve(K.toarray(), f)
+    assert _relerr(u1, ref) < 1e-10 and _relerr(u2, ref / 5.0) < 1e-10
+
+
+@pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
+def test_pardiso_uses_cholesky_for_spd_and_the_indefinite_type_otherwise():
+    K, f = _stiffness()
+    ls = LinearSolver("pardiso")
+    assert ls.factorize(K).name == "pardiso-spd"
+    n = K.shape[0]
+    shift = sp.diags(np.where(np.arange(n) % 5 == 0, -3.0 * K.diagonal(), 0.0))
+    A = sp.csr_matrix(K + shift)
+    fac = ls.factorize(A)
+    u, _ = fac.solve(f)
+    assert fac.name == "pardiso-sym" and _relerr(u, np.linalg.solve(A.toarray(), f)) < 1e-10
+    assert ls.factorize(A, symmetric=False).name == "pardiso"
+
+
+def _column_run(solver, stiffness, steps=4):
+    from cmpm import (
+        LinearElastic,
+        MaterialPoints,
+        PrescribedDisplacement,
+        Problem,
+        Settings,
+        StructuredGrid,
+        get_kinematics,
+        run,
+    )  # fmt: skip
+
+    g = StructuredGrid.rectangle(0.0, 1.0, 0.0, 2.0, 4, 8, "q4")
+    kin = get_kinematics("plane_strain")
+    pts = MaterialPoints.fill(g, kin)
+    bcs = [
+        PrescribedDisplacement(g.nodes_on("bottom"), 0, 0.0),
+        PrescribedDisplacement(g.nodes_on("bottom"), 1, 0.0),
+        PrescribedDisplacement(g.nodes_on("top"), 1, -1e-3),
+    ]
+    problem = Problem(g, pts, kin, LinearElastic(1e4, 0.3), bcs, n_steps=steps)
+    return run(problem, Settings(stiffness=stiffness, solver=solver))
+
+
+@pytest.mark.parametrize("name", DIRECT)
+def test_a_kconst_run_factorises_once_and_matches_fresh_solves(name, monkeypatch):
+    res = _column_run(name, "kconst")
+    counts = [s.linear for s in res.steps]
+    assert sum(c["factorizations"] for c in counts) == 1
+    assert all(c["reuses"] == 1 for c in counts[1:])
+    with monkeypatch.context() as m:  # the reference: nothing kept, a fresh solve per step
+        m.setattr(linear, "_same_matrix", lambda a, b: False)
+        m.setattr(LinearSolver, "reduce", lambda self, K, con: con.reduce_matrix(K))
+        ref = _column_run(name, "kconst")
+    assert [s.linear["factorizations"] for s in ref.steps] == [1] * len(ref.steps)
+    for a, b in zip(res.steps, ref.steps, strict=True):
+        assert np.allclose(a.du, b.du, rtol=1e-12, atol=1e-16)
+    knon = _column_run(name, "knon")  # a new matrix every step, on one pattern
+    counts = [s.linear for s in knon.steps]
+    assert [c["factorizations"] for c in counts] == [1] * len(counts)
+    if name != "superlu":
+        assert sum(c["analyses"] for c in counts) == 1
+
+
+def test_the_kept_reduced_matrix_follows_the_free_dofs():
+    """A kconst stiffness reduced for one set of free DOFs is not reused for another."""
+    from cmpm.constraints import StepConstraints
+
+    K, _ = _stiffness(n=6)
+    n = K.shape[0]
+    active = np.ones(n // 2, dtype=bool)
+    ls = LinearSolver("superlu")
+    a = StepConstraints(n, np.array([0, 1]), np.zeros(2), active)
+    b = StepConstraints(n, np.array([0, 1, 2]), np.zeros(3), active)
+    Ra = ls.reduce(K, a)
+    assert ls.reduce(K, a) is Ra  # same K, same free DOFs: kept
+    Rb = ls.reduce(K, b)
+    assert Rb.shape[0] == Ra.shape[0] - 1
+    assert (Rb != b.reduce_matrix(K)).nnz == 0
+    assert ls.reduce(K.copy(), a) is not Ra  # another matrix object: reduced again
+    ls.factorize(Ra)
+    ls.factorize(Rb)
+    assert ls.stats["factorizations"] == 2 and ls.stats["reuses"] == 0

@@ -165,7 +165,7 @@ def test_cholesky_is_never_given_a_non_symmetric_matrix(monkeypatch):
 
     calls = []
     monkeypatch.setattr(linear, "resolve_solver", lambda name: name)
-    monkeypatch.setitem(linear.LINEAR_SOLVERS, "cholmod", lambda *a: calls.append(a))
+    monkeypatch.setattr(linear.LinearSolver, "_cholmod_factor", lambda *a: calls.append(a))
     A = sp.csr_matrix(np.array([[2.0, 1.0], [0.0, 3.0]]))
     fac = linear.factorize(A, "cholmod", symmetric=False)
     assert fac.name == "superlu" and not calls

@@ -19,7 +19,7 @@ import numpy as np
 
 from .._types import FloatArray, IntArray
 from ..grid.structured import StructuredGrid
-from .base import BASES, DomainMixin, Interactions
+from .base import BASES, DomainMixin, Interactions, deform
 from .gimp import node_window, require_uniform_q4, tensor_table, uniform_spacing
 
 
@@ -62,4 +62,4 @@ class BSpline(DomainMixin):
 
     def update_domain(self, domain: FloatArray, grad: FloatArray) -> FloatArray:
         """Domains are not used; they deform with ΔF for output."""
-        return np.einsum("pij,pkj->pki", np.eye(2)[None] + grad, domain)
+        return deform(domain, grad)

@@ -28,7 +28,7 @@ import numpy as np
 from .._types import FloatArray, IntArray
 from ..errors import CmpmInputError
 from ..grid.structured import StructuredGrid
-from .base import BASES, DomainMixin, Interactions
+from .base import BASES, DomainMixin, Interactions, deform
 
 if TYPE_CHECKING:
     from ..points import MaterialPoints
@@ -84,7 +84,7 @@ class CPDI(DomainMixin):
 
     def update_domain(self, domain: FloatArray, grad: FloatArray) -> FloatArray:
         """r ← ΔF r with ΔF = I + ∇Δu at the point."""
-        return np.einsum("pij,pkj->pki", np.eye(2)[None] + grad, domain)
+        return deform(domain, grad)
 
 
 def _corner_functions(grid: StructuredGrid, corners: FloatArray) -> tuple[IntArray, FloatArray]:
@@ -183,7 +183,7 @@ class CPDI2(DomainMixin):
 
     def update_domain(self, domain: FloatArray, grad: FloatArray) -> FloatArray:
         """The parallelogram vectors deform with ΔF (kept for output)."""
-        return np.einsum("pij,pkj->pki", np.eye(2)[None] + grad, domain)
+        return deform(domain, grad)
 
     def advect(
         self, grid: StructuredGrid, points: MaterialPoints, du: FloatArray

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from .._types import FloatArray, IntArray
 from ..grid.structured import StructuredGrid
-from .base import BASES, DomainMixin, Interactions
+from .base import BASES, DomainMixin, Interactions, deform
 
 
 @BASES.register("standard")
@@ -54,4 +52,4 @@ class StandardBasis(DomainMixin):
 
     def update_domain(self, domain: FloatArray, grad: FloatArray) -> FloatArray:
         """Domains deform with ΔF = I + ∇Δu (kept for output and for switching bases)."""
-        return np.einsum("pij,pkj->pki", np.eye(2)[None] + grad, domain)
+        return deform(domain, grad)

@@ -16,8 +16,10 @@ to SuperLU (COLAMD ordering), pyamg uses GMRES; Pardiso and SuperLU are general 
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import logging
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -25,7 +27,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .._types import FloatArray
+from .._types import BoolArray, FloatArray, IntArray
 from ..errors import CmpmInputError, SolverError, did_you_mean
 
 log = logging.getLogger(__name__)
@@ -36,7 +38,7 @@ class Factorization:
 
     Attributes
     ----------
-    name : the solver actually used.
+    name : the solver actually used (``pardiso-spd`` etc. name the Pardiso matrix type).
     symmetric : whether the matrix was declared symmetric.
     shape : the matrix shape.
     """
@@ -48,13 +50,22 @@ class Factorization:
         symmetric: bool,
         apply: Callable[..., Any],
         fallback: bool = False,
+        valid: Callable[[], bool] | None = None,
+        refactor: Callable[[], Callable[..., Any]] | None = None,
+        seconds: dict[str, float] | None = None,
     ):
         self.K = K
         self.name = name
         self.symmetric = symmetric
         self.shape = K.shape
         self._apply = apply
-        self._fallback = fallback  # chosen by "auto": an iterative failure falls back
+        self._fallback = fallback  # chosen by "auto": a failed solve falls back to SuperLU
+        # a factor held by a shared handle (Pardiso) is overwritten when the handle
+        # refactorises another matrix: ``valid`` says whether it still holds this one,
+        # ``refactor`` makes it hold this one again
+        self._valid = valid
+        self._refactor = refactor
+        self._seconds = seconds  # the owning solver's clock ("substitute")
 
     def solve(self, f: FloatArray) -> tuple[FloatArray, float]:
         """u with K u = f and the relative residual ‖K u − f‖ / ‖f‖ (checked, see module).
@@ -62,6 +73,9 @@ class Factorization:
         A solver that ``auto`` chose and that fails here (an iterative solve that stalls,
         non-finite values) is replaced by SuperLU for this matrix, said once in the log:
         ``auto`` never leaves a solve to a solver that failed on it."""
+        if self._valid is not None and not self._valid():
+            assert self._refactor is not None
+            self._apply = self._refactor()
         u, res = self._try(f)
         if (
             self._fallback
@@ -69,7 +83,8 @@ class Factorization:
             and not (np.isfinite(res) and res <= RESIDUAL_LIMIT)
         ):
             _warn_fallback(self.name, res)
-            self.name, self._apply = "superlu", _superlu(self.K, self.symmetric, None, 0.0)
+            self.name, self._apply = "superlu", _superlu(self.K, self.symmetric)
+            self._valid = self._refactor = None
             self._fallback = False
             u, res = self._try(f)
         if not np.all(np.isfinite(u)):
@@ -77,7 +92,10 @@ class Factorization:
         return u, res
 
     def _try(self, f: FloatArray) -> tuple[FloatArray, float]:
+        t0 = time.perf_counter()
         u = np.asarray(self._apply(f))
+        if self._seconds is not None:
+            self._seconds["substitute"] += time.perf_counter() - t0
         norm_f = float(np.linalg.norm(f))
         r = float(np.linalg.norm(self.K @ u - f)) if np.all(np.isfinite(u)) else np.inf
         return u, (r / norm_f if norm_f > 0 else r)
@@ -95,7 +113,7 @@ def _warn_fallback(name: str, res: float) -> None:
         )  # fmt: skip
 
 
-def _superlu(K: sp.csr_matrix, symmetric: bool, modes: FloatArray | None, tol: float) -> Any:
+def _superlu(K: sp.csr_matrix, symmetric: bool) -> Any:
     # MMD on AᵀA+A is 1.5-2x faster than the default COLAMD for these SPD stiffness
     # matrices (measured on this machine, see benchmarks/step_timing.py); a non-symmetric
     # (Petrov-Galerkin or non-associated) tangent keeps SuperLU's default COLAMD
@@ -107,19 +125,6 @@ def _superlu(K: sp.csr_matrix, symmetric: bool, modes: FloatArray | None, tol: f
             "(boundary conditions) and that every active node carries stiffness"
         ) from None
     return lu.solve
-
-
-def _cholmod(K: sp.csr_matrix, symmetric: bool, modes: FloatArray | None, tol: float) -> Any:
-    from sksparse.cholmod import cholesky  # type: ignore[import-not-found]
-
-    return cholesky(K.tocsc())
-
-
-def _pardiso(K: sp.csr_matrix, symmetric: bool, modes: FloatArray | None, tol: float) -> Any:
-    import pypardiso  # type: ignore[import-not-found]
-
-    A = K.tocsr()
-    return lambda f: pypardiso.spsolve(A, f)
 
 
 def _pyamg(K: sp.csr_matrix, symmetric: bool, modes: FloatArray | None, tol: float) -> Any:
@@ -141,16 +146,176 @@ def _pyamg(K: sp.csr_matrix, symmetric: bool, modes: FloatArray | None, tol: flo
     return apply
 
 
+# -- MKL Pardiso through its C interface: one handle keeps the symbolic analysis ------------
+#: Pardiso matrix types: real SPD, real symmetric indefinite, real non-symmetric
+PARDISO_SPD, PARDISO_SYM, PARDISO_GEN = 2, -2, 11
+_PARDISO_NAMES = {PARDISO_SPD: "pardiso-spd", PARDISO_SYM: "pardiso-sym", PARDISO_GEN: "pardiso"}
+_PARDISO_ERRORS = {
+    -1: "input inconsistent", -2: "not enough memory", -3: "reordering problem",
+    -4: "zero pivot (singular or, for the SPD type, not positive definite)",
+    -5: "unclassified internal error", -6: "reordering failed", -7: "diagonal matrix problem",
+    -8: "32-bit integer overflow", -9: "not enough memory for out-of-core",
+}  # fmt: skip
+
+
+class PardisoError(SolverError):
+    """Pardiso returned an error code."""
+
+    def __init__(self, code: int, phase: int) -> None:
+        super().__init__(
+            f"pardiso failed in phase {phase}: error {code} ({_PARDISO_ERRORS.get(code, '?')})"
+        )
+        self.code = code
+
+
+class _Pardiso:
+    """One Pardiso handle: the analysis (ordering, symbolic factor) of a sparsity pattern,
+    the numerical factor of the last matrix with that pattern, and solves with it.
+
+    The matrix is given in CSR with sorted column indices; for the symmetric types only the
+    upper triangle (diagonal included) is stored.  ``generation`` counts the numerical
+    factorisations, so that a factor taken earlier can tell it was overwritten.
+    """
+
+    def __init__(self) -> None:
+        import ctypes
+
+        import pypardiso  # type: ignore[import-not-found]
+
+        self._ct = ctypes
+        lib = pypardiso.PyPardisoSolver().libmkl  # pypardiso finds MKL's runtime library
+        f = lib.pardiso
+        i32 = ctypes.POINTER(ctypes.c_int32)
+        f.argtypes = [ctypes.POINTER(ctypes.c_int64), i32, i32, i32, i32, i32,
+                      ctypes.c_void_p, i32, i32, i32, i32, i32, i32,
+                      ctypes.c_void_p, ctypes.c_void_p, i32]  # fmt: skip
+        f.restype = None
+        self._f = f
+        self.pt = np.zeros(64, dtype=np.int64)
+        self.iparm = np.zeros(64, dtype=np.int32)
+        self.mtype = 0
+        self.n = 0
+        self.indptr = np.zeros(1, dtype=np.int32)
+        self.indices = np.zeros(0, dtype=np.int32)
+        self.data = np.zeros(0)
+        self.generation = 0
+        self.analysed = False
+
+    def _call(self, phase: int, b: FloatArray | None = None) -> FloatArray:
+        ct = self._ct
+        i32 = ct.c_int32
+        if b is None:
+            b = np.zeros(max(self.n, 1))
+        b = np.ascontiguousarray(b, dtype=np.float64)
+        x = np.zeros_like(b)
+        err = i32(0)
+        ip = ct.POINTER(i32)
+        self._f(
+            self.pt.ctypes.data_as(ct.POINTER(ct.c_int64)), ct.byref(i32(1)), ct.byref(i32(1)),
+            ct.byref(i32(self.mtype)), ct.byref(i32(phase)), ct.byref(i32(self.n)),
+            self.data.ctypes.data, self.indptr.ctypes.data_as(ip),
+            self.indices.ctypes.data_as(ip), None, ct.byref(i32(1)),
+            self.iparm.ctypes.data_as(ip), ct.byref(i32(0)), b.ctypes.data, x.ctypes.data,
+            ct.byref(err),
+        )  # fmt: skip
+        if err.value != 0:
+            raise PardisoError(err.value, phase)
+        return x
+
+    def same_pattern(self, mtype: int, indptr: IntArray, indices: IntArray) -> bool:
+        """Whether the current analysis applies to a matrix of this type and pattern."""
+        return (
+            self.analysed
+            and mtype == self.mtype
+            and np.array_equal(indptr, self.indptr)
+            and np.array_equal(indices, self.indices)
+        )
+
+    def analyse(self, mtype: int, indptr: IntArray, indices: IntArray, data: FloatArray) -> None:
+        """Ordering and symbolic factorisation (phase 11) of a new pattern."""
+        self.release()
+        self.mtype, self.n = mtype, indptr.size - 1
+        self.indptr = np.ascontiguousarray(indptr, dtype=np.int32)
+        self.indices = np.ascontiguousarray(indices, dtype=np.int32)
+        self.data = np.ascontiguousarray(data, dtype=np.float64)
+        ip = self.iparm
+        ip[:] = 0
+        ip[0] = 1  # the values below, not Pardiso's defaults
+        ip[1] = 2  # METIS nested-dissection ordering
+        ip[9] = 13 if mtype == PARDISO_GEN else 8  # pivot perturbation 1e-13 / 1e-8
+        ip[10] = ip[12] = 1 if mtype == PARDISO_GEN else 0  # scaling and matching
+        ip[17] = -1  # report the factor's non-zeros
+        ip[20] = 1  # Bunch-Kaufman pivoting for the symmetric indefinite type
+        ip[34] = 1  # zero-based indices
+        self._call(11)
+        self.analysed = True
+
+    def factor(self, data: FloatArray) -> None:
+        """Numerical factorisation (phase 22) of values on the analysed pattern."""
+        self.data = np.ascontiguousarray(data, dtype=np.float64)
+        self.generation += 1
+        self._call(22)
+
+    def solve(self, b: FloatArray) -> FloatArray:
+        """Forward and back substitution (phase 33) with the current factor."""
+        return self._call(33, b)
+
+    def release(self) -> None:
+        """Free Pardiso's internal memory (phase −1)."""
+        if self.analysed:
+            self.analysed = False
+            with contextlib.suppress(PardisoError):  # nothing more to do if release fails
+                self._call(-1)
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):  # at shutdown the C library may be gone
+            self.release()
+
+
+def _upper(A: sp.csr_matrix) -> tuple[IntArray, IntArray, BoolArray]:
+    """(indptr, indices, mask) of the upper triangle of a CSR matrix with sorted indices;
+    ``A.data[mask]`` are its values."""
+    rows = np.repeat(np.arange(A.shape[0], dtype=np.int32), np.diff(A.indptr))
+    mask = A.indices >= rows
+    counts = np.bincount(rows[mask], minlength=A.shape[0])
+    indptr = np.zeros(A.shape[0] + 1, dtype=np.int32)
+    np.cumsum(counts, out=indptr[1:])
+    return indptr, A.indices[mask].astype(np.int32), mask
+
+
+def _has_diagonal(A: sp.csr_matrix) -> bool:
+    """Whether every row stores its diagonal entry (Pardiso's symmetric storage needs it)."""
+    rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+    return bool(np.count_nonzero(A.indices == rows) == A.shape[0])
+
+
+def _same_matrix(A: sp.csr_matrix, B: sp.csr_matrix) -> bool:
+    """Whether two CSR matrices are the same matrix, entry for entry and in storage."""
+    return A is B or (
+        A.shape == B.shape
+        and A.nnz == B.nnz
+        and np.array_equal(A.indptr, B.indptr)
+        and np.array_equal(A.indices, B.indices)
+        and np.array_equal(A.data, B.data)
+    )
+
+
+def _same_pattern(A: sp.csr_matrix, pattern: tuple[IntArray, IntArray] | None) -> bool:
+    return (
+        pattern is not None
+        and np.array_equal(A.indptr, pattern[0])
+        and np.array_equal(A.indices, pattern[1])
+    )
+
+
 _MODULE = {"superlu": "scipy", "cholmod": "sksparse", "pardiso": "pypardiso", "pyamg": "pyamg"}
-LINEAR_SOLVERS: dict[str, Callable[..., Any]] = {
-    "superlu": _superlu,
-    "cholmod": _cholmod,
-    "pardiso": _pardiso,
-    "pyamg": _pyamg,
-}
+#: the solver names (``auto`` picks the first available of :data:`AUTO_ORDER`)
+LINEAR_SOLVERS: tuple[str, ...] = ("superlu", "cholmod", "pardiso", "pyamg")
 #: relative residual above which a solve counts as failed (a direct solve gives ~1e-14)
 RESIDUAL_LIMIT = 1e-6
 AUTO_ORDER = ("pardiso", "cholmod", "pyamg", "superlu")
+#: solvers that need a symmetric matrix (Cholesky, CG)
+SYMMETRIC_ONLY = ("cholmod",)
 
 
 def available_solvers() -> list[str]:
@@ -174,8 +339,171 @@ def resolve_solver(name: str) -> str:
     return name
 
 
-#: solvers that need a symmetric matrix (Cholesky, CG)
-SYMMETRIC_ONLY = ("cholmod",)
+class LinearSolver:
+    """A linear solver that keeps what it computed while it still applies.
+
+    * the same matrix again (entry for entry) → the factorisation (or the AMG hierarchy) is
+      reused: a kconst run factorises once, and again only when its free DOFs change;
+    * a matrix with the same sparsity pattern → Pardiso and CHOLMOD keep the ordering and
+      symbolic factor and refactorise numerically (knon, a refreshed Newton tangent);
+    * a symmetric matrix goes to Pardiso as real SPD (Cholesky on the upper triangle),
+      falling back to symmetric indefinite (Bunch–Kaufman) if a pivot is not positive,
+      and to CHOLMOD; a non-symmetric one to Pardiso's general type or SuperLU.
+
+    ``stats`` counts ``analyses`` (orderings), ``factorizations`` (numerical) and
+    ``reuses`` (a factor handed out again), and the seconds spent in ``analyse_s``,
+    ``factorize_s`` and ``substitute_s`` (SuperLU and pyamg: set-up counted as
+    factorisation).  One instance per run (``Method.linear``).
+    """
+
+    def __init__(self, solver: str = "superlu", tolerance: float = 1e-12) -> None:
+        self.requested = solver
+        self.name = resolve_solver(solver)
+        self.tolerance = tolerance
+        self.stats: dict[str, float] = {
+            "analyses": 0, "factorizations": 0, "reuses": 0,
+            "analyse_s": 0.0, "factorize_s": 0.0, "substitute_s": 0.0,
+        }  # fmt: skip
+        self._seconds = {"substitute": 0.0}
+        self._last: Factorization | None = None
+        self._pardiso: _Pardiso | None = None
+        self._upper_key: tuple[IntArray, IntArray] | None = None
+        self._upper: tuple[IntArray, IntArray, BoolArray] | None = None
+        self._chol: Any = None
+        self._chol_pattern: tuple[IntArray, IntArray] | None = None
+        self._reduced: tuple[sp.csr_matrix, bytes, sp.csr_matrix] | None = None
+
+    def reduce(self, K: sp.csr_matrix, con: Any) -> sp.csr_matrix:
+        """``con.reduce_matrix(K)``, kept while K is the same object and the constraints
+        eliminate the same DOFs (the kconst stiffness of a run)."""
+        if con.T is not None:
+            return con.reduce_matrix(K)  # type: ignore[no-any-return]
+        key = con.free.tobytes()
+        if self._reduced is not None and self._reduced[0] is K and self._reduced[1] == key:
+            return self._reduced[2]
+        R = con.reduce_matrix(K)
+        self._reduced = (K, key, R)
+        return R  # type: ignore[no-any-return]
+
+    def factorize(
+        self, K: sp.spmatrix, symmetric: bool = True, modes: FloatArray | None = None
+    ) -> Factorization:
+        """A :class:`Factorization` of K (reused or refactorised where it can be).
+
+        Parameters
+        ----------
+        K : (m, m) sparse matrix; it must not be modified afterwards.
+        symmetric : whether K is symmetric.
+        modes : (m, k) near-null-space vectors (rigid-body modes) for ``pyamg``.
+        """
+        A = K if isinstance(K, sp.csr_matrix) else sp.csr_matrix(K)
+        if not A.has_sorted_indices:
+            A = A.sorted_indices()
+        last = self._last
+        if last is not None and last.symmetric == symmetric and _same_matrix(A, last.K):
+            self.stats["reuses"] += 1
+            return last
+        name = self.name
+        if not symmetric and name in SYMMETRIC_ONLY:
+            log.info("solver %r needs a symmetric matrix: using superlu for this one", name)
+            name = "superlu"
+        t0 = time.perf_counter()
+        if name == "pardiso":
+            fac = self._pardiso_factor(A, symmetric)
+        elif name == "cholmod":
+            fac = self._cholmod_factor(A)
+        elif name == "pyamg":
+            fac = Factorization(A, name, symmetric, _pyamg(A, symmetric, modes, self.tolerance))
+        else:
+            fac = Factorization(A, "superlu", symmetric, _superlu(A, symmetric))
+        if name not in ("pardiso", "cholmod"):
+            self.stats["analyses"] += 1
+            self.stats["factorizations"] += 1
+            self.stats["factorize_s"] += time.perf_counter() - t0
+        fac._fallback = self.requested == "auto"
+        fac._seconds = self._seconds
+        self._last = fac
+        return fac
+
+    def counters(self) -> dict[str, float]:
+        """A copy of :attr:`stats` with the substitution time brought up to date."""
+        self.stats["substitute_s"] = self._seconds["substitute"]
+        return dict(self.stats)
+
+    # -- Pardiso ---------------------------------------------------------------------------
+    def _pardiso_factor(self, A: sp.csr_matrix, symmetric: bool) -> Factorization:
+        if self._pardiso is None:
+            self._pardiso = _Pardiso()
+        h = self._pardiso
+        spd = symmetric and h.mtype != PARDISO_SYM  # an indefinite pattern stays indefinite
+        if symmetric and not _has_diagonal(A):
+            symmetric = spd = False  # symmetric storage needs every diagonal entry
+        token = [0]
+
+        def load() -> Callable[..., Any]:
+            mtype = (PARDISO_SPD if spd else PARDISO_SYM) if symmetric else PARDISO_GEN
+            if symmetric:
+                if not _same_pattern(A, self._upper_key):
+                    self._upper_key, self._upper = (A.indptr, A.indices), _upper(A)
+                assert self._upper is not None
+                indptr, indices, mask = self._upper
+                data = A.data[mask]
+            else:
+                indptr, indices, data = A.indptr, A.indices, A.data
+            try:
+                self._pardiso_numeric(h, mtype, indptr, indices, data)
+            except PardisoError as exc:
+                if exc.code != -4 or mtype != PARDISO_SPD:
+                    msg = f"{exc}; is the body supported against rigid motion?"
+                    raise SolverError(msg) from None
+                log.info("pardiso: matrix not positive definite, using the indefinite type")
+                self._pardiso_numeric(h, PARDISO_SYM, indptr, indices, data)
+            token[0] = h.generation
+            fac.name = _PARDISO_NAMES[h.mtype]
+            return h.solve
+
+        fac = Factorization(
+            A, "pardiso", symmetric, lambda f: f, valid=lambda: h.generation == token[0],
+            refactor=load,
+        )  # fmt: skip
+        fac._apply = load()
+        return fac
+
+    def _pardiso_numeric(
+        self, h: _Pardiso, mtype: int, indptr: IntArray, indices: IntArray, data: FloatArray
+    ) -> None:
+        t0 = time.perf_counter()
+        if not h.same_pattern(mtype, indptr, indices):
+            h.analyse(mtype, indptr, indices, data)
+            self.stats["analyses"] += 1
+            self.stats["analyse_s"] += time.perf_counter() - t0
+        t1 = time.perf_counter()
+        h.factor(data)
+        self.stats["factorizations"] += 1
+        self.stats["factorize_s"] += time.perf_counter() - t1
+
+    # -- CHOLMOD ---------------------------------------------------------------------------
+    def _cholmod_factor(self, A: sp.csr_matrix) -> Factorization:
+        from sksparse import cholmod  # type: ignore[import-not-found]
+
+        C = A.tocsc()
+        t0 = time.perf_counter()
+        if not _same_pattern(A, self._chol_pattern):
+            self._chol = cholmod.analyze(C)
+            self._chol_pattern = (A.indptr, A.indices)
+            self.stats["analyses"] += 1
+            self.stats["analyse_s"] += time.perf_counter() - t0
+        t1 = time.perf_counter()
+        try:
+            F = self._chol.cholesky(C)  # a new factor on the kept symbolic analysis
+        except cholmod.CholmodNotPositiveDefiniteError:
+            log.info("cholmod: matrix not positive definite, using superlu for this one")
+            fac = Factorization(A, "superlu", True, _superlu(A, True))
+        else:
+            fac = Factorization(A, "cholmod", True, F)
+        self.stats["factorizations"] += 1
+        self.stats["factorize_s"] += time.perf_counter() - t1
+        return fac
 
 
 def factorize(
@@ -185,7 +513,7 @@ def factorize(
     modes: FloatArray | None = None,
     tolerance: float = 1e-12,
 ) -> Factorization:
-    """Factorise K once for many right-hand sides.
+    """Factorise K once for many right-hand sides (a one-off :class:`LinearSolver`).
 
     Parameters
     ----------
@@ -193,17 +521,11 @@ def factorize(
     solver : name from :data:`LINEAR_SOLVERS` or ``"auto"``.
     symmetric : whether K is symmetric.  A non-symmetric K is never given to Cholesky or
         CG: ``cholmod`` falls back to SuperLU (with a log message), ``pyamg`` uses GMRES,
-        ``pardiso`` is the general solver in both cases.
+        ``pardiso`` uses its general type.
     modes : (m, k) near-null-space vectors (rigid-body modes) for ``pyamg``.
     tolerance : relative residual of the iterative solver (direct solvers ignore it).
     """
-    name = resolve_solver(solver)
-    if not symmetric and name in SYMMETRIC_ONLY:
-        log.info("solver %r needs a symmetric matrix: using superlu for this one", name)
-        name = "superlu"
-    A = sp.csr_matrix(K)
-    apply = LINEAR_SOLVERS[name](A, symmetric, modes, tolerance)
-    return Factorization(A, name, symmetric, apply, fallback=solver == "auto")
+    return LinearSolver(solver, tolerance).factorize(K, symmetric, modes)
 
 
 def check_residual(name: str, res: float, tolerance: float) -> None:
@@ -219,12 +541,12 @@ def check_residual(name: str, res: float, tolerance: float) -> None:
 def solve_linear(
     K: sp.spmatrix,
     f: FloatArray,
-    solver: str = "superlu",
+    solver: str | LinearSolver = "superlu",
     modes: FloatArray | None = None,
     tolerance: float = 1e-12,
     symmetric: bool = True,
 ) -> tuple[FloatArray, float]:
-    """Solve K u = f once (see :func:`factorize`).
+    """Solve K u = f (see :class:`LinearSolver`; a solver object reuses its factor).
 
     Returns
     -------
@@ -233,7 +555,8 @@ def solve_linear(
     """
     if K.shape[0] == 0:
         return np.zeros(0), 0.0
-    fac = factorize(K, solver, symmetric, modes, tolerance)
+    ls = solver if isinstance(solver, LinearSolver) else LinearSolver(solver, tolerance)
+    fac = ls.factorize(K, symmetric, modes)
     u, res = fac.solve(f)
-    check_residual(fac.name, res, tolerance)
+    check_residual(fac.name, res, ls.tolerance)
     return u, res

@@ -38,7 +38,7 @@ from ..locking import (
     deviatoric_projection,
 )
 from ..points import MaterialPoints
-from .linear import Factorization, check_residual, factorize
+from .linear import Factorization, check_residual
 from .step import Clock, Method
 
 #: Armijo constant and halvings of the backtracking line search
@@ -225,21 +225,12 @@ def _elastic_tangent(system: IncrementSystem) -> bool:
 
 
 def _factor(system: IncrementSystem, con: StepConstraints, K: sp.csr_matrix) -> Factorization:
-    """Factorise the reduced tangent; a fixed tangent's factor is reused across steps."""
-    st = system.method.settings
-    modes = con.rigid_modes(system.grid.nodes) if st.solver == "pyamg" else None
-    if system.fixed_tangent is None or con.T is not None:
-        return factorize(con.reduce_matrix(K), st.solver, system.symmetric, modes, st.tolerance)
-    cache = system.method.cache
-    key = con.free.tobytes()
-    if cache.get("fixed_key") != key:
-        cache["fixed_key"] = key
-        cache["fixed_factor"] = factorize(
-            con.reduce_matrix(K), st.solver, True, modes, st.tolerance
-        )
-    fac = cache["fixed_factor"]
-    assert isinstance(fac, Factorization)
-    return fac
+    """Factorise the reduced tangent through the run's solver, which hands back its factor
+    while the matrix is unchanged (kconst, modified Newton) and keeps the ordering while
+    the pattern is (knon, a refreshed tangent)."""
+    ls = system.method.linear
+    modes = con.rigid_modes(system.grid.nodes) if ls.name == "pyamg" else None
+    return ls.factorize(ls.reduce(K, con), system.symmetric, modes)
 
 
 def _line_search(

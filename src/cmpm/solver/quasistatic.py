@@ -77,6 +77,9 @@ class StepResult:
         (m,) marker forces.  None in paper mode (no equilibrium is formed).
     timings : seconds per phase.
     stage : index of the stage the step belongs to.
+    linear : what the linear solver did this step: ``analyses`` (orderings),
+        ``factorizations`` (numerical), ``reuses`` (a kept factor used again) and the
+        seconds of each (``analyse_s``, ``factorize_s``, ``substitute_s``).
     """
 
     step: int
@@ -101,6 +104,7 @@ class StepResult:
     surface_reactions: list[FloatArray] | None = None
     stage: int = 0
     dropped_motion: int = 0
+    linear: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -206,6 +210,7 @@ def steps(
         for n in range(state.stage_step + 1, stage.n_steps + 1):
             s = float(stage.scale[n - 1])  # type: ignore[index]
             step = state.step + 1
+            before = method.linear.counters()
             if method.settings.solution == "paper":
                 res, state = paper_step(problem, stage, method, state, step, s)
             else:
@@ -214,6 +219,7 @@ def steps(
                 )
             state = replace(state, step=step, stage_step=n)
             res.stage = k
+            res.linear = {key: v - before[key] for key, v in method.linear.counters().items()}
             yield res, state
         state = finish_stage(state)
 
@@ -415,7 +421,7 @@ def paper_step(
     C, g, rows = surface_constraints(grid, setup.surfaces, active_cells, s)
     clock.lap("loads")
     sol = solve_constrained(
-        K, f, dofs, values, active_nodes, C, g, settings.solver, grid.nodes, settings.tolerance
+        K, f, dofs, values, active_nodes, C, g, method.linear, grid.nodes, settings.tolerance
     )
     clock.lap("solve")
     ctx = RecoveryContext(grid, kin, inter, points.position, points.volume, loc, sol.known, sol.du)

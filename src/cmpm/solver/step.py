@@ -24,6 +24,7 @@ from ..points import MaterialPoints
 from ..problem import Problem, Settings, Stage
 from ..recovery.base import RECOVERIES, InteractionRecovery, Recovery
 from ..stiffness import STIFFNESS, Stiffness
+from .linear import LinearSolver
 
 
 @dataclass
@@ -35,6 +36,7 @@ class Method:
     recovery: Recovery
     stiffness: Stiffness
     materials: MaterialSet
+    linear: LinearSolver = field(default_factory=LinearSolver)
     cache: dict[str, object] = field(default_factory=dict)
 
     @classmethod
@@ -75,6 +77,7 @@ class Method:
             RECOVERIES.get(settings.recovery, **settings.recovery_options),
             STIFFNESS.get(settings.stiffness_strategy),
             materials,
+            LinearSolver(settings.solver, settings.tolerance),
         )
         method.stiffness.prepare(grid, problem.points, problem.kinematics, materials, basis)
         return method
@@ -158,17 +161,17 @@ def new_points(
     domains with ΔF, CPDI2 corners with the nodal motion.
     """
     du_p = inter.gather(du)
-    ratio = volume_ratio(method.settings, kinematics, inter, du_p, points.position, dstrain, step)
-    new = MaterialPoints(
-        points.position + inter.interpolate(du),
-        points.volume * ratio,
-        stress,
-        points.strain + dstrain,
-        points.material,
-        state,
-        points.mass,
-        method.basis.update_domain(points.domain, np.einsum("pki,pkj->pij", du_p, inter.dN)),
-        points.corners,
+    grad = inter.gradient(du_p)  # (n, 2, 2), shared by the volume and the domain update
+    ratio = volume_ratio(
+        method.settings, kinematics, inter, du_p, points.position, dstrain, step, grad
+    )
+    new = points.evolve(
+        position=points.position + inter.interpolate(du),
+        volume=points.volume * ratio,
+        stress=np.asarray(stress, dtype=float),
+        strain=points.strain + dstrain,
+        state=state,
+        domain=method.basis.update_domain(points.domain, grad),
     )
     return method.basis.advect(grid, new, du)  # CPDI2: corners move, x_p is their centroid
 
@@ -204,10 +207,15 @@ def volume_ratio(
     position: FloatArray,
     dstrain: FloatArray,
     step: int,
+    grad: FloatArray | None = None,
 ) -> FloatArray:
-    """V^{n+1}/V^n: det ΔF (with the hoop stretch) or 1 + tr Δε (docs/algorithm.md); (n,)."""
+    """V^{n+1}/V^n: det ΔF (with the hoop stretch) or 1 + tr Δε (docs/algorithm.md); (n,).
+
+    ``grad`` (n, 2, 2) is the basis gradient of Δu when the caller has formed it."""
     if settings.volume_update == "det_f":
-        ratio = kin.det_increment_gradient(inter.N, inter.dN, du_p, position)
+        if grad is None:
+            grad = inter.gradient(du_p)
+        ratio = kin.det_from_gradient(grad, inter.N, du_p, position)
     else:
         ratio = 1.0 + dstrain[:, 0] + dstrain[:, 1] + dstrain[:, 2]
     if not np.all(ratio > 0):
