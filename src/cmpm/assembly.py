@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from . import kernels
 from ._types import FloatArray, IntArray
 from .basis.base import Interactions
 from .grid.structured import StructuredGrid
@@ -142,7 +143,16 @@ def _stiffness_cells(
     weight: FloatArray,
     grid: StructuredGrid,
 ) -> sp.csr_matrix:
-    cell_pattern(grid)  # build (and cache) the pattern before the timed scatter
+    pat = cell_pattern(grid)  # build (and cache) the pattern before the timed scatter
+    nb = kernels.compiled()
+    if nb is not None:  # blocks summed straight into the CSR data, no per-point blocks
+        data = nb.cell_stiffness(
+            inter.cell, inter.N, inter.dN, np.ascontiguousarray(position, dtype=float),
+            np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
+            np.ascontiguousarray(weight, dtype=float), pat.slot, pat.indices.size,
+            kinematics.axisymmetric,
+        )  # fmt: skip
+        return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(pat.n_dofs, pat.n_dofs))
     order = np.argsort(inter.cell, kind="stable")
     cell_sorted = inter.cell[order]
     starts = np.flatnonzero(np.r_[True, cell_sorted[1:] != cell_sorted[:-1]])
@@ -186,6 +196,13 @@ def internal_force(
     n_nodes: int,
 ) -> FloatArray:
     """f_int = Σ_p B_pᵀ σ_p w_p as nodal vectors (n_node, 2) [kN]."""
+    nb = kernels.compiled()
+    if nb is not None:
+        return nb.internal_force(  # type: ignore[no-any-return]
+            inter.node, inter.N, inter.dN, np.ascontiguousarray(position, dtype=float),
+            np.ascontiguousarray(stress, dtype=float), np.ascontiguousarray(weight, dtype=float),
+            n_nodes, kinematics.axisymmetric,
+        )  # fmt: skip
     B = kinematics.b_matrix(inter.N, inter.dN, position)  # (n, 4, 2k)
     fe = np.einsum("pik,pi->pk", B, stress) * weight[:, None]  # (n, 2k)
     dofs = inter.dofs().ravel()

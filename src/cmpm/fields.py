@@ -28,4 +28,4 @@ def strain_at(
     loc = grid.locate(x)
     inter = BASES.get(basis).interactions(grid, x, loc.cell, loc.local)
     rec = recovery.interactions(grid, inter, x, loc, known)
-    return kinematics.strain(rec.N, rec.dN, rec.gather(du), x)
+    return kinematics.strain_at(rec, du, x)

@@ -9,12 +9,17 @@ are V_p = r_p A_p.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from . import kernels
 from ._types import FloatArray
 from .errors import CmpmInputError
 from .registry import Registry
+
+if TYPE_CHECKING:
+    from .basis.base import Interactions
 
 
 @dataclass(frozen=True)
@@ -100,6 +105,18 @@ class Kinematics:
         eps[:, 2] = np.einsum("pk,pk->p", N, du[:, :, 0]) / x[:, 0] if self.axisymmetric else 0.0
         eps[:, 3] = grad[:, 0, 1] + grad[:, 1, 0]
         return eps
+
+    def strain_at(self, inter: Interactions, du: FloatArray, x: FloatArray) -> FloatArray:
+        """Δε (n, 4) at points with interactions ``inter`` from nodal increments du
+        (n_node, 2): :meth:`strain` of the gathered values (compiled when numba is in use,
+        :mod:`cmpm.kernels`)."""
+        nb = kernels.compiled()
+        if nb is not None:
+            return nb.strain_at(  # type: ignore[no-any-return]
+                inter.node, inter.N, inter.dN, np.ascontiguousarray(du, dtype=float),
+                np.ascontiguousarray(x, dtype=float), self.axisymmetric,
+            )  # fmt: skip
+        return self.strain(inter.N, inter.dN, inter.gather(du), x)
 
     def det_increment_gradient(
         self, N: FloatArray, dN: FloatArray, du: FloatArray, x: FloatArray

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from . import kernels
 from ._types import BoolArray, FloatArray, IntArray
 from .errors import CmpmInputError, require_int
 from .grid.elements import cell_points
@@ -17,6 +18,11 @@ from .limits import check_memory
 def domain_corners(position: FloatArray, domain: FloatArray) -> FloatArray:
     """(n, 4, 2) corners x_p ± r1 ± r2 in the order (−,−), (+,−), (+,+), (−,+) of the
     positions (n, 2) and domain vectors (n, 2, 2) [m]."""
+    nb = kernels.compiled()
+    if nb is not None:
+        return nb.corners(  # type: ignore[no-any-return]
+            np.ascontiguousarray(position, dtype=float), np.ascontiguousarray(domain, dtype=float)
+        )
     r1, r2 = domain[:, 0], domain[:, 1]
     out = np.empty((position.shape[0], 4, 2))
     out[:, 0] = position - r1 - r2

@@ -52,8 +52,9 @@ def test_paper_mode_reproduces_the_pre_newton_tables(reproduced):
     work unchanged: every CSV of `cmpm reproduce` equals the one the code wrote before
     Newton existed (commit daf32fc, stored gzipped; each is checked against its recorded
     sha256 first, so the reference cannot drift).  Text fields must be identical and
-    numbers equal to 1e-9 relative: only round-off (a reordered sum) may differ, never a
-    number of the paper."""
+    numbers equal to 1e-9 of the largest magnitude in their column (a column of small
+    differences amplifies round-off): only a reordered sum may differ, never a number of
+    the paper."""
     data = Path(__file__).parents[1] / "data"
     ref = json.loads((data / "reproduce_before_newton.json").read_text())
     out, _ = reproduced
@@ -64,12 +65,19 @@ def test_paper_mode_reproduces_the_pre_newton_tables(reproduced):
         if new == old:
             continue
         a, b = old.decode().splitlines(), new.decode().splitlines()
-        assert len(a) == len(b), name
-        for la, lb in zip(a, b, strict=True):
-            fa, fb = la.split(","), lb.split(",")
-            assert len(fa) == len(fb), (name, la, lb)
-            for x, y in zip(fa, fb, strict=True):
-                if x == y:
-                    continue
-                vx, vy = float(x), float(y)  # a differing field must be a number
-                assert abs(vx - vy) <= 1e-9 * max(abs(vx), abs(vy), 1e-300), (name, la, lb)
+        assert len(a) == len(b) and a[0] == b[0], name
+        rows_a = [r.split(",") for r in a[1:]]
+        rows_b = [r.split(",") for r in b[1:]]
+        scale = [max((_num(r[c]) for r in rows_a), default=0.0) for c in range(len(rows_a[0]))]
+        for ra, rb in zip(rows_a, rows_b, strict=True):
+            assert len(ra) == len(rb), (name, ra, rb)
+            for c, (x, y) in enumerate(zip(ra, rb, strict=True)):
+                if x != y:  # a differing field must be a number, equal to 1e-9 of its column
+                    assert abs(float(x) - float(y)) <= 1e-9 * scale[c], (name, ra, rb)
+
+
+def _num(field: str) -> float:
+    try:
+        return abs(float(field))
+    except ValueError:
+        return 0.0

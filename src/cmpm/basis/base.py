@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from .. import kernels
 from .._types import FloatArray, IntArray
 from ..grid.structured import StructuredGrid
 from ..points import domain_corners
@@ -136,6 +137,9 @@ class Basis(Protocol):
 
 def deform(domain: FloatArray, grad: FloatArray) -> FloatArray:
     """Domain vectors after ΔF = I + ∇Δu: r_k ← ΔF r_k for (n, 2, 2) ``domain[p, k]``."""
+    nb = kernels.compiled()
+    if nb is not None:
+        return nb.deform(np.ascontiguousarray(domain), np.ascontiguousarray(grad))  # type: ignore[no-any-return]
     F = np.eye(2)[None] + grad
     return np.matmul(domain, F.transpose(0, 2, 1))
 

@@ -84,7 +84,7 @@ class InteractionRecovery(Recovery, Protocol):
 def interaction_strain(recovery: InteractionRecovery, ctx: RecoveryContext) -> FloatArray:
     """Δε = B*(x_p) Δu* for a recovery that defines ``interactions`` (standard, cmpm)."""
     rec = recovery.interactions(ctx.grid, ctx.basis, ctx.position, ctx.location, ctx.known)
-    return ctx.kinematics.strain(rec.N, rec.dN, rec.gather(ctx.du), ctx.position)
+    return ctx.kinematics.strain_at(rec, ctx.du, ctx.position)
 
 
 RECOVERIES: Registry[Recovery] = Registry("recovery")

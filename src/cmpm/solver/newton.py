@@ -110,7 +110,7 @@ class IncrementSystem:
         """Strain, stress update from the committed state, internal force and residual."""
         p, kin = self.points, self.kinematics
         nodal = du.reshape(-1, 2)
-        dstrain = kin.strain(self.strain.N, self.strain.dN, self.strain.gather(nodal), p.position)
+        dstrain = kin.strain_at(self.strain, nodal, p.position)
         if self.average is not None:
             dstrain = bbar_strain(dstrain, self.average)
         stress, state, D = self.method.materials.update(p.stress, dstrain, p.state, p.material)

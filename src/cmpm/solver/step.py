@@ -11,6 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._types import BoolArray, FloatArray, IntArray
+from .. import kernels
 from ..assembly import body_force
 from ..basis.base import BASES, Basis, Interactions
 from ..basis.standard import StandardBasis
@@ -160,13 +161,10 @@ def new_points(
     Positions move with the basis functions (docs/algorithm.md), volumes by det ΔF or 1 + tr Δε,
     domains with ΔF, CPDI2 corners with the nodal motion.
     """
-    du_p = inter.gather(du)
-    grad = inter.gradient(du_p)  # (n, 2, 2), shared by the volume and the domain update
-    ratio = volume_ratio(
-        method.settings, kinematics, inter, du_p, points.position, dstrain, step, grad
-    )
+    disp, grad, det = point_motion(inter, kinematics, du, points.position)
+    ratio = volume_ratio(method.settings, dstrain, step, det)
     new = points.evolve(
-        position=points.position + inter.interpolate(du),
+        position=points.position + disp,
         volume=points.volume * ratio,
         stress=np.asarray(stress, dtype=float),
         strain=points.strain + dstrain,
@@ -199,23 +197,30 @@ def move_tractions(
     ]
 
 
-def volume_ratio(
-    settings: Settings,
-    kin: Kinematics,
-    inter: Interactions,
-    du_p: FloatArray,
-    position: FloatArray,
-    dstrain: FloatArray,
-    step: int,
-    grad: FloatArray | None = None,
-) -> FloatArray:
-    """V^{n+1}/V^n: det ΔF (with the hoop stretch) or 1 + tr Δε (docs/algorithm.md); (n,).
+def point_motion(
+    inter: Interactions, kin: Kinematics, du: FloatArray, position: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """What the basis carries to the points from nodal increments du (n_node, 2): the
+    displacement Σ N_a Δu_a (n, 2), its gradient ∂Δu_i/∂x_j (n, 2, 2) and det ΔF (n,)
+    with the hoop stretch 1 + Δu_r / r in axisymmetry (compiled when numba is in use)."""
+    nb = kernels.compiled()
+    if nb is not None:
+        return nb.point_motion(  # type: ignore[no-any-return]
+            inter.node, inter.N, inter.dN, np.ascontiguousarray(du, dtype=float),
+            np.ascontiguousarray(position, dtype=float), kin.axisymmetric,
+        )  # fmt: skip
+    du_p = inter.gather(du)
+    grad = inter.gradient(du_p)
+    return inter.interpolate(du), grad, kin.det_from_gradient(grad, inter.N, du_p, position)
 
-    ``grad`` (n, 2, 2) is the basis gradient of Δu when the caller has formed it."""
+
+def volume_ratio(
+    settings: Settings, dstrain: FloatArray, step: int, det: FloatArray
+) -> FloatArray:
+    """V^{n+1}/V^n: det ΔF (with the hoop stretch, from :func:`point_motion`) or
+    1 + tr Δε (docs/algorithm.md); (n,)."""
     if settings.volume_update == "det_f":
-        if grad is None:
-            grad = inter.gradient(du_p)
-        ratio = kin.det_from_gradient(grad, inter.N, du_p, position)
+        ratio = det
     else:
         ratio = 1.0 + dstrain[:, 0] + dstrain[:, 1] + dstrain[:, 2]
     if not np.all(ratio > 0):

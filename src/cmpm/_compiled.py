@@ -1,0 +1,179 @@
+"""numba kernels for the hot point loops (see :mod:`cmpm.kernels`).
+
+Every function here has a numpy reference elsewhere that defines it; the docstrings name
+it.  Array shapes: n points, k function slots per point, m nodes.  Point-wise kernels run
+in parallel over points; the scatters (stiffness, internal force) are sequential, since
+points of neighbouring cells add into the same entries.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange  # type: ignore[import-not-found]
+
+from ._types import FloatArray, IntArray
+
+
+@njit(parallel=True, cache=True)
+def strain_at(
+    node: IntArray, N: FloatArray, dN: FloatArray, du: FloatArray, x: FloatArray, axisym: bool
+) -> FloatArray:
+    """Δε (n, 4) = B Δu from nodal increments du (m, 2): ``Kinematics.strain`` of the
+    gathered values."""
+    n, k = N.shape
+    eps = np.empty((n, 4))
+    for p in prange(n):
+        gxx = gxy = gyx = gyy = ur = 0.0
+        for a in range(k):
+            j = node[p, a]
+            ux = du[j, 0]
+            uy = du[j, 1]
+            gxx += ux * dN[p, a, 0]
+            gxy += ux * dN[p, a, 1]
+            gyx += uy * dN[p, a, 0]
+            gyy += uy * dN[p, a, 1]
+            ur += N[p, a] * ux
+        eps[p, 0] = gxx
+        eps[p, 1] = gyy
+        eps[p, 2] = ur / x[p, 0] if axisym else 0.0
+        eps[p, 3] = gxy + gyx
+    return eps
+
+
+@njit(parallel=True, cache=True)
+def point_motion(
+    node: IntArray, N: FloatArray, dN: FloatArray, du: FloatArray, x: FloatArray, axisym: bool
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(Σ N Δu (n, 2), ∂Δu_i/∂x_j (n, 2, 2), det ΔF (n,)): ``Interactions.interpolate``,
+    ``Interactions.gradient`` and ``Kinematics.det_from_gradient`` in one pass."""
+    n, k = N.shape
+    disp = np.empty((n, 2))
+    grad = np.empty((n, 2, 2))
+    det = np.empty(n)
+    for p in prange(n):
+        dx = dy = gxx = gxy = gyx = gyy = 0.0
+        for a in range(k):
+            j = node[p, a]
+            ux = du[j, 0]
+            uy = du[j, 1]
+            dx += N[p, a] * ux
+            dy += N[p, a] * uy
+            gxx += ux * dN[p, a, 0]
+            gxy += ux * dN[p, a, 1]
+            gyx += uy * dN[p, a, 0]
+            gyy += uy * dN[p, a, 1]
+        disp[p, 0] = dx
+        disp[p, 1] = dy
+        grad[p, 0, 0] = gxx
+        grad[p, 0, 1] = gxy
+        grad[p, 1, 0] = gyx
+        grad[p, 1, 1] = gyy
+        d = (1.0 + gxx) * (1.0 + gyy) - gxy * gyx
+        if axisym:
+            d *= 1.0 + dx / x[p, 0]
+        det[p] = d
+    return disp, grad, det
+
+
+@njit(parallel=True, cache=True)
+def deform(domain: FloatArray, grad: FloatArray) -> FloatArray:
+    """r_k ← (I + ∇Δu) r_k for domains (n, 2, 2): ``basis.base.deform``."""
+    n = domain.shape[0]
+    out = np.empty((n, 2, 2))
+    for p in prange(n):
+        for q in range(2):
+            rx = domain[p, q, 0]
+            ry = domain[p, q, 1]
+            out[p, q, 0] = (1.0 + grad[p, 0, 0]) * rx + grad[p, 0, 1] * ry
+            out[p, q, 1] = grad[p, 1, 0] * rx + (1.0 + grad[p, 1, 1]) * ry
+    return out
+
+
+@njit(parallel=True, cache=True)
+def corners(position: FloatArray, domain: FloatArray) -> FloatArray:
+    """(n, 4, 2) corners x ± r1 ± r2: ``points.domain_corners``."""
+    n = position.shape[0]
+    out = np.empty((n, 4, 2))
+    for p in prange(n):
+        for c in range(2):
+            x = position[p, c]
+            r1 = domain[p, 0, c]
+            r2 = domain[p, 1, c]
+            out[p, 0, c] = x - r1 - r2
+            out[p, 1, c] = x + r1 - r2
+            out[p, 2, c] = x + r1 + r2
+            out[p, 3, c] = x - r1 + r2
+    return out
+
+
+@njit(cache=True)
+def cell_stiffness(
+    cell: IntArray,
+    N: FloatArray,
+    dN: FloatArray,
+    x: FloatArray,
+    D: FloatArray,
+    weight: FloatArray,
+    slot: IntArray,
+    nnz: int,
+    axisym: bool,
+) -> FloatArray:
+    """CSR data of K = Σ_p B_pᵀ D_p B_p w_p for points whose k functions are their cell's
+    nodes in cell order; ``slot[c]`` (n_cells, (2k)²) places cell c's block: the cell path
+    of ``assembly.stiffness``.  D is (1, 4, 4) shared or (n, 4, 4) per point."""
+    n, k = N.shape
+    m = 2 * k
+    data = np.zeros(nnz)
+    B = np.zeros((4, m))
+    DB = np.empty((4, m))
+    shared = D.shape[0] == 1
+    for p in range(n):
+        for a in range(k):
+            B[0, 2 * a] = dN[p, a, 0]
+            B[1, 2 * a + 1] = dN[p, a, 1]
+            B[2, 2 * a] = N[p, a] / x[p, 0] if axisym else 0.0
+            B[3, 2 * a] = dN[p, a, 1]
+            B[3, 2 * a + 1] = dN[p, a, 0]
+        q = 0 if shared else p
+        for i in range(4):
+            for c in range(m):
+                s = 0.0
+                for j in range(4):
+                    s += D[q, i, j] * B[j, c]
+                DB[i, c] = s
+        w = weight[p]
+        row = slot[cell[p]]
+        for r in range(m):
+            for c in range(m):
+                s = 0.0
+                for i in range(4):
+                    s += B[i, r] * DB[i, c]
+                data[row[r * m + c]] += s * w
+    return data
+
+
+@njit(cache=True)
+def internal_force(
+    node: IntArray,
+    N: FloatArray,
+    dN: FloatArray,
+    x: FloatArray,
+    stress: FloatArray,
+    weight: FloatArray,
+    n_nodes: int,
+    axisym: bool,
+) -> FloatArray:
+    """f_int = Σ_p B_pᵀ σ_p w_p (n_nodes, 2): ``assembly.internal_force``."""
+    n, k = N.shape
+    f = np.zeros((n_nodes, 2))
+    for p in range(n):
+        w = weight[p]
+        sxx = stress[p, 0] * w
+        syy = stress[p, 1] * w
+        szz = stress[p, 2] * w / x[p, 0] if axisym else 0.0
+        sxy = stress[p, 3] * w
+        for a in range(k):
+            j = node[p, a]
+            f[j, 0] += dN[p, a, 0] * sxx + dN[p, a, 1] * sxy + N[p, a] * szz
+            f[j, 1] += dN[p, a, 1] * syy + dN[p, a, 0] * sxy
+    return f

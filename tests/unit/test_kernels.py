@@ -1,0 +1,112 @@
+"""Compiled kernels equal the numpy reference to round-off (skipped without numba), and
+the backend switch validates its input."""
+
+import numpy as np
+import pytest
+
+from cmpm import kernels
+from cmpm.assembly import internal_force, stiffness
+from cmpm.basis.base import BASES, deform
+from cmpm.grid.structured import StructuredGrid
+from cmpm.kinematics import get_kinematics
+from cmpm.points import MaterialPoints, domain_corners
+from cmpm.solver.step import point_motion
+
+needs_numba = pytest.mark.skipif(not kernels.numba_available(), reason="numba not installed")
+
+
+def _setup(element, kin_name, basis="standard", seed=0):
+    rng = np.random.default_rng(seed)
+    g = StructuredGrid.rectangle(0.5, 2.5, 0.0, 2.0, 5, 4, element)
+    kin = get_kinematics(kin_name)
+    pts = MaterialPoints.fill(g, kin, per_cell=3)
+    x = pts.position + rng.uniform(-0.05, 0.05, pts.position.shape)
+    loc = g.locate(x)
+    inter = BASES.get(basis).interactions(g, x, loc.cell, loc.local, pts.domain)
+    du = rng.normal(size=(g.n_nodes, 2)) * 1e-3
+    return g, kin, pts, x, inter, du, rng
+
+
+def _both(fn):
+    with kernels.use("numpy"):
+        ref = fn()
+    with kernels.use("numba"):
+        got = fn()
+    return ref, got
+
+
+CASES = [("q4", "plane_strain"), ("q4", "axisymmetric"), ("q8", "plane_strain"),
+         ("q8", "axisymmetric")]  # fmt: skip
+
+
+@needs_numba
+@pytest.mark.parametrize(("element", "kin_name"), CASES)
+def test_point_kernels_equal_the_numpy_reference(element, kin_name):
+    g, kin, pts, x, inter, du, rng = _setup(element, kin_name)
+    ref, got = _both(lambda: kin.strain_at(inter, du, x))
+    assert np.allclose(got, ref, rtol=1e-12, atol=1e-15 * np.abs(ref).max())
+    ref, got = _both(lambda: point_motion(inter, kin, du, x))
+    for a, b in zip(ref, got, strict=True):
+        assert a.shape == b.shape and np.allclose(b, a, rtol=1e-12, atol=1e-15)
+    grad = ref[1]
+    dom = rng.normal(size=(x.shape[0], 2, 2))
+    ref, got = _both(lambda: deform(dom, grad))
+    assert np.allclose(got, ref, rtol=1e-13, atol=1e-15)
+    ref, got = _both(lambda: domain_corners(x, dom))
+    assert np.allclose(got, ref, rtol=1e-14, atol=1e-15)
+
+
+@needs_numba
+@pytest.mark.parametrize(("element", "kin_name"), CASES)
+@pytest.mark.parametrize("per_point", [False, True])
+def test_stiffness_and_internal_force_kernels_equal_the_numpy_reference(
+    element, kin_name, per_point
+):
+    g, kin, pts, x, inter, du, rng = _setup(element, kin_name)
+    n = x.shape[0]
+    D0 = rng.normal(size=(4, 4))
+    D0 = D0 @ D0.T + 4 * np.eye(4)
+    D = D0 + 0.1 * rng.normal(size=(n, 4, 4)) if per_point else D0  # per point: non-symmetric
+    w = pts.volume * kin.weight(x)
+    ref, got = _both(lambda: stiffness(inter, kin, x, D, w, g.n_dofs, g))
+    scale = np.abs(ref.data).max()
+    assert (ref.indptr == got.indptr).all() and (ref.indices == got.indices).all()
+    assert np.allclose(got.data, ref.data, rtol=1e-12, atol=1e-13 * scale)
+    coo = stiffness(inter, kin, x, D, w, g.n_dofs)  # the general path as a third opinion
+    assert abs(coo - got).max() <= 1e-12 * scale
+    sig = rng.normal(size=(n, 4)) * 100
+    ref, got = _both(lambda: internal_force(inter, kin, x, sig, w, g.n_nodes))
+    assert np.allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+
+
+@needs_numba
+def test_kernels_take_wide_node_windows():
+    """GIMP points carry 16 slots (padded): the point kernels do not assume a cell's nodes."""
+    g, kin, pts, x, inter, du, _ = _setup("q4", "plane_strain", basis="gimp")
+    assert inter.node.shape[1] == 16
+    ref, got = _both(lambda: kin.strain_at(inter, du, x))
+    assert np.allclose(got, ref, rtol=1e-12, atol=1e-15)
+    ref, got = _both(lambda: internal_force(inter, kin, x, np.ones((x.shape[0], 4)),
+                                            pts.volume, g.n_nodes))  # fmt: skip
+    assert np.allclose(got, ref, rtol=1e-12, atol=1e-14)
+
+
+def test_the_backend_switch_validates_and_restores(monkeypatch):
+    with pytest.raises(kernels.CmpmInputError, match="kernels.*numpy"):
+        kernels.set_backend("fortran")
+    before = kernels.backend()
+    with kernels.use("numpy") as name:
+        assert name == "numpy" and kernels.compiled() is None
+    assert kernels.backend() == before
+    monkeypatch.setattr(kernels, "_state", {})
+    monkeypatch.setenv("CMPM_KERNELS", "gpu")
+    with pytest.raises(kernels.CmpmInputError, match="CMPM_KERNELS"):
+        kernels.backend()
+    monkeypatch.setenv("CMPM_KERNELS", "numpy")
+    assert kernels.backend() == "numpy"
+    monkeypatch.setattr(kernels, "numba_available", lambda: False)
+    monkeypatch.setattr(kernels, "_state", {})
+    monkeypatch.setenv("CMPM_KERNELS", "auto")
+    assert kernels.backend() == "numpy"  # auto without numba: the reference
+    with pytest.raises(kernels.CmpmInputError, match="not installed"):
+        kernels.set_backend("numba")
