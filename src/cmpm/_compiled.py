@@ -177,3 +177,74 @@ def internal_force(
             f[j, 0] += dN[p, a, 0] * sxx + dN[p, a, 1] * sxy + N[p, a] * szz
             f[j, 1] += dN[p, a, 1] * syy + dN[p, a, 0] * sxy
     return f
+
+
+@njit(parallel=True, cache=True)
+def locate(
+    xs: FloatArray, ys: FloatArray, x: FloatArray
+) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
+    """(cell, ex, ey, local (n, 2)) of points inside the grid lines xs, ys:
+    ``StructuredGrid.locate`` after its outside check."""
+    n = x.shape[0]
+    nx, ny = xs.size - 1, ys.size - 1
+    cell = np.empty(n, dtype=np.intp)
+    exs = np.empty(n, dtype=np.intp)
+    eys = np.empty(n, dtype=np.intp)
+    local = np.empty((n, 2))
+    for p in prange(n):
+        ex = min(max(np.searchsorted(xs, x[p, 0], side="right") - 1, 0), nx - 1)
+        ey = min(max(np.searchsorted(ys, x[p, 1], side="right") - 1, 0), ny - 1)
+        exs[p] = ex
+        eys[p] = ey
+        cell[p] = ey * nx + ex
+        hx = xs[ex + 1] - xs[ex]
+        hy = ys[ey + 1] - ys[ey]
+        local[p, 0] = 2.0 * (x[p, 0] - 0.5 * (xs[ex] + xs[ex + 1])) / hx
+        local[p, 1] = 2.0 * (x[p, 1] - 0.5 * (ys[ey] + ys[ey + 1])) / hy
+    return cell, exs, eys, local
+
+
+@njit(parallel=True, cache=True)
+def cell_functions(
+    local: FloatArray, cell: IntArray, xs: FloatArray, ys: FloatArray, q8: bool
+) -> tuple[FloatArray, FloatArray]:
+    """Q4 (bilinear) or Q8 (serendipity) N (n, k) and physical ∇N (n, k, 2) at local
+    coordinates in their cells: ``StandardBasis.interactions`` (node order of
+    ``grid.elements``: corners counter-clockwise from (−1, −1), then mid-sides
+    (0, −1), (1, 0), (0, 1), (−1, 0))."""
+    n = local.shape[0]
+    nx = xs.size - 1
+    k = 8 if q8 else 4
+    N = np.empty((n, k))
+    dN = np.empty((n, k, 2))
+    xa = np.array([-1.0, 1.0, 1.0, -1.0, 0.0, 1.0, 0.0, -1.0])
+    ea = np.array([-1.0, -1.0, 1.0, 1.0, -1.0, 0.0, 1.0, 0.0])
+    for p in prange(n):
+        xi = local[p, 0]
+        eta = local[p, 1]
+        ex = cell[p] % nx
+        ey = cell[p] // nx
+        sx = 2.0 / (xs[ex + 1] - xs[ex])
+        sy = 2.0 / (ys[ey + 1] - ys[ey])
+        for a in range(4):
+            bx = 1.0 + xi * xa[a]
+            by = 1.0 + eta * ea[a]
+            if q8:
+                t = xi * xa[a] + eta * ea[a] - 1.0
+                N[p, a] = 0.25 * bx * by * t
+                dN[p, a, 0] = 0.25 * xa[a] * by * (2.0 * xi * xa[a] + eta * ea[a]) * sx
+                dN[p, a, 1] = 0.25 * ea[a] * bx * (xi * xa[a] + 2.0 * eta * ea[a]) * sy
+            else:
+                N[p, a] = 0.25 * bx * by
+                dN[p, a, 0] = 0.25 * xa[a] * by * sx
+                dN[p, a, 1] = 0.25 * ea[a] * bx * sy
+        if q8:
+            for a in (4, 6):
+                N[p, a] = 0.5 * (1.0 - xi * xi) * (1.0 + eta * ea[a])
+                dN[p, a, 0] = -xi * (1.0 + eta * ea[a]) * sx
+                dN[p, a, 1] = 0.5 * ea[a] * (1.0 - xi * xi) * sy
+            for a in (5, 7):
+                N[p, a] = 0.5 * (1.0 + xi * xa[a]) * (1.0 - eta * eta)
+                dN[p, a, 0] = 0.5 * xa[a] * (1.0 - eta * eta) * sx
+                dN[p, a, 1] = -eta * (1.0 + xi * xa[a]) * sy
+    return N, dN

@@ -248,12 +248,14 @@ class StepConstraints:
         ``first``: the inhomogeneous form Tᵀ (r_f − K_fp u_p − K_ff t₀), which needs K.
         """
         rf = r[self.free]
-        if first:
+        if first and (np.any(self.fixed_values != 0) or np.any(self.t0 != 0)):
             assert K is not None
-            Kf = K[self.free]
-            rf = rf - Kf[:, self.fixed] @ self.fixed_values
-            if self.T is not None:
-                rf = rf - Kf[:, self.free] @ self.t0
+            # K_fp u_p + K_ff t₀ as one product with the full matrix: slicing the rows of
+            # a large K costs several matrix-vector products
+            u = np.zeros(self.n_dofs)
+            u[self.fixed] = self.fixed_values
+            u[self.free] = self.t0
+            rf = rf - (K @ u)[self.free]
         return rf if self.T is None else self.T.T @ rf
 
     def expand(self, v: FloatArray, first: bool = False) -> FloatArray:

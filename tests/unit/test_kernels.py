@@ -42,7 +42,7 @@ CASES = [("q4", "plane_strain"), ("q4", "axisymmetric"), ("q8", "plane_strain"),
 @needs_numba
 @pytest.mark.parametrize(("element", "kin_name"), CASES)
 def test_point_kernels_equal_the_numpy_reference(element, kin_name):
-    g, kin, pts, x, inter, du, rng = _setup(element, kin_name)
+    _, kin, _, x, inter, du, rng = _setup(element, kin_name)
     ref, got = _both(lambda: kin.strain_at(inter, du, x))
     assert np.allclose(got, ref, rtol=1e-12, atol=1e-15 * np.abs(ref).max())
     ref, got = _both(lambda: point_motion(inter, kin, du, x))
@@ -62,7 +62,7 @@ def test_point_kernels_equal_the_numpy_reference(element, kin_name):
 def test_stiffness_and_internal_force_kernels_equal_the_numpy_reference(
     element, kin_name, per_point
 ):
-    g, kin, pts, x, inter, du, rng = _setup(element, kin_name)
+    g, kin, pts, x, inter, _, rng = _setup(element, kin_name)
     n = x.shape[0]
     D0 = rng.normal(size=(4, 4))
     D0 = D0 @ D0.T + 4 * np.eye(4)
@@ -92,7 +92,7 @@ def test_kernels_take_wide_node_windows():
 
 
 def test_the_backend_switch_validates_and_restores(monkeypatch):
-    with pytest.raises(kernels.CmpmInputError, match="kernels.*numpy"):
+    with pytest.raises(kernels.CmpmInputError, match=r"kernels.*numpy"):
         kernels.set_backend("fortran")
     before = kernels.backend()
     with kernels.use("numpy") as name:
@@ -110,3 +110,23 @@ def test_the_backend_switch_validates_and_restores(monkeypatch):
     assert kernels.backend() == "numpy"  # auto without numba: the reference
     with pytest.raises(kernels.CmpmInputError, match="not installed"):
         kernels.set_backend("numba")
+
+
+@needs_numba
+@pytest.mark.parametrize("element", ["q4", "q8"])
+def test_location_and_cell_functions_equal_the_numpy_reference(element):
+    rng = np.random.default_rng(5)
+    xs = np.cumsum(np.r_[0.3, rng.uniform(0.2, 1.0, 7)])  # a graded grid
+    ys = np.cumsum(np.r_[-1.0, rng.uniform(0.2, 1.0, 5)])
+    g = StructuredGrid.from_coordinates(xs, ys, element)
+    x = np.column_stack([rng.uniform(xs[0], xs[-1], 500), rng.uniform(ys[0], ys[-1], 500)])
+    x[:3] = [[xs[0], ys[0]], [xs[-1], ys[-1]], [xs[2], ys[3]]]  # corners and grid lines
+    ref, got = _both(lambda: g.locate(x))
+    for name in ("cell", "ex", "ey"):
+        assert (getattr(ref, name) == getattr(got, name)).all(), name
+    assert np.allclose(got.local, ref.local, rtol=1e-14, atol=1e-14)
+    basis = BASES.get("standard")
+    ref, got = _both(lambda: basis.interactions(g, x, ref.cell, ref.local))
+    assert (ref.node == got.node).all() and got.cell_nodes
+    assert np.allclose(got.N, ref.N, rtol=1e-13, atol=1e-15)
+    assert np.allclose(got.dN, ref.dN, rtol=1e-13, atol=1e-14)

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from .. import kernels
 from .._types import FloatArray, IntArray
 from ..grid.structured import StructuredGrid
 from .base import BASES, DomainMixin, Interactions, deform
@@ -42,6 +45,13 @@ class StandardBasis(DomainMixin):
         local : (n, 2) array of (ξ, η)
         domain : ignored
         """
+        nb = kernels.compiled()
+        if nb is not None:
+            N, dN = nb.cell_functions(
+                np.ascontiguousarray(local, dtype=float), np.asarray(cell, dtype=np.intp),
+                grid.xs, grid.ys, grid.element.name == "q8",
+            )  # fmt: skip
+            return Interactions(np.take(grid.cells, cell, axis=0), N, dN, cell, cell_nodes=True)
         el = grid.element
         N = el.shape(local[:, 0], local[:, 1])
         dN = el.dshape(local[:, 0], local[:, 1]).copy()

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import kernels
 from .._types import BoolArray, FloatArray, IntArray
 from ..errors import CmpmInputError, require_int
 from ..limits import check_memory
@@ -228,6 +229,9 @@ class StructuredGrid:
         if outside.any():
             idx = np.flatnonzero(outside)
             raise PointsOutsideGridError(idx, x[idx], self.bounds)
+        nb = kernels.compiled()
+        if nb is not None:
+            return Location(*nb.locate(self.xs, self.ys, np.ascontiguousarray(x)))
         ex = np.clip(np.searchsorted(self.xs, x[:, 0], side="right") - 1, 0, self.nx - 1)
         ey = np.clip(np.searchsorted(self.ys, x[:, 1], side="right") - 1, 0, self.ny - 1)
         return Location(ey * self.nx + ex, ex, ey, self.local_coordinates(x, ex, ey))

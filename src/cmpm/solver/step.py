@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .._types import BoolArray, FloatArray, IntArray
 from .. import kernels
+from .._types import BoolArray, FloatArray, IntArray
 from ..assembly import body_force
 from ..basis.base import BASES, Basis, Interactions
 from ..basis.standard import StandardBasis
@@ -214,9 +214,7 @@ def point_motion(
     return inter.interpolate(du), grad, kin.det_from_gradient(grad, inter.N, du_p, position)
 
 
-def volume_ratio(
-    settings: Settings, dstrain: FloatArray, step: int, det: FloatArray
-) -> FloatArray:
+def volume_ratio(settings: Settings, dstrain: FloatArray, step: int, det: FloatArray) -> FloatArray:
     """V^{n+1}/V^n: det ΔF (with the hoop stretch, from :func:`point_motion`) or
     1 + tr Δε (docs/algorithm.md); (n,)."""
     if settings.volume_update == "det_f":
