@@ -51,21 +51,37 @@ def cell_pattern(grid: StructuredGrid) -> CellPattern:
     cached = grid.cache.get("cell_pattern")
     if isinstance(cached, CellPattern):
         return cached
-    dofs = (2 * grid.cells[:, :, None] + np.array([0, 1])).reshape(grid.n_cells, -1)
-    m = dofs.shape[1]
-    rows = np.broadcast_to(dofs[:, :, None], (grid.n_cells, m, m)).ravel()
-    cols = np.broadcast_to(dofs[:, None, :], (grid.n_cells, m, m)).ravel()
-    P = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(grid.n_dofs,) * 2).tocsr()
-    P.sum_duplicates()
-    P.sort_indices()
-    # position of (r, c) in the row-sorted data: search the global key r*n + c
-    n = grid.n_dofs
-    key_data = np.repeat(np.arange(n, dtype=np.int64), np.diff(P.indptr)) * n + P.indices
-    slot = np.searchsorted(key_data, rows.astype(np.int64) * n + cols).reshape(grid.n_cells, m * m)
-    ex, ey = np.arange(grid.n_cells) % grid.nx, np.arange(grid.n_cells) // grid.nx
+    # the node-to-node pattern first (4x fewer pairs than DOF pairs), then each node pair
+    # (a, b) becomes the 2x2 DOF block of rows 2a, 2a+1 and columns 2b, 2b+1
+    cells = grid.cells.astype(np.int64)
+    nc, k = cells.shape
+    nn = grid.n_nodes
+    key = (cells[:, :, None] * nn + cells[:, None, :]).ravel()  # (nc k k) pairs (a, b)
+    pairs = np.unique(key)  # sorted: by row node, then column node
+    prow, pcol = pairs // nn, pairs % nn
+    nptr = np.zeros(nn + 1, dtype=np.int64)
+    np.cumsum(np.bincount(prow, minlength=nn), out=nptr[1:])
+    deg = np.diff(nptr)
+    # DOF row 2a+i holds 2 deg(a) entries 2b, 2b+1 for the nodes b of node row a
+    indptr = np.empty(2 * nn + 1, dtype=np.int64)
+    indptr[0:-1:2] = 4 * nptr[:-1]
+    indptr[1::2] = 4 * nptr[:-1] + 2 * deg
+    indptr[-1] = 4 * nptr[-1]
+    indices = np.empty(4 * pairs.size, dtype=np.int64)
+    base = 4 * nptr[prow] + 2 * (np.arange(pairs.size) - nptr[prow])
+    for i in range(2):
+        for j in range(2):
+            indices[base + 2 * i * deg[prow] + j] = 2 * pcol + j
+    pos = np.searchsorted(pairs, key).reshape(nc, k, 1, k, 1)  # pair slot of (a, b)
+    start = nptr[cells].reshape(nc, k, 1, 1, 1)
+    i = np.arange(2).reshape(1, 1, 2, 1, 1)
+    j = np.arange(2).reshape(1, 1, 1, 1, 2)
+    slot = 4 * start + 2 * i * deg[cells].reshape(nc, k, 1, 1, 1) + 2 * (pos - start) + j
+    ex, ey = np.arange(nc) % grid.nx, np.arange(nc) // grid.nx
     pattern = CellPattern(
-        P.indptr.astype(np.intp), P.indices.astype(np.intp), slot.astype(np.intp),
-        (ex % 2 + 2 * (ey % 2)).astype(np.intp), n,
+        indptr.astype(np.intp), indices.astype(np.intp),
+        slot.reshape(nc, 4 * k * k).astype(np.intp), (ex % 2 + 2 * (ey % 2)).astype(np.intp),
+        grid.n_dofs,
     )  # fmt: skip
     grid.cache["cell_pattern"] = pattern
     return pattern

@@ -211,3 +211,23 @@ def test_the_kept_reduced_matrix_follows_the_free_dofs():
     ls.factorize(Ra)
     ls.factorize(Rb)
     assert ls.stats["factorizations"] == 2 and ls.stats["reuses"] == 0
+
+
+def test_the_reduction_map_follows_the_pattern_and_the_free_dofs():
+    """A new K on the same pattern is reduced by the kept map; another pattern or free set
+    builds a new one; every reduction equals slicing."""
+    from cmpm.constraints import StepConstraints
+
+    K, _ = _stiffness(n=5)
+    n = K.shape[0]
+    active = np.ones(n // 2, dtype=bool)
+    ls = LinearSolver("superlu")
+    a = StepConstraints(n, np.array([0, 3]), np.zeros(2), active)
+    b = StepConstraints(n, np.array([1, 2, 7]), np.zeros(3), active)
+    K2 = K.copy()
+    K2.data = np.random.default_rng(0).normal(size=K.nnz)  # same pattern, other values
+    other = sp.csr_matrix(K + sp.eye(n, k=5))  # another pattern
+    for A, con in [(K, a), (K2, a), (K2, b), (other, b), (K, a)]:
+        R = ls.reduce(A, con)
+        assert R.has_sorted_indices
+        assert abs(R - con.reduce_matrix(A)).max() == 0.0

@@ -130,3 +130,26 @@ def test_location_and_cell_functions_equal_the_numpy_reference(element):
     assert (ref.node == got.node).all() and got.cell_nodes
     assert np.allclose(got.N, ref.N, rtol=1e-13, atol=1e-15)
     assert np.allclose(got.dN, ref.dN, rtol=1e-13, atol=1e-14)
+
+
+@pytest.mark.parametrize("element", ["q4", "q8"])
+def test_the_cell_pattern_is_the_assembled_pattern_of_all_cells(element):
+    """Every cell block lands where a COO assembly of all cells would put it."""
+    import scipy.sparse as sp
+
+    from cmpm.assembly import cell_pattern
+
+    g = StructuredGrid.rectangle(0.0, 3.0, 0.0, 2.0, 4, 3, element)
+    pat = cell_pattern(g)
+    dofs = (2 * g.cells[:, :, None] + np.array([0, 1])).reshape(g.n_cells, -1)
+    m = dofs.shape[1]
+    rows = np.broadcast_to(dofs[:, :, None], (g.n_cells, m, m)).ravel()
+    cols = np.broadcast_to(dofs[:, None, :], (g.n_cells, m, m)).ravel()
+    vals = np.random.default_rng(0).normal(size=rows.size)
+    ref = sp.coo_matrix((vals, (rows, cols)), shape=(g.n_dofs,) * 2).tocsr()
+    ref.sum_duplicates()
+    ref.sort_indices()
+    assert (pat.indptr == ref.indptr).all() and (pat.indices == ref.indices).all()
+    data = np.zeros(pat.indices.size)
+    np.add.at(data, pat.slot.ravel(), vals)
+    assert np.allclose(data, ref.data, rtol=1e-14, atol=1e-14)

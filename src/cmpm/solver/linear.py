@@ -289,6 +289,20 @@ def _has_diagonal(A: sp.csr_matrix) -> bool:
     return bool(np.count_nonzero(A.indices == rows) == A.shape[0])
 
 
+def _reduction_map(K: sp.csr_matrix, free: IntArray) -> tuple[IntArray, IntArray, IntArray]:
+    """(data selection, indptr, indices) of K[free][:, free] for a CSR K with sorted
+    indices and ascending ``free``: the reduced data is ``K.data[selection]``."""
+    n = K.shape[0]
+    new = np.full(n, -1, dtype=np.int64)
+    new[free] = np.arange(free.size)
+    rows = np.repeat(np.arange(n), np.diff(K.indptr))
+    r, c = new[rows], new[K.indices]
+    sel = np.flatnonzero((r >= 0) & (c >= 0))
+    indptr = np.zeros(free.size + 1, dtype=np.int64)
+    np.cumsum(np.bincount(r[sel], minlength=free.size), out=indptr[1:])
+    return sel, indptr, c[sel]
+
+
 def _same_matrix(A: sp.csr_matrix, B: sp.csr_matrix) -> bool:
     """Whether two CSR matrices are the same matrix, entry for entry and in storage."""
     return A is B or (
@@ -372,18 +386,39 @@ class LinearSolver:
         self._chol: Any = None
         self._chol_pattern: tuple[IntArray, IntArray] | None = None
         self._reduced: tuple[sp.csr_matrix, bytes, sp.csr_matrix] | None = None
+        self._map: tuple[Any, ...] | None = None
 
     def reduce(self, K: sp.csr_matrix, con: Any) -> sp.csr_matrix:
-        """``con.reduce_matrix(K)``, kept while K is the same object and the constraints
-        eliminate the same DOFs (the kconst stiffness of a run)."""
-        if con.T is not None:
+        """``con.reduce_matrix(K)`` (K_ff, or Tᵀ K_ff T with surface constraints).
+
+        Kept whole while K is the same object and the free DOFs are the same (the kconst
+        stiffness of a run); for a new K on the same CSR pattern (knon assembles into a
+        fixed pattern) K_ff is gathered from K's data by a map kept per pattern and free
+        set, which is ~10x faster than slicing."""
+        if not isinstance(K, sp.csr_matrix) or not K.has_sorted_indices:
             return con.reduce_matrix(K)  # type: ignore[no-any-return]
         key = con.free.tobytes()
-        if self._reduced is not None and self._reduced[0] is K and self._reduced[1] == key:
+        if (
+            con.T is None
+            and self._reduced is not None
+            and self._reduced[0] is K
+            and self._reduced[1] == key
+        ):
             return self._reduced[2]
-        R = con.reduce_matrix(K)
-        self._reduced = (K, key, R)
-        return R  # type: ignore[no-any-return]
+        m = self._map
+        if not (
+            m is not None
+            and m[0] == key
+            and (m[1] is K.indptr or np.array_equal(m[1], K.indptr))
+            and (m[2] is K.indices or np.array_equal(m[2], K.indices))
+        ):
+            m = self._map = (key, K.indptr, K.indices, *_reduction_map(K, con.free))
+        sel, indptr, indices = m[3], m[4], m[5]
+        Kff = sp.csr_matrix((K.data[sel], indices, indptr), shape=(con.free.size,) * 2)
+        R = Kff if con.T is None else (con.T.T @ Kff @ con.T).tocsr()
+        if con.T is None:
+            self._reduced = (K, key, R)
+        return R
 
     def factorize(
         self, K: sp.spmatrix, symmetric: bool = True, modes: FloatArray | None = None
