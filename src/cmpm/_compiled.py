@@ -248,3 +248,34 @@ def cell_functions(
                 dN[p, a, 0] = 0.5 * xa[a] * (1.0 - eta * eta) * sx
                 dN[p, a, 1] = -eta * (1.0 + xi * xa[a]) * sy
     return N, dN
+
+
+@njit(cache=True)
+def reduction_map(
+    indptr: IntArray, indices: IntArray, new: IntArray, n_free: int
+) -> tuple[IntArray, IntArray, IntArray]:
+    """(data selection, indptr, indices) of K[free][:, free] for a CSR pattern with sorted
+    indices; ``new[i]`` is DOF i's reduced index or −1: ``solver.linear._reduction_map``."""
+    n = indptr.size - 1
+    total = 0
+    for i in range(n):
+        if new[i] >= 0:
+            for e in range(indptr[i], indptr[i + 1]):
+                if new[indices[e]] >= 0:
+                    total += 1
+    sel = np.empty(total, dtype=np.int64)
+    out_ptr = np.zeros(n_free + 1, dtype=np.int64)
+    out_idx = np.empty(total, dtype=np.int64)
+    q = 0
+    for i in range(n):
+        r = new[i]
+        if r < 0:
+            continue
+        for e in range(indptr[i], indptr[i + 1]):
+            c = new[indices[e]]
+            if c >= 0:
+                sel[q] = e
+                out_idx[q] = c
+                q += 1
+        out_ptr[r + 1] = q
+    return sel, out_ptr, out_idx

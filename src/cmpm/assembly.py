@@ -57,7 +57,8 @@ def cell_pattern(grid: StructuredGrid) -> CellPattern:
     nc, k = cells.shape
     nn = grid.n_nodes
     key = (cells[:, :, None] * nn + cells[:, None, :]).ravel()  # (nc k k) pairs (a, b)
-    pairs = np.unique(key)  # sorted: by row node, then column node
+    srt = np.sort(key)  # by row node, then column node (np.unique hashes: 5x slower here)
+    pairs = srt[np.r_[True, srt[1:] != srt[:-1]]]
     prow, pcol = pairs // nn, pairs % nn
     nptr = np.zeros(nn + 1, dtype=np.int64)
     np.cumsum(np.bincount(prow, minlength=nn), out=nptr[1:])

@@ -153,3 +153,20 @@ def test_the_cell_pattern_is_the_assembled_pattern_of_all_cells(element):
     data = np.zeros(pat.indices.size)
     np.add.at(data, pat.slot.ravel(), vals)
     assert np.allclose(data, ref.data, rtol=1e-14, atol=1e-14)
+
+
+@needs_numba
+def test_the_reduction_map_kernel_equals_the_numpy_reference():
+    import scipy.sparse as sp
+
+    from cmpm.solver.linear import _reduction_map
+
+    rng = np.random.default_rng(2)
+    K = sp.random(60, 60, density=0.2, random_state=rng, format="csr")
+    K.sort_indices()
+    free = np.sort(rng.choice(60, 41, replace=False))
+    ref, got = _both(lambda: _reduction_map(K, free))
+    for a, b in zip(ref, got, strict=True):
+        assert (np.asarray(a) == np.asarray(b)).all()
+    R = sp.csr_matrix((K.data[got[0]], got[2], got[1]), shape=(41, 41))
+    assert abs(R - K[free][:, free]).max() == 0.0

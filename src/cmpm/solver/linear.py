@@ -28,6 +28,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .._types import BoolArray, FloatArray, IntArray
+from .. import kernels
 from ..errors import CmpmInputError, SolverError, did_you_mean
 
 log = logging.getLogger(__name__)
@@ -295,6 +296,9 @@ def _reduction_map(K: sp.csr_matrix, free: IntArray) -> tuple[IntArray, IntArray
     n = K.shape[0]
     new = np.full(n, -1, dtype=np.int64)
     new[free] = np.arange(free.size)
+    nb = kernels.compiled()
+    if nb is not None:
+        return nb.reduction_map(K.indptr, K.indices, new, free.size)  # type: ignore[no-any-return]
     rows = np.repeat(np.arange(n), np.diff(K.indptr))
     r, c = new[rows], new[K.indices]
     sel = np.flatnonzero((r >= 0) & (c >= 0))
@@ -471,17 +475,18 @@ class LinearSolver:
             self._pardiso = _Pardiso()
         h = self._pardiso
         spd = symmetric and h.mtype != PARDISO_SYM  # an indefinite pattern stays indefinite
-        if symmetric and not _has_diagonal(A):
-            symmetric = spd = False  # symmetric storage needs every diagonal entry
+        if symmetric and not _same_pattern(A, self._upper_key):
+            self._upper_key = (A.indptr, A.indices)
+            self._upper = _upper(A) if _has_diagonal(A) else None
+        # this matrix's upper triangle, kept by the closure; None: stored whole, general
+        # type (non-symmetric, or a missing diagonal entry that symmetric storage needs)
+        upper = self._upper if symmetric else None
         token = [0]
 
         def load() -> Callable[..., Any]:
-            mtype = (PARDISO_SPD if spd else PARDISO_SYM) if symmetric else PARDISO_GEN
-            if symmetric:
-                if not _same_pattern(A, self._upper_key):
-                    self._upper_key, self._upper = (A.indptr, A.indices), _upper(A)
-                assert self._upper is not None
-                indptr, indices, mask = self._upper
+            mtype = (PARDISO_SPD if spd else PARDISO_SYM) if upper is not None else PARDISO_GEN
+            if upper is not None:
+                indptr, indices, mask = upper
                 data = A.data[mask]
             else:
                 indptr, indices, data = A.indptr, A.indices, A.data
