@@ -279,3 +279,174 @@ def reduction_map(
                 q += 1
         out_ptr[r + 1] = q
     return sel, out_ptr, out_idx
+
+
+# -- CSV text (textfmt.format_rows): %.12g floats and decimal integers --------------------
+@njit(parallel=True, cache=True)
+def g12_parts(F: FloatArray, is_float: np.ndarray) -> tuple[IntArray, IntArray, np.ndarray]:
+    """(mantissa, exponent, decided) of every float with |v| ≈ m 10^(X − 11), m of 12
+    digits rounded half-even; ``decided`` is False where Python must format the value
+    (near a rounding tie, zero, non-finite, beyond 1e±290)."""
+    c, n = F.shape
+    M = np.zeros((c, n), dtype=np.int64)
+    X = np.zeros((c, n), dtype=np.int64)
+    ok = np.zeros((c, n), dtype=np.bool_)
+    lo_m = 1e11
+    hi_m = 1e12
+    for q in prange(c * n):
+        k = q // n
+        p = q % n
+        if not is_float[k]:
+            continue
+        v = abs(F[k, p])
+        if not (v > 1e-290 and v < 1e290):  # zero, tiny, huge, inf, nan
+            continue
+        e = int(np.floor(np.log10(v)))
+        x = v * 10.0 ** (11 - e)
+        if x < lo_m:
+            e -= 1
+            x = v * 10.0 ** (11 - e)
+        elif x >= hi_m:
+            e += 1
+            x = v * 10.0 ** (11 - e)
+        fr = x - np.floor(x)
+        if abs(fr - 0.5) <= 1e-3:
+            continue
+        m = np.int64(np.floor(x + 0.5))
+        if m >= 1000000000000:
+            m //= 10
+            e += 1
+        M[k, p] = m
+        X[k, p] = e
+        ok[k, p] = True
+    return M, X, ok
+
+
+_P10 = np.array([10**k for k in range(19)], dtype=np.int64)
+
+
+@njit(cache=True)
+def _float_field(out: np.ndarray, at: int, m: int, X: int, neg: bool, write: bool) -> int:
+    """Write (or only measure) f"{v:.12g}" from mantissa m and exponent X at out[at]."""
+    keep = 12
+    t = m
+    while keep > 1 and t % 10 == 0:
+        t //= 10
+        keep -= 1
+    q = at
+    if neg:
+        if write:
+            out[q] = 45
+        q += 1
+    if -4 <= X < 12:
+        if X >= 0:
+            n_int = X + 1
+            n_frac = keep - n_int if keep > n_int else 0
+            if write:
+                for k in range(n_int):
+                    out[q + k] = 48 + (m // _P10[11 - k]) % 10
+                if n_frac:
+                    out[q + n_int] = 46
+                    for k in range(n_int, keep):
+                        out[q + 1 + k] = 48 + (m // _P10[11 - k]) % 10
+            q += n_int + (1 + n_frac if n_frac else 0)
+        else:
+            z = -X - 1
+            if write:
+                out[q] = 48
+                out[q + 1] = 46
+                for k in range(z):
+                    out[q + 2 + k] = 48
+                for k in range(keep):
+                    out[q + 2 + z + k] = 48 + (m // _P10[11 - k]) % 10
+            q += 2 + z + keep
+    else:
+        a = abs(X)
+        nd = 3 if a >= 100 else 2
+        if write:
+            out[q] = 48 + m // _P10[11]
+            r = q + 1
+            if keep > 1:
+                out[r] = 46
+                for k in range(1, keep):
+                    out[r + k] = 48 + (m // _P10[11 - k]) % 10
+                r += keep
+            out[r] = 101
+            out[r + 1] = 45 if X < 0 else 43
+            for k in range(nd - 1, -1, -1):
+                out[r + 2 + k] = 48 + a % 10
+                a //= 10
+        q += 1 + (keep if keep > 1 else 0) + 2 + nd
+    return q - at
+
+
+@njit(cache=True)
+def _int_field(out: np.ndarray, at: int, v: int, write: bool) -> int:
+    """Write (or only measure) str(v) of an int64 at out[at]."""
+    q = at
+    if v < 0:
+        if write:
+            out[q] = 45
+        q += 1
+        v = -v
+    nd = 1
+    t = v
+    while t >= 10:
+        t //= 10
+        nd += 1
+    if write:
+        for k in range(nd - 1, -1, -1):
+            out[q + k] = 48 + v % 10
+            v //= 10
+    return q + nd - at
+
+
+@njit(parallel=True, cache=True)
+def csv_rows(
+    is_float: np.ndarray,
+    F: FloatArray,
+    M: IntArray,
+    X: IntArray,
+    ok: np.ndarray,
+    extra: np.ndarray,
+    ext_off: IntArray,
+    ext_len: IntArray,
+) -> np.ndarray:
+    """All rows as one byte array: fields joined by ',' and rows ended by '\\n'.  An ok
+    float is written from (M, X), an ok integer column holds its value in M; where ok is
+    False, M indexes Python's text in ``extra`` (``ext_off``, ``ext_len``)."""
+    c, n = F.shape
+    dummy = np.empty(0, dtype=np.uint8)
+    length = np.empty(n, dtype=np.int64)
+    for p in prange(n):
+        s = c  # c − 1 commas and the newline
+        for k in range(c):
+            if not ok[k, p]:
+                s += ext_len[M[k, p]]
+            elif is_float[k]:
+                s += _float_field(dummy, 0, M[k, p], X[k, p], F[k, p] < 0, False)
+            else:
+                s += _int_field(dummy, 0, M[k, p], False)
+        length[p] = s
+    start = np.zeros(n + 1, dtype=np.int64)
+    for p in range(n):
+        start[p + 1] = start[p] + length[p]
+    out = np.empty(start[n], dtype=np.uint8)
+    for p in prange(n):
+        q = start[p]
+        for k in range(c):
+            if k:
+                out[q] = 44
+                q += 1
+            if not ok[k, p]:
+                i = M[k, p]
+                o = ext_off[i]
+                for j in range(ext_len[i]):
+                    out[q + j] = extra[o + j]
+                q += ext_len[i]
+            elif is_float[k]:
+                q += _float_field(out, q, M[k, p], X[k, p], F[k, p] < 0, True)
+            else:
+                q += _int_field(out, q, M[k, p], True)
+        out[q] = 10
+    return out

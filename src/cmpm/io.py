@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from .textfmt import format_rows
+
 
 def _current_umask() -> int:
     mask = os.umask(0)
@@ -27,16 +29,21 @@ def _current_umask() -> int:
 _UMASK = _current_umask()
 
 
-def write_atomic(path: str | os.PathLike[str], data: str | bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and rename."""
+def write_atomic(
+    path: str | os.PathLike[str], data: str | bytes | memoryview | Sequence[bytes | memoryview]
+) -> Path:
+    """Write ``data`` (text, bytes, or a sequence of byte chunks written in order) to
+    ``path`` through a temporary file in the same folder and rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; results follow the umask
-        if isinstance(data, bytes):
+        if not isinstance(data, str):
+            chunks = [data] if isinstance(data, bytes | memoryview) else list(data)
             with os.fdopen(fd, "wb") as fb:
-                fb.write(data)
+                for chunk in chunks:
+                    fb.write(chunk)
                 fb.flush()
                 os.fsync(fb.fileno())
         else:
@@ -53,16 +60,11 @@ def write_atomic(path: str | os.PathLike[str], data: str | bytes) -> Path:
 
 
 def write_csv(path: str | os.PathLike[str], header: Sequence[str], columns: Sequence[Any]) -> Path:
-    """Write equal-length columns as CSV (floats with 12 significant digits), atomically."""
+    """Write equal-length columns as CSV (floats with 12 significant digits, ``%.12g``),
+    atomically; numeric columns are formatted by :func:`cmpm.textfmt.format_rows`."""
     buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(header)
-    cols = [np.asarray(c) for c in columns]
-    n = len(cols[0]) if cols else 0
-    fmt = [(lambda v: f"{v:.12g}") if c.dtype.kind == "f" else str for c in cols]
-    for i in range(n):
-        w.writerow([f(c[i]) for f, c in zip(fmt, cols, strict=True)])
-    return write_atomic(path, buf.getvalue())
+    csv.writer(buf, lineterminator="\n").writerow(header)
+    return write_atomic(path, [buf.getvalue().encode("utf-8"), format_rows(columns)])
 
 
 def write_json(path: str | os.PathLike[str], obj: Any) -> Path:

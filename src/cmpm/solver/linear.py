@@ -27,8 +27,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .._types import BoolArray, FloatArray, IntArray
 from .. import kernels
+from .._types import BoolArray, FloatArray, IntArray
 from ..errors import CmpmInputError, SolverError, did_you_mean
 
 log = logging.getLogger(__name__)
