@@ -450,3 +450,75 @@ def csv_rows(
                 q += _int_field(out, q, M[k, p], True)
         out[q] = 10
     return out
+
+
+@njit(cache=True)
+def window_stiffness(
+    node: IntArray,
+    N: FloatArray,
+    dN: FloatArray,
+    x: FloatArray,
+    D: FloatArray,
+    weight: FloatArray,
+    nptr: IntArray,
+    nx: int,
+    ny: int,
+    reach: int,
+    nnz: int,
+    axisym: bool,
+) -> tuple[FloatArray, bool]:
+    """CSR data of K = Σ_p B_pᵀ D_p B_p w_p on the node-window pattern of a Q4 lattice
+    (``assembly.window_pattern``: node a couples to every node within ``reach`` lattice
+    steps), for any basis (GIMP, CPDI, B-spline windows).  Returns (data, ok); ok is
+    False if some pair of a point's nodes lies beyond the reach (the caller then takes
+    the general path).  D is (1, 4, 4) shared or (n, 4, 4) per point."""
+    n, k = N.shape
+    m = 2 * k
+    nx1 = nx + 1
+    data = np.zeros(nnz)
+    B = np.zeros((4, m))
+    DB = np.empty((4, m))
+    used = np.empty(k, dtype=np.bool_)
+    shared = D.shape[0] == 1
+    for p in range(n):
+        for a in range(k):
+            used[a] = N[p, a] != 0.0 or dN[p, a, 0] != 0.0 or dN[p, a, 1] != 0.0
+            B[0, 2 * a] = dN[p, a, 0]
+            B[1, 2 * a + 1] = dN[p, a, 1]
+            B[2, 2 * a] = N[p, a] / x[p, 0] if axisym else 0.0
+            B[3, 2 * a] = dN[p, a, 1]
+            B[3, 2 * a + 1] = dN[p, a, 0]
+        q = 0 if shared else p
+        for i in range(4):
+            for c in range(m):
+                s = 0.0
+                for j in range(4):
+                    s += D[q, i, j] * B[j, c]
+                DB[i, c] = s
+        w = weight[p]
+        for a in range(k):
+            if not used[a]:
+                continue
+            na = node[p, a]
+            xa, ya = na % nx1, na // nx1
+            lox, loy = max(xa - reach, 0), max(ya - reach, 0)
+            wa = min(xa + reach, nx) - lox + 1
+            deg = wa * (min(ya + reach, ny) - loy + 1)
+            base = 4 * nptr[na]
+            for b in range(k):
+                if not used[b]:
+                    continue
+                nb = node[p, b]
+                dx, dy = nb % nx1 - lox, nb // nx1 - loy
+                if dx < 0 or dx >= wa or dy < 0 or abs(nb // nx1 - ya) > reach:
+                    return data, False
+                t = dy * wa + dx
+                for i in range(2):
+                    r = 2 * a + i
+                    for j in range(2):
+                        c = 2 * b + j
+                        s = 0.0
+                        for e in range(4):
+                            s += B[e, r] * DB[e, c]
+                        data[base + 2 * i * deg + 2 * t + j] += s * w
+    return data, True

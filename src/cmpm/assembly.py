@@ -88,6 +88,52 @@ def cell_pattern(grid: StructuredGrid) -> CellPattern:
     return pattern
 
 
+@dataclass(frozen=True)
+class WindowPattern:
+    """The CSR pattern of a Q4 node lattice where every node couples to the nodes within
+    ``reach`` lattice steps in x and in y (reach 3: the 4×4 node windows of GIMP, CPDI
+    and quadratic B-splines).  ``nptr`` (n_node + 1) starts each node's neighbour block;
+    the DOF rows 2a, 2a+1 of node a hold its 2·deg(a) entries."""
+
+    indptr: IntArray
+    indices: IntArray
+    nptr: IntArray
+    reach: int
+    n_dofs: int
+
+
+def window_pattern(grid: StructuredGrid, reach: int = 3) -> WindowPattern:
+    """The (cached) :class:`WindowPattern` of a Q4 ``grid``."""
+    key = f"window_pattern_{reach}"
+    cached = grid.cache.get(key)
+    if isinstance(cached, WindowPattern):
+        return cached
+    nx1, nn = grid.nx + 1, grid.n_nodes
+    a = np.arange(nn, dtype=np.int64)
+    ix, iy = a % nx1, a // nx1
+    lox, loy = np.maximum(ix - reach, 0), np.maximum(iy - reach, 0)
+    w = np.minimum(ix + reach, grid.nx) - lox + 1
+    h = np.minimum(iy + reach, grid.ny) - loy + 1
+    deg = w * h
+    nptr = np.zeros(nn + 1, dtype=np.int64)
+    np.cumsum(deg, out=nptr[1:])
+    row = np.repeat(a, deg)  # node-level entries, row-major, columns ascending
+    t = np.arange(nptr[-1]) - nptr[row]
+    col = (loy[row] + t // w[row]) * nx1 + lox[row] + t % w[row]
+    indptr = np.empty(2 * nn + 1, dtype=np.int64)
+    indptr[0:-1:2] = 4 * nptr[:-1]
+    indptr[1::2] = 4 * nptr[:-1] + 2 * deg
+    indptr[-1] = 4 * nptr[-1]
+    indices = np.empty(4 * nptr[-1], dtype=np.int64)
+    base = 4 * nptr[row] + 2 * t
+    for i in range(2):
+        for j in range(2):
+            indices[base + 2 * i * deg[row] + j] = 2 * col + j
+    pattern = WindowPattern(indptr, indices, nptr, reach, grid.n_dofs)
+    grid.cache[key] = pattern
+    return pattern
+
+
 def element_matrices(
     inter: Interactions,
     kinematics: Kinematics,
@@ -130,6 +176,17 @@ def stiffness(
     """
     if grid is not None and inter.cell_nodes and inter.n_points > 0:
         return _stiffness_cells(inter, kinematics, position, D, weight, grid)
+    nb = kernels.compiled()
+    if nb is not None and grid is not None and grid.element.name == "q4" and inter.n_points:
+        pat = window_pattern(grid)
+        data, ok = nb.window_stiffness(
+            inter.node, inter.N, inter.dN, np.ascontiguousarray(position, dtype=float),
+            np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
+            np.ascontiguousarray(weight, dtype=float), pat.nptr, grid.nx, grid.ny, pat.reach,
+            pat.indices.size, kinematics.axisymmetric,
+        )  # fmt: skip
+        if ok:  # else a point's nodes span more than the window: the general path
+            return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(n_dofs, n_dofs))
     return _stiffness_coo(inter, kinematics, position, D, weight, n_dofs)
 
 
@@ -141,13 +198,20 @@ def _stiffness_coo(
     weight: FloatArray,
     n_dofs: int,
 ) -> sp.csr_matrix:
-    Ke = element_matrices(inter, kinematics, position, D, weight)
-    dofs = inter.dofs()  # (n, 2k)
-    m = dofs.shape[1]
-    rows = np.broadcast_to(dofs[:, :, None], (dofs.shape[0], m, m)).ravel()
-    cols = np.broadcast_to(dofs[:, None, :], (dofs.shape[0], m, m)).ravel()
-    # COO -> CSR sums the duplicate (row, col) pairs of points sharing nodes
-    K = sp.coo_matrix((Ke.ravel(), (rows, cols)), shape=(n_dofs, n_dofs)).tocsr()
+    # in chunks of points, so the triplets of 16-node windows (1024 per point) stay small
+    K = sp.csr_matrix((n_dofs, n_dofs))
+    m = 2 * inter.node.shape[1]
+    chunk = max(1, (_CHUNK * 64) // (m * m))
+    for s in range(0, max(inter.n_points, 1), chunk):
+        p = np.arange(s, min(s + chunk, inter.n_points))
+        sub = Interactions(inter.node[p], inter.N[p], inter.dN[p], inter.cell[p])
+        Dp = D if D.ndim == 2 else D[p]
+        Ke = element_matrices(sub, kinematics, position[p], Dp, weight[p])
+        dofs = sub.dofs()  # (n, 2k)
+        rows = np.broadcast_to(dofs[:, :, None], (p.size, m, m)).ravel()
+        cols = np.broadcast_to(dofs[:, None, :], (p.size, m, m)).ravel()
+        # COO -> CSR sums the duplicate (row, col) pairs of points sharing nodes
+        K = K + sp.coo_matrix((Ke.ravel(), (rows, cols)), shape=(n_dofs, n_dofs)).tocsr()
     K.sum_duplicates()
     return K
 

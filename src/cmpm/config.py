@@ -348,7 +348,7 @@ INITIAL_STRESS = table(
 OUTPUT = table(
     {
         "folder": (text, None),
-        "formats": (array(choice("csv", "vtu")), ["csv"]),
+        "formats": (array(choice("csv", "vtu", "parquet")), ["csv"]),
         "every": (integer(1), 1),
         "checkpoint_every": (integer(1), 1),
         "smoothing": (array(choice("dm", "dm_cmpm"), min_length=0), []),

@@ -4,9 +4,12 @@ Output folder layout (every file written atomically; ``status.json`` saying ``co
 is written last, after ``summary.json``: it is the run's commit point):
 
 * ``case.resolved.toml`` — the case with every default filled in;
-* ``points_NNNNN.csv`` — material points after step N (every ``output.every`` steps);
-* ``points_NNNNN.vtu``, ``grid_NNNNN.vtu`` and ``points.pvd``, ``grid.pvd`` (``vtu`` format,
-  needs ``meshio``) — for ParaView;
+* ``points_NNNNN.csv`` — material points after step N (every ``output.every`` steps;
+  always written: it is what ``cmpm plot`` and a resume read);
+* ``points_NNNNN.vtu``, ``grid_NNNNN.vtu`` and ``points.pvd``, ``grid.pvd`` (``vtu``
+  format: binary appended VTU, :mod:`cmpm.vtk`) — for ParaView;
+* ``points_NNNNN.parquet`` (``parquet`` format, needs ``pyarrow``) — the point table
+  zstd-compressed and columnar, for large runs;
 * ``checkpoint.npz`` — the state after the last checkpointed step;
 * ``run_log.jsonl`` — a line per step: Newton history, timings, the analytic record
   (appended every step and synced before each checkpoint, so a resumed run's summary
@@ -31,7 +34,6 @@ import json
 import logging
 import os
 import sys
-import tempfile
 import time
 import zipfile
 from pathlib import Path
@@ -51,6 +53,7 @@ from .points import MaterialPoints
 from .problem import Problem
 from .recovery.double_mapping import smooth_stress
 from .solver.quasistatic import RunState, StepResult, steps
+from .vtk import VTK_QUAD, VTK_QUADRATIC_QUAD, VTK_VERTEX, write_vtu
 
 log = logging.getLogger(__name__)
 
@@ -147,19 +150,6 @@ def point_table(
     return header, cols
 
 
-def _write_vtu(path: Path, mesh: Any) -> None:
-    import meshio
-
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".vtu", dir=path.parent)
-    os.close(fd)
-    try:
-        meshio.write(tmp, mesh, file_format="vtu")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def write_vtu_step(
     out: Path,
     step: int,
@@ -169,9 +159,7 @@ def write_vtu_step(
     table: tuple[list[str], list[Any]] | None = None,
 ) -> list[str]:
     """Material points (vertex cells with every field of ``table``, default the
-    :func:`point_table`) and grid (nodal Δu) as VTU."""
-    import meshio
-
+    :func:`point_table`) and grid (nodal Δu) as binary VTU (:mod:`cmpm.vtk`)."""
     ax = problem.kinematics.axisymmetric
     header, cols = table or point_table(
         points,
@@ -179,7 +167,6 @@ def write_vtu_step(
         ax,
         points.position - problem.points.position,
     )
-    xyz = np.column_stack([points.position, np.zeros(points.n)])
     data = {
         h: np.asarray(c, dtype=float)
         for h, c in zip(header, cols, strict=True)
@@ -187,17 +174,28 @@ def write_vtu_step(
     }
     u = np.column_stack([points.position - problem.points.position, np.zeros(points.n)])
     data["displacement"] = u
-    pm = meshio.Mesh(xyz, [("vertex", np.arange(points.n).reshape(-1, 1))], point_data=data)
-    _write_vtu(out / f"points_{step:05d}.vtu", pm)
+    write_vtu(out / f"points_{step:05d}.vtu", points.position, None, VTK_VERTEX, data)
     grid = problem.grid
-    kind = "quad" if grid.element.name == "q4" else "quad8"
-    gxyz = np.column_stack([grid.nodes, np.zeros(grid.n_nodes)])
+    kind = VTK_QUAD if grid.element.name == "q4" else VTK_QUADRATIC_QUAD
     du = np.column_stack([s.du, np.zeros(grid.n_nodes)])
-    gm = meshio.Mesh(
-        gxyz, [(kind, grid.cells)], point_data={"du": du, "known": s.known.astype(float)}
-    )
-    _write_vtu(out / f"grid_{step:05d}.vtu", gm)
+    write_vtu(
+        out / f"grid_{step:05d}.vtu", grid.nodes, grid.cells, kind,
+        {"du": du, "known": s.known.astype(float)},
+    )  # fmt: skip
     return [f"points_{step:05d}.vtu", f"grid_{step:05d}.vtu"]
+
+
+def write_parquet_step(out: Path, step: int, header: list[str], cols: list[Any]) -> str:
+    """The point table of a step as a zstd-compressed Parquet file (pyarrow), atomically."""
+    import pyarrow as pa  # type: ignore[import-not-found]
+    import pyarrow.parquet as pq  # type: ignore[import-not-found]
+
+    name = f"points_{step:05d}.parquet"
+    table = pa.table({h: np.asarray(c) for h, c in zip(header, cols, strict=True)})
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd")
+    write_atomic(out / name, memoryview(sink.getvalue()))
+    return name
 
 
 def write_pvd(out: Path, prefix: str, steps: list[int]) -> None:
@@ -564,12 +562,12 @@ def preflight(case: dict[str, Any]) -> tuple[Problem, Any]:
     for stage in problem.all_stages:
         Method.prepare(problem, stage.settings or settings)
     formats = case["output"]["formats"]
-    if "vtu" in formats:
+    if "parquet" in formats:
         try:
-            import meshio  # noqa: F401
+            import pyarrow.parquet  # noqa: F401
         except ImportError:
             raise CmpmInputError(
-                "output.formats", formats, "vtu needs meshio: pip install 'cmpm[io]'"
+                "output.formats", formats, "parquet needs pyarrow: pip install 'cmpm[parquet]'"
             ) from None
     return problem, settings
 
@@ -728,6 +726,8 @@ def _run_locked(
             write_csv(out / f"points_{s.step:05d}.csv", header, cols)
             if "vtu" in formats:
                 write_vtu_step(out, s.step, problem, st.points, s, (header, cols))
+            if "parquet" in formats:
+                write_parquet_step(out, s.step, header, cols)
         if reaction_rows and (s.step % every == 0 or s.step % ck_every == 0 or last):
             # with every checkpoint too: a resume keeps the rows up to its checkpoint
             write_csv(

@@ -419,8 +419,12 @@ def test_progress_off_a_terminal_logs_plain_lines(capsys):
 def test_what_run_refuses_before_a_step_is_refused_by_check_and_writes_nothing(
     tmp_path, monkeypatch, capsys
 ):
-    monkeypatch.setitem(sys.modules, "meshio", None)  # vtu output without meshio
-    case = ROOT / "examples" / "column.toml"  # formats = ["csv", "vtu"]
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # parquet output without pyarrow
+    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
+    text = (ROOT / "examples" / "column.toml").read_text()
+    assert 'formats = ["csv", "vtu"]' in text
+    case = tmp_path / "column.toml"
+    case.write_text(text.replace('formats = ["csv", "vtu"]', 'formats = ["csv", "parquet"]'))
     assert main(["run", str(case), "--check"]) == 2
     assert "output.formats" in capsys.readouterr().err
     out = tmp_path / "never"

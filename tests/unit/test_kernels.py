@@ -170,3 +170,38 @@ def test_the_reduction_map_kernel_equals_the_numpy_reference():
         assert (np.asarray(a) == np.asarray(b)).all()
     R = sp.csr_matrix((K.data[got[0]], got[2], got[1]), shape=(41, 41))
     assert abs(R - K[free][:, free]).max() == 0.0
+
+
+@needs_numba
+@pytest.mark.parametrize("basis", ["gimp", "cpdi", "bspline"])
+@pytest.mark.parametrize("kin_name", ["plane_strain", "axisymmetric"])
+def test_window_stiffness_equals_the_triplet_assembly(basis, kin_name):
+    """Wide bases go through the node-window pattern when numba is in use; the matrix is
+    the reference triplet (COO) assembly, explicit zeros aside."""
+    g = StructuredGrid.rectangle(0.5, 4.5, 0.0, 3.0, 8, 6, "q4")
+    kin = get_kinematics(kin_name)
+    pts = MaterialPoints.fill(g, kin, region=(0.5, 3.5, 0.0, 2.5), per_cell=2)
+    loc = g.locate(pts.position)
+    b = BASES.get(basis)
+    inter = b.interactions(g, pts.position, loc.cell, loc.local, b.geometry(pts))
+    rng = np.random.default_rng(0)
+    D = rng.normal(size=(pts.n, 4, 4)) + 4 * np.eye(4)
+    w = pts.volume * kin.weight(pts.position)
+    ref, got = _both(lambda: stiffness(inter, kin, pts.position, D, w, g.n_dofs, g))
+    assert got.nnz > ref.nnz  # the window pattern (with zeros), not the COO result
+    assert abs(ref - got).max() <= 1e-13 * abs(ref).max()
+
+
+@needs_numba
+def test_window_stiffness_falls_back_when_nodes_lie_beyond_the_window():
+    from cmpm.basis.base import Interactions
+
+    g = StructuredGrid.rectangle(0.0, 10.0, 0.0, 1.0, 10, 1, "q4")
+    kin = get_kinematics("plane_strain")
+    node = np.array([[0, 9, 1, 2]])  # nodes 0 and 9: nine lattice steps apart
+    rng = np.random.default_rng(1)
+    inter = Interactions(node, rng.uniform(size=(1, 4)), rng.normal(size=(1, 4, 2)),
+                         np.array([0]))  # fmt: skip
+    x, D, w = np.array([[0.5, 0.5]]), np.eye(4), np.ones(1)
+    ref, got = _both(lambda: stiffness(inter, kin, x, D, w, g.n_dofs, g))
+    assert abs(ref - got).max() <= 1e-14 and got[0, 18] != 0.0
