@@ -22,11 +22,13 @@ import subprocess
 import sys
 
 
-def one_case(n: int, recovery: str, steps: int = 15) -> dict[str, float]:
+def one_case(n: int, recovery: str, steps: int = 15, solver: str = "superlu") -> dict[str, float]:
     from cmpm.problems.footing import run_footing
 
     # the increments of the 15-step run (6 mm in all); fewer steps stop short of the limit
-    r = run_footing(h=1.0 / n, recovery=recovery, steps=steps, settlement=0.006 * steps / 15)
+    r = run_footing(
+        h=1.0 / n, recovery=recovery, steps=steps, settlement=0.006 * steps / 15, solver=solver
+    )
     steps = r.result.steps
     its = sum(s.iterations for s in steps)
     out = {"n_points": r.n_points, "iterations": its, "steps": len(steps), "limit": r.limit}
@@ -45,16 +47,18 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=15,
                    help="steps of the 15-step increments to run (fewer: the cost per "
                         "iteration only; q/su is then not the limit)")  # fmt: skip
-    p.add_argument("--case", nargs=3, help=argparse.SUPPRESS)
+    p.add_argument("--solver", default="superlu")
+    p.add_argument("--case", nargs=4, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.case:
-        print(json.dumps(one_case(int(args.case[0]), args.case[1], int(args.case[2]))))
+        n, rec, steps, solver = args.case
+        print(json.dumps(one_case(int(n), rec, int(steps), solver)))
         return
     print(f"recovery: {args.recovery}; seconds per Newton iteration by phase")
     print(f"{'B/h':>5} {'points':>7} {'it/step':>7} {'return+f':>9} {'assembly':>9} "
           f"{'factorize':>9} {'solve':>7} {'s/step':>7} {'peak MB':>8} {'q/su':>7}")  # fmt: skip
     for n in args.h:
-        case = [str(n), args.recovery, str(args.steps)]
+        case = [str(n), args.recovery, str(args.steps), args.solver]
         out = subprocess.run([sys.executable, __file__, "--case", *case],
                              capture_output=True, text=True, check=True)  # fmt: skip
         t = json.loads(out.stdout.strip().splitlines()[-1])

@@ -31,7 +31,7 @@ PHASES = ["setup", "locate", "basis", "assembly", "loads", "constrain", "analyse
           "substitute", "recovery_update"]  # fmt: skip
 
 
-def one_case(n_points: int, case: str, solver: str) -> dict[str, float]:
+def one_case(n_points: int, case: str, solver: str, basis: str = "standard") -> dict[str, float]:
     import numpy as np
 
     from cmpm import (
@@ -57,7 +57,7 @@ def one_case(n_points: int, case: str, solver: str) -> dict[str, float]:
         PrescribedDisplacement(grid.nodes_on("top"), 1, -1e-5),
     ]
     problem = Problem(grid, pts, kin, LinearElastic(1e4, 0.3), bcs, n_steps=n_steps)
-    settings = Settings(stiffness=case, solver=solver, solution="paper")
+    settings = Settings(stiffness=case, solver=solver, solution="paper", basis=basis)
     gen = steps(problem, settings)
     out: dict[str, float] = dict.fromkeys(PHASES, 0.0)
     t_first = None
@@ -103,25 +103,26 @@ def main() -> None:
     p.add_argument("--points", nargs="+", type=float, default=[1e4, 1e5, 1e6])
     p.add_argument("--cases", nargs="+", default=["kconst", "knon"], choices=["kconst", "knon"])
     p.add_argument("--solver", default="auto")
+    p.add_argument("--basis", default="standard", help="standard, gimp, cpdi, bspline, ...")
     p.add_argument("--plot", help="save a log-log plot of time per phase to this PNG")
     p.add_argument("--json", help="save the measurements to this JSON file")
-    p.add_argument("--case", nargs=3, help=argparse.SUPPRESS)
+    p.add_argument("--case", nargs=4, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.case:
-        n, case, solver = args.case
-        print(json.dumps(one_case(int(float(n)), case, solver)))
+        n, case, solver, basis = args.case
+        print(json.dumps(one_case(int(float(n)), case, solver, basis)))
         return
     rows: dict[str, list[dict[str, float]]] = {c: [] for c in args.cases}
     short = [h[:9] for h in PHASES]
     for case in args.cases:
         print(f"\n{case} ({'20-step run' if case == 'kconst' else 'second step'}), "
-              f"solver {args.solver}")  # fmt: skip
+              f"solver {args.solver}, basis {args.basis}")  # fmt: skip
         extra = "  run/(f+20s)" if case == "kconst" else "  non-factor"
         print(f"{'points':>9} {'dofs':>8} " + " ".join(f"{h:>9}" for h in short)
               + f" {'total':>8} {'peak MB':>8}{extra}")  # fmt: skip
         for n in args.points:
             out = subprocess.run(
-                [sys.executable, __file__, "--case", str(n), case, args.solver],
+                [sys.executable, __file__, "--case", str(n), case, args.solver, args.basis],
                 capture_output=True, text=True, check=True,
             )  # fmt: skip
             t = json.loads(out.stdout.strip().splitlines()[-1])

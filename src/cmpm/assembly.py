@@ -75,9 +75,9 @@ def cell_pattern(grid: StructuredGrid) -> CellPattern:
             indices[base + 2 * i * deg[prow] + j] = 2 * pcol + j
     pos = np.searchsorted(pairs, key).reshape(nc, k, 1, k, 1)  # pair slot of (a, b)
     start = nptr[cells].reshape(nc, k, 1, 1, 1)
-    i = np.arange(2).reshape(1, 1, 2, 1, 1)
-    j = np.arange(2).reshape(1, 1, 1, 1, 2)
-    slot = 4 * start + 2 * i * deg[cells].reshape(nc, k, 1, 1, 1) + 2 * (pos - start) + j
+    ii = np.arange(2).reshape(1, 1, 2, 1, 1)
+    jj = np.arange(2).reshape(1, 1, 1, 1, 2)
+    slot = 4 * start + 2 * ii * deg[cells].reshape(nc, k, 1, 1, 1) + 2 * (pos - start) + jj
     ex, ey = np.arange(nc) % grid.nx, np.arange(nc) // grid.nx
     pattern = CellPattern(
         indptr.astype(np.intp), indices.astype(np.intp),

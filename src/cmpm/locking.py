@@ -32,6 +32,7 @@ import scipy.sparse as sp
 from ._types import FloatArray, IntArray
 from .basis.base import Interactions
 from .errors import CmpmInputError
+from .grid.structured import StructuredGrid
 from .kinematics import Kinematics
 
 _M = np.array([1.0, 1.0, 1.0, 0.0])
@@ -114,6 +115,19 @@ def _volumetric_rows(inter: Interactions, kin: Kinematics, x: FloatArray) -> Flo
     return rows
 
 
+def _bt_times(inter: Interactions, kin: Kinematics, x: FloatArray, v: FloatArray) -> FloatArray:
+    """B_pᵀ v_p (n, 2k) for point vectors v (n, 4) without forming B (columns in B order:
+    x then y of each node)."""
+    n, k = inter.N.shape
+    out = np.empty((n, 2 * k))
+    dx, dy = inter.dN[:, :, 0], inter.dN[:, :, 1]
+    out[:, 0::2] = dx * v[:, 0:1] + dy * v[:, 3:4]
+    if kin.axisymmetric:
+        out[:, 0::2] += inter.N / x[:, 0:1] * v[:, 2:3]
+    out[:, 1::2] = dy * v[:, 1:2] + dx * v[:, 3:4]
+    return out
+
+
 def bbar_tangent_correction(
     test: Interactions,
     trial: Interactions,
@@ -123,36 +137,38 @@ def bbar_tangent_correction(
     volume: FloatArray,
     avg: CellAverage,
     n_dofs: int,
+    grid: StructuredGrid | None = None,
 ) -> sp.csr_matrix:
     """The per-cell blocks of Σ B̄ᵀ D B̄* V beyond the point part Σ Bᵀ PᵀDP B* V.
 
-    D : (4, 4) or (n, 4, 4) tangent; volume : (n,) V_p.
+    D : (4, 4) or (n, 4, 4) tangent; volume : (n,) V_p.  With ``grid`` and both node sets
+    the cells' own (the standard basis), the blocks go into the grid's cell pattern
+    (:func:`~cmpm.assembly.assemble_cell_blocks`) instead of triplets.
     """
     n = test.n_points
     Dp = np.broadcast_to(D, (n, 4, 4))
     vt, vs = _volumetric_rows(test, kin, x), _volumetric_rows(trial, kin, x)
     b_test = avg.sum_rows(vt * avg.weight[:, None])  # (g, 2k)
     b_trial = avg.sum_rows(vs * avg.weight[:, None])  # (g, 2k*)
-    u = np.zeros((avg.n_groups, vt.shape[1]))
-    w = np.zeros((avg.n_groups, vs.shape[1]))
-    for a in range(0, n, _CHUNK):  # B matrices in chunks: bounded memory
-        p = slice(a, min(a + _CHUNK, n))
-        Bt = kin.b_matrix(test.N[p], test.dN[p], x[p])
-        Bs = kin.b_matrix(trial.N[p], trial.dN[p], x[p])
-        PDm = np.einsum("ij,pjk,k->pi", _P.T, Dp[p], _M) / 3.0  # Pᵀ D m / 3
-        mDP = np.einsum("j,pjk,kl->pl", _M, Dp[p], _P) / 3.0  # mᵀ D P / 3
-        ut = np.einsum("pik,pi->pk", Bt, PDm) * volume[p, None]
-        ws = np.einsum("pi,pik->pk", mDP, Bs) * volume[p, None]
-        sub = CellAverage(avg.group[p], avg.weight[p], avg.first)
-        u += sub.sum_rows(ut)
-        w += sub.sum_rows(ws)
-    s = np.bincount(avg.group, weights=np.einsum("i,pij,j->p", _M, Dp, _M) * volume / 9.0,
+    Dm = Dp[:, :, :3].sum(axis=2)  # D m (n, 4)
+    mD = Dp[:, :3, :].sum(axis=1)  # mᵀ D (n, 4)
+    PDm = (Dm @ _P) / 3.0  # Pᵀ D m / 3 (P is symmetric)
+    mDP = (mD @ _P) / 3.0  # mᵀ D P / 3
+    u = avg.sum_rows(_bt_times(test, kin, x, PDm) * volume[:, None])
+    w = avg.sum_rows(_bt_times(trial, kin, x, mDP) * volume[:, None])
+    s = np.bincount(avg.group, weights=Dm[:, :3].sum(axis=1) * volume / 9.0,
                     minlength=avg.n_groups)  # fmt: skip
     blocks = (
         u[:, :, None] * b_trial[:, None, :]
         + b_test[:, :, None] * w[:, None, :]
         + s[:, None, None] * b_test[:, :, None] * b_trial[:, None, :]
     )
+    cells = test.cell[avg.first]
+    if grid is not None and test.cell_nodes and trial.cell_nodes and trial is test:
+        from .assembly import assemble_cell_blocks
+
+        order = np.argsort(cells)  # one block per occupied cell, cells ascending
+        return assemble_cell_blocks(grid, cells[order], blocks[order].reshape(cells.size, -1))
     rd = (2 * test.node[avg.first][:, :, None] + np.array([0, 1])).reshape(avg.n_groups, -1)
     cd = (2 * trial.node[avg.first][:, :, None] + np.array([0, 1])).reshape(avg.n_groups, -1)
     rows = np.broadcast_to(rd[:, :, None], blocks.shape).ravel()

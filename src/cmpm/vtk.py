@@ -86,7 +86,7 @@ def vtu_chunks(
     chunks: list[bytes | memoryview] = ["\n".join(head).encode("ascii")]
     for *_, a in arrays:
         chunks.append(np.array([a.nbytes], dtype="<u8").tobytes())
-        chunks.append(memoryview(a).cast("B"))
+        chunks.append(memoryview(a).cast("B"))  # type: ignore[arg-type]
     chunks.append(b"\n</AppendedData>\n</VTKFile>\n")
     return chunks
 

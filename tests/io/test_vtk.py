@@ -9,8 +9,10 @@ from cmpm.vtk import VTK_QUAD, VTK_QUADRATIC_QUAD, VTK_VERTEX, write_vtu
 meshio = pytest.importorskip("meshio")
 
 
-@pytest.mark.parametrize(("element", "kind", "name"), [("q4", VTK_QUAD, "quad"),
-                                                      ("q8", VTK_QUADRATIC_QUAD, "quad8")])  # fmt: skip
+CELLS = [("q4", VTK_QUAD, "quad"), ("q8", VTK_QUADRATIC_QUAD, "quad8")]
+
+
+@pytest.mark.parametrize(("element", "kind", "name"), CELLS)
 def test_grid_and_fields_read_back_exactly(tmp_path, element, kind, name):
     g = StructuredGrid.rectangle(0.0, 2.0, -1.0, 1.0, 3, 2, element)
     rng = np.random.default_rng(0)

@@ -139,6 +139,7 @@ def run_footing(
     material: Material | None = None,
     fine: tuple[float, float] | None = None,
     base: str = "nodes",
+    solver: str = "superlu",
 ) -> FootingRun:
     """One footing run (defaults: Tresca, E/su = 5000, ν = 0.49, Q4 + B-bar, h = B/16).
 
@@ -147,6 +148,7 @@ def run_footing(
     strength the pressure is divided by (c for Mohr–Coulomb).  ``base``: where the
     footing's settlement is imposed, ``nodes`` (the ground nodes, default) or ``points``
     (the top layer of material points under the footing), see :func:`footing_base`.
+    ``solver``: the linear solver (``superlu``, ``auto``, ``pardiso``, ...).
     """
     fx, fy = fine or (B, B)
     xs = graded(fx, h, width, growth)
@@ -169,7 +171,10 @@ def run_footing(
     mat = material or Tresca(E, nu, su)
     prob = Problem(grid, pts, kin, mat, bcs, surfaces, n_steps=steps)
     opts: dict[str, object] = {"q8": "quartic17"} if element == "q8" and recovery == "cmpm" else {}
-    res = run(prob, Settings("knon", recovery=recovery, recovery_options=opts, locking=locking))
+    settings = Settings(
+        "knon", recovery=recovery, recovery_options=opts, locking=locking, solver=solver
+    )
+    res = run(prob, settings)
     assert all(s.surface_reactions is not None for s in res.steps)
     force = np.array([-float(np.sum(s.surface_reactions[0])) for s in res.steps])  # type: ignore[index]
     return FootingRun(

@@ -144,7 +144,7 @@ class IncrementSystem:
         if self.average is not None:  # the cells' rank-two B-bar blocks
             K = K + bbar_tangent_correction(
                 self.basis, self.strain, self.kinematics, p.position, D, p.volume,
-                self.average, self.grid.n_dofs,
+                self.average, self.grid.n_dofs, self.grid,
             )  # fmt: skip
         return K
 
