@@ -522,3 +522,70 @@ def window_stiffness(
                             s += B[e, r] * DB[e, c]
                         data[base + 2 * i * deg + 2 * t + j] += s * w
     return data, True
+
+
+@njit(parallel=True, cache=True)
+def von_mises_update(
+    stress: FloatArray,
+    dstrain: FloatArray,
+    eps_p: FloatArray,
+    eps_q: FloatArray,
+    De: FloatArray,
+    K: float,
+    G: float,
+    sigma_y: float,
+    H: float,
+    tol: float,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Elastic predictor and radial return with its consistent tangent, per point:
+    ``VonMises.update`` (returns stress, eps_p, eps_q, D (n, 4, 4))."""
+    n = stress.shape[0]
+    out = np.empty((n, 4))
+    ep = np.empty((n, 4))
+    eq = np.empty(n)
+    D = np.empty((n, 4, 4))
+    one = np.array([1.0, 1.0, 1.0, 0.0])
+    idev = np.zeros((4, 4))
+    for i in range(4):
+        for j in range(4):
+            idev[i, j] = -one[i] * one[j] / 3.0
+    for i in range(3):
+        idev[i, i] += 1.0
+    idev[3, 3] = 0.5
+    for p in prange(n):
+        t = np.empty(4)
+        for i in range(4):
+            s = stress[p, i]
+            for j in range(4):
+                s += De[i, j] * dstrain[p, j]
+            t[i] = s
+        pm = (t[0] + t[1] + t[2]) / 3.0
+        s0, s1, s2, s3 = t[0] - pm, t[1] - pm, t[2] - pm, t[3]
+        norm = np.sqrt(s0 * s0 + s1 * s1 + s2 * s2 + 2.0 * s3 * s3)
+        q = np.sqrt(1.5) * norm
+        f = q - (sigma_y + H * eps_q[p])
+        for i in range(4):
+            ep[p, i] = eps_p[p, i]
+        eq[p] = eps_q[p]
+        if not f > tol * sigma_y:
+            for i in range(4):
+                out[p, i] = t[i]
+                for j in range(4):
+                    D[p, i, j] = De[i, j]
+            continue
+        dg = f / (3.0 * G + H)
+        scale = 1.0 - 3.0 * G * dg / q
+        dev = (s0, s1, s2, s3)
+        for i in range(4):
+            out[p, i] = pm * one[i] + scale * dev[i]
+            fl = 1.5 * dev[i] / q * (2.0 if i == 3 else 1.0)
+            ep[p, i] = eps_p[p, i] + dg * fl
+        eq[p] = eps_q[p] + dg
+        a = 2.0 * G * scale
+        b = 6.0 * G * G * (dg / q - 1.0 / (3.0 * G + H))
+        for i in range(4):
+            for j in range(4):
+                D[p, i, j] = (
+                    a * idev[i, j] + b * dev[i] * dev[j] / (norm * norm) + K * one[i] * one[j]
+                )
+    return out, ep, eq, D

@@ -80,8 +80,9 @@ def cell_pattern(grid: StructuredGrid) -> CellPattern:
     slot = 4 * start + 2 * ii * deg[cells].reshape(nc, k, 1, 1, 1) + 2 * (pos - start) + jj
     ex, ey = np.arange(nc) % grid.nx, np.arange(nc) // grid.nx
     pattern = CellPattern(
-        indptr.astype(np.intp), indices.astype(np.intp),
-        slot.reshape(nc, 4 * k * k).astype(np.intp), (ex % 2 + 2 * (ey % 2)).astype(np.intp),
+        indptr.astype(np.intp, copy=False), indices.astype(np.intp, copy=False),
+        slot.reshape(nc, 4 * k * k).astype(np.intp, copy=False),
+        (ex % 2 + 2 * (ey % 2)).astype(np.intp),
         grid.n_dofs,
     )  # fmt: skip
     grid.cache["cell_pattern"] = pattern

@@ -539,7 +539,8 @@ def estimate_memory(case: dict[str, Any]) -> tuple[int, int, float]:
         cy = max(0, min(ny, round((by1 - y0) / hy)) - max(0, round((by0 - y0) / hy)))
         points += cx * cy * b["points_per_cell"] ** 2
     nodes = (nx + 1) * (ny + 1) + (nx * (ny + 1) + ny * (nx + 1) if g["element"] == "q8" else 0)
-    return points, nodes, limits.estimate(points, nodes)
+    est = limits.estimate(points, nodes, g["element"], case["method"]["basis"])
+    return points, nodes, est
 
 
 def _size_limits(case: dict[str, Any]) -> None:
@@ -549,7 +550,8 @@ def _size_limits(case: dict[str, Any]) -> None:
     try:
         limits.check_memory(
             points, nodes, "grid.cells", case["grid"]["cells"],
-            "use fewer cells or a smaller points_per_cell",
+            "use fewer cells or a smaller points_per_cell", case["grid"]["element"],
+            case["method"]["basis"],
         )  # fmt: skip
     except CmpmInputError as exc:
         raise ConfigError(exc.field, exc.value, exc.allowed) from None

@@ -184,7 +184,7 @@ class MaterialPoints:
             raise CmpmInputError("region", region, "must contain at least one cell centre")
         check_memory(
             cell_ids.size * per_cell**2, grid.n_nodes, "points per cell", per_cell,
-            "use fewer points per cell or fewer cells",
+            "use fewer points per cell or fewer cells", grid.element.name,
         )  # fmt: skip
         local, w = cell_points(per_cell, placement)
         h = grid.cell_size(cell_ids)  # (n_c, 2)

@@ -205,3 +205,23 @@ def test_window_stiffness_falls_back_when_nodes_lie_beyond_the_window():
     x, D, w = np.array([[0.5, 0.5]]), np.eye(4), np.ones(1)
     ref, got = _both(lambda: stiffness(inter, kin, x, D, w, g.n_dofs, g))
     assert abs(ref - got).max() <= 1e-14 and got[0, 18] != 0.0
+
+
+@needs_numba
+@pytest.mark.parametrize("H", [0.0, 300.0])
+def test_von_mises_kernel_equals_the_numpy_return(H):
+    from cmpm.materials import VonMises
+
+    rng = np.random.default_rng(4)
+    mat = VonMises(1e4, 0.3, 20.0, H)
+    n = 2000
+    stress = rng.normal(size=(n, 4)) * 10
+    dstrain = rng.normal(size=(n, 4)) * 2e-3  # most points yield, some stay elastic
+    state = {"eps_p": rng.normal(size=(n, 4)) * 1e-3, "eps_q": rng.uniform(0, 1e-2, n)}
+    ref, got = _both(lambda: mat.update(stress, dstrain, state))
+    plastic = ref[1]["eps_q"] > state["eps_q"]
+    assert 0.2 < plastic.mean() < 0.98
+    assert np.allclose(got[0], ref[0], rtol=1e-12, atol=1e-11)
+    for k in ("eps_p", "eps_q"):
+        assert np.allclose(got[1][k], ref[1][k], rtol=1e-12, atol=1e-15)
+    assert np.allclose(got[2], ref[2], rtol=1e-11, atol=1e-8)

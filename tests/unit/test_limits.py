@@ -14,7 +14,12 @@ def test_a_grid_or_a_point_count_beyond_the_machine_is_refused_with_the_estimate
     with pytest.raises(CmpmInputError, match="points per cell"):
         MaterialPoints.fill(grid, get_kinematics("plane_strain"), per_cell=10**4)
     MaterialPoints.fill(grid, get_kinematics("plane_strain"), per_cell=4)
-    assert estimate(10, 5) == 10 * 4_000 + 5 * 20_000 and memory_available() > 1e8
+    assert memory_available() > 1e8
+    # measured peaks (benchmarks/scaling.py): 2.4 GB standard, 8.7 GB GIMP at 1e6 points
+    # and 2.5e5 nodes; the estimate stays above them, within a factor two
+    assert 2.4e9 < estimate(10**6, 251_001) < 4.8e9
+    assert 8.7e9 < estimate(10**6, 251_001, "q4", "gimp") < 17.4e9
+    assert estimate(10**6, 251_001, "q8") > estimate(10**6, 251_001)
     check_memory(1000, 1000, "x", 1, "")  # small: fine
 
 

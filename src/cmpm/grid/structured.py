@@ -106,7 +106,10 @@ class StructuredGrid:
         nx = require_int("cells in x (nx)", nx, 1)
         ny = require_int("cells in y (ny)", ny, 1)
         # 2×2 points per cell is the least a run uses: refuse what cannot fit before allocating
-        check_memory(4 * nx * ny, (nx + 1) * (ny + 1), "grid cells", (nx, ny), "use fewer cells")
+        check_memory(
+            4 * nx * ny, (nx + 1) * (ny + 1), "grid cells", (nx, ny), "use fewer cells",
+            str(element),
+        )  # fmt: skip
         for name, a, b in (("x", x0, x1), ("y", y0, y1)):
             if not (np.isfinite(a) and np.isfinite(b) and b > a):
                 raise CmpmInputError(

@@ -20,6 +20,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .. import kernels
 from .._types import FloatArray
 from ..errors import CmpmInputError, require_positive
 from .base import MATERIALS
@@ -77,10 +78,22 @@ class VonMises:
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
     ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
         """Elastic predictor, radial return where f_trial > 0; D_alg (n, 4, 4)."""
-        K, G, De, trial = LinearElastic(self.E, self.nu).predictor(stress, dstrain)
         n = stress.shape[0]
         eps_p = state.get("eps_p", np.zeros((n, 4)))
         eps_q = state.get("eps_q", np.zeros(n))
+        nb = kernels.compiled()
+        if nb is not None:
+            el = LinearElastic(self.E, self.nu)
+            lam, G = el.lame
+            new, ep, eq, D = nb.von_mises_update(
+                np.ascontiguousarray(stress, dtype=float),
+                np.ascontiguousarray(dstrain, dtype=float),
+                np.ascontiguousarray(eps_p, dtype=float),
+                np.ascontiguousarray(eps_q, dtype=float), el.D, lam + 2.0 * G / 3.0, G,
+                float(self.sigma_y), float(self.H), YIELD_TOLERANCE,
+            )  # fmt: skip
+            return new, {"eps_p": ep, "eps_q": eq}, D
+        K, G, De, trial = LinearElastic(self.E, self.nu).predictor(stress, dstrain)
         p = trial[:, :3].sum(axis=1) / 3.0
         s = trial - p[:, None] * _ONE
         norm = np.sqrt(np.sum(s[:, :3] ** 2, axis=1) + 2.0 * s[:, 3] ** 2)

@@ -4,14 +4,18 @@
 others are optional extras, tried by ``auto`` in the order pardiso, cholmod, pyamg; a
 solver whose package is missing falls back to SuperLU with a warning:
 
-* ``pardiso``: MKL Pardiso via ``pypardiso``;
-* ``cholmod``: CHOLMOD via ``scikit-sparse``;
+* ``pardiso``: MKL Pardiso through its C interface (the library found by ``pypardiso``):
+  real SPD (Cholesky on the upper triangle) for symmetric matrices, symmetric indefinite
+  when a pivot is not positive, the general type otherwise;
+* ``cholmod``: CHOLMOD via ``scikit-sparse`` (SPD only);
 * ``pyamg``: smoothed-aggregation AMG preconditioned CG (iterative, tolerance 1e-12).
 
-:func:`factorize` returns a :class:`Factorization` that solves many right-hand sides
-(modified Newton, unchanged matrices).  A matrix declared non-symmetric (a Petrov–Galerkin
-CMPM tangent, a non-associated material) never reaches Cholesky or CG: CHOLMOD falls back
-to SuperLU (COLAMD ordering), pyamg uses GMRES; Pardiso and SuperLU are general solvers.
+:class:`LinearSolver` (one per run) hands out :class:`Factorization` objects that solve
+many right-hand sides and keeps what still applies: the factor of an unchanged matrix,
+the ordering of an unchanged pattern (docs/performance.md).  :func:`factorize` is a
+one-off.  A matrix declared non-symmetric (a Petrov–Galerkin CMPM tangent, a
+non-associated material) never reaches Cholesky or CG: CHOLMOD falls back to SuperLU
+(COLAMD ordering), pyamg uses GMRES; Pardiso and SuperLU are general solvers.
 """
 
 from __future__ import annotations
