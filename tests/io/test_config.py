@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cmpm import config
+from cmpm import config, limits
 from cmpm.cli import main
 from cmpm.config import ConfigError
 
@@ -331,7 +331,7 @@ def test_cases_too_large_for_the_machine_are_refused_before_allocating():
     msg = _error(raw)
     assert "method.cmpm.layers" in msg and "no effect" in msg
     points, nodes, need = config.estimate_memory(config.resolve(_raw("column")))
-    assert points == 1 * 32 * 4 and nodes == 2 * 33 and 0 < need < 1e8
+    assert points == 1 * 32 * 4 and nodes == 2 * 33 and 0 < need - limits.BASELINE < 1e8
 
 
 def test_load_factors_that_sum_to_zero_are_refused():
