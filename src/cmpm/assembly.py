@@ -28,6 +28,12 @@ from .kinematics import Kinematics
 _CHUNK = 1 << 15  # points per block of the element-matrix kernel (bounds temporary memory)
 
 
+def _index_dtype(nnz: int) -> type[np.signedinteger]:  # type: ignore[type-arg]
+    """int32 while the entries fit (what scipy.sparse would convert them to on every
+    matrix it builds), else int64."""
+    return np.int32 if nnz < 2**31 - 1 else np.int64
+
+
 @dataclass(frozen=True)
 class CellPattern:
     """The CSR pattern of all grid cells and where each cell block lands in it.
@@ -80,7 +86,7 @@ def cell_pattern(grid: StructuredGrid) -> CellPattern:
     slot = 4 * start + 2 * ii * deg[cells].reshape(nc, k, 1, 1, 1) + 2 * (pos - start) + jj
     ex, ey = np.arange(nc) % grid.nx, np.arange(nc) // grid.nx
     pattern = CellPattern(
-        indptr.astype(np.intp, copy=False), indices.astype(np.intp, copy=False),
+        indptr.astype(_index_dtype(indices.size)), indices.astype(_index_dtype(indices.size)),
         slot.reshape(nc, 4 * k * k).astype(np.intp, copy=False),
         (ex % 2 + 2 * (ey % 2)).astype(np.intp),
         grid.n_dofs,
@@ -130,7 +136,8 @@ def window_pattern(grid: StructuredGrid, reach: int = 3) -> WindowPattern:
     for i in range(2):
         for j in range(2):
             indices[base + 2 * i * deg[row] + j] = 2 * col + j
-    pattern = WindowPattern(indptr, indices, nptr, reach, grid.n_dofs)
+    it = _index_dtype(indices.size)
+    pattern = WindowPattern(indptr.astype(it), indices.astype(it), nptr, reach, grid.n_dofs)
     grid.cache[key] = pattern
     return pattern
 

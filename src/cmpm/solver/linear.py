@@ -420,8 +420,10 @@ class LinearSolver:
             and (m[1] is K.indptr or np.array_equal(m[1], K.indptr))
             and (m[2] is K.indices or np.array_equal(m[2], K.indices))
         ):
-            m = self._map = (key, K.indptr, K.indices, *_reduction_map(K, con.free))
-        sel, indptr, indices = m[3], m[4], m[5]
+            sel, ptr, idx = _reduction_map(K, con.free)
+            it = np.int32 if sel.size < 2**31 - 1 else np.int64
+            m = self._map = (key, K.indptr, K.indices, sel, ptr.astype(it), idx.astype(it))
+        sel, indptr, indices = m[3], m[4], m[5]  # int32 indices: scipy keeps them as given
         Kff = sp.csr_matrix((K.data[sel], indices, indptr), shape=(con.free.size,) * 2)
         R = Kff if con.T is None else (con.T.T @ Kff @ con.T).tocsr()
         if con.T is None:
