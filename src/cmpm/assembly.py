@@ -87,7 +87,7 @@ def cell_pattern(grid: StructuredGrid) -> CellPattern:
     ex, ey = np.arange(nc) % grid.nx, np.arange(nc) // grid.nx
     pattern = CellPattern(
         indptr.astype(_index_dtype(indices.size)), indices.astype(_index_dtype(indices.size)),
-        slot.reshape(nc, 4 * k * k).astype(np.intp, copy=False),
+        slot.reshape(nc, 4 * k * k).astype(_index_dtype(indices.size)),
         (ex % 2 + 2 * (ey % 2)).astype(np.intp),
         grid.n_dofs,
     )  # fmt: skip

@@ -24,6 +24,7 @@ import contextlib
 import importlib.util
 import logging
 import time
+import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -393,7 +394,9 @@ class LinearSolver:
         self._upper: tuple[IntArray, IntArray, BoolArray] | None = None
         self._chol: Any = None
         self._chol_pattern: tuple[IntArray, IntArray] | None = None
-        self._reduced: tuple[sp.csr_matrix, bytes, sp.csr_matrix] | None = None
+        # (K, free DOFs, K_ff) by weak reference: kept while the caller keeps K (kconst),
+        # never keeping a knon step's matrices alive into the next step
+        self._reduced: tuple[weakref.ref[Any], bytes, weakref.ref[Any]] | None = None
         self._map: tuple[Any, ...] | None = None
 
     def reduce(self, K: sp.csr_matrix, con: Any) -> sp.csr_matrix:
@@ -409,10 +412,11 @@ class LinearSolver:
         if (
             con.T is None
             and self._reduced is not None
-            and self._reduced[0] is K
+            and self._reduced[0]() is K
             and self._reduced[1] == key
+            and self._reduced[2]() is not None
         ):
-            return self._reduced[2]
+            return self._reduced[2]()  # type: ignore[no-any-return]
         m = self._map
         if not (
             m is not None
@@ -422,12 +426,14 @@ class LinearSolver:
         ):
             sel, ptr, idx = _reduction_map(K, con.free)
             it = np.int32 if sel.size < 2**31 - 1 else np.int64
-            m = self._map = (key, K.indptr, K.indices, sel, ptr.astype(it), idx.astype(it))
+            m = self._map = (
+                key, K.indptr, K.indices, sel.astype(it), ptr.astype(it), idx.astype(it)
+            )
         sel, indptr, indices = m[3], m[4], m[5]  # int32 indices: scipy keeps them as given
         Kff = sp.csr_matrix((K.data[sel], indices, indptr), shape=(con.free.size,) * 2)
         R = Kff if con.T is None else (con.T.T @ Kff @ con.T).tocsr()
         if con.T is None:
-            self._reduced = (K, key, R)
+            self._reduced = (weakref.ref(K), key, weakref.ref(R))
         return R
 
     def factorize(
