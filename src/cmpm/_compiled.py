@@ -589,3 +589,79 @@ def von_mises_update(
                     a * idev[i, j] + b * dev[i] * dev[j] / (norm * norm) + K * one[i] * one[j]
                 )
     return out, ep, eq, D
+
+
+@njit(cache=True)
+def _gimp_1d(d: float, h: float, lp: float) -> tuple[float, float]:
+    """uGIMP S(d) and dS/dx_p (``basis.gimp.gimp_1d``)."""
+    ad = abs(d)
+    sg = 1.0 if d > 0 else (-1.0 if d < 0 else 0.0)
+    if ad <= lp:
+        return 1.0 - (d * d + lp * lp) / (2.0 * h * lp), -d / (h * lp)
+    if ad <= h - lp:
+        return 1.0 - ad / h, -sg / h
+    if ad < h + lp:
+        r = h + lp - ad
+        return r * r / (4.0 * h * lp), -sg * r / (2.0 * h * lp)
+    return 0.0, 0.0
+
+
+@njit(parallel=True, cache=True)
+def gimp_functions(
+    cell: IntArray,
+    position: FloatArray,
+    lx: FloatArray,
+    ly: FloatArray,
+    xs: FloatArray,
+    ys: FloatArray,
+    renormalise: bool,
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    """uGIMP node ids (n, 16), S (n, 16) and ∇S (n, 16, 2) over the 4×4 node window
+    of each point's cell on a uniform Q4 grid: ``GIMP.interactions`` (slot a = 4 i + j
+    for window column i and row j; nodes outside the grid padded, clipped, with zero S)."""
+    n = cell.size
+    nx, ny = xs.size - 1, ys.size - 1
+    hx, hy = xs[1] - xs[0], ys[1] - ys[0]
+    node = np.empty((n, 16), dtype=np.int64)
+    N = np.empty((n, 16))
+    dN = np.empty((n, 16, 2))
+    for p in prange(n):
+        ex, ey = cell[p] % nx, cell[p] // nx
+        sx = np.empty(4)
+        dsx = np.empty(4)
+        sy = np.empty(4)
+        dsy = np.empty(4)
+        cx = np.empty(4, dtype=np.int64)
+        cy = np.empty(4, dtype=np.int64)
+        for i in range(4):
+            ix = ex - 1 + i
+            c = min(max(ix, 0), nx)
+            cx[i] = c
+            if 0 <= ix <= nx:
+                sx[i], dsx[i] = _gimp_1d(position[p, 0] - xs[c], hx, lx[p])
+            else:
+                sx[i], dsx[i] = 0.0, 0.0
+            iy = ey - 1 + i
+            c = min(max(iy, 0), ny)
+            cy[i] = c
+            if 0 <= iy <= ny:
+                sy[i], dsy[i] = _gimp_1d(position[p, 1] - ys[c], hy, ly[p])
+            else:
+                sy[i], dsy[i] = 0.0, 0.0
+        tot = gx = gy = 0.0
+        for i in range(4):
+            for j in range(4):
+                a = 4 * i + j
+                node[p, a] = cy[j] * (nx + 1) + cx[i]
+                N[p, a] = sx[i] * sy[j]
+                dN[p, a, 0] = dsx[i] * sy[j]
+                dN[p, a, 1] = sx[i] * dsy[j]
+                tot += N[p, a]
+                gx += dN[p, a, 0]
+                gy += dN[p, a, 1]
+        if renormalise:
+            for a in range(16):
+                dN[p, a, 0] = (dN[p, a, 0] * tot - N[p, a] * gx) / (tot * tot)
+                dN[p, a, 1] = (dN[p, a, 1] * tot - N[p, a] * gy) / (tot * tot)
+                N[p, a] = N[p, a] / tot
+    return node, N, dN

@@ -225,3 +225,22 @@ def test_von_mises_kernel_equals_the_numpy_return(H):
     for k in ("eps_p", "eps_q"):
         assert np.allclose(got[1][k], ref[1][k], rtol=1e-12, atol=1e-15)
     assert np.allclose(got[2], ref[2], rtol=1e-11, atol=1e-8)
+
+
+@needs_numba
+@pytest.mark.parametrize("renormalise", [True, False])
+def test_gimp_functions_kernel_equals_the_numpy_reference(renormalise):
+    from cmpm.basis.gimp import GIMP
+
+    g = StructuredGrid.rectangle(0.0, 3.0, -1.0, 1.0, 6, 4, "q4")
+    kin = get_kinematics("plane_strain")
+    pts = MaterialPoints.fill(g, kin, per_cell=3)  # points next to every boundary
+    rng = np.random.default_rng(7)
+    x = np.clip(pts.position + rng.uniform(-0.1, 0.1, pts.position.shape), [0, -1], [3, 1])
+    dom = pts.domain * rng.uniform(0.5, 1.0, (pts.n, 1, 1))
+    loc = g.locate(x)
+    basis = GIMP(renormalise=renormalise)
+    ref, got = _both(lambda: basis.interactions(g, x, loc.cell, loc.local, dom))
+    assert (ref.node == got.node).all() and (ref.cell == got.cell).all()
+    assert np.allclose(got.N, ref.N, rtol=1e-13, atol=1e-15)
+    assert np.allclose(got.dN, ref.dN, rtol=1e-12, atol=1e-12)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import kernels
 from .._types import BoolArray, FloatArray, IntArray
 from ..errors import CmpmInputError
 from ..grid.structured import StructuredGrid
@@ -137,6 +138,14 @@ class GIMP(DomainMixin):
             or np.any(ly > hy / 2 + 1e-12)
         ):
             raise CmpmInputError("point half-widths", "outside (0, h/2]", "GIMP needs 0 < l <= h/2")
+        nb = kernels.compiled()
+        if nb is not None and grid.element.name == "q4":
+            node, N, dN = nb.gimp_functions(
+                np.asarray(cell, dtype=np.intp), np.ascontiguousarray(position, dtype=float),
+                np.ascontiguousarray(lx[:, 0]), np.ascontiguousarray(ly[:, 0]), grid.xs,
+                grid.ys, self.renormalise,
+            )  # fmt: skip
+            return Interactions(node, N, dN, cell)
         ix, iy, okx, oky, dx, dy = node_window(grid, cell, position)
         Sx, dSx = gimp_1d(dx, hx, lx)
         Sy, dSy = gimp_1d(dy, hy, ly)

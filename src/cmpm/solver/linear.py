@@ -427,7 +427,12 @@ class LinearSolver:
             sel, ptr, idx = _reduction_map(K, con.free)
             it = np.int32 if sel.size < 2**31 - 1 else np.int64
             m = self._map = (
-                key, K.indptr, K.indices, sel.astype(it), ptr.astype(it), idx.astype(it)
+                key,
+                K.indptr,
+                K.indices,
+                sel.astype(it),
+                ptr.astype(it),
+                idx.astype(it),
             )
         sel, indptr, indices = m[3], m[4], m[5]  # int32 indices: scipy keeps them as given
         Kff = sp.csr_matrix((K.data[sel], indices, indptr), shape=(con.free.size,) * 2)
