@@ -24,6 +24,7 @@ from . import limits
 from .basis import BASES
 from .constraints import PrescribedDisplacement, SurfaceDisplacement
 from .errors import CmpmInputError, did_you_mean
+from .geometry import rectangle_integrals, signed_area, validate_polygon
 from .grid.structured import StructuredGrid
 from .kinematics import get_kinematics
 from .loads import NodalLoad, SurfaceTraction
@@ -269,7 +270,8 @@ MATERIAL_PARAMS: dict[str, dict[str, tuple[Check, Any]]] = {
 }
 BODY = table(
     {
-        "region": (array(number(), 4), _MISSING),
+        "region": (array(number(), 4), None),
+        "polygon": (array(array(number(), 2), min_length=3), None),
         "material": (text, _MISSING),
         "points_per_cell": (integer(1), 2),
         "placement": (choice("gauss", "regular"), "gauss"),
@@ -534,7 +536,7 @@ def estimate_memory(case: dict[str, Any]) -> tuple[int, int, float]:
     hx, hy = (x1 - x0) / nx, (y1 - y0) / ny
     points = 0
     for b in case["bodies"]:
-        bx0, bx1, by0, by1 = b["region"]
+        bx0, bx1, by0, by1 = body_box(b)
         cx = max(0, min(nx, round((bx1 - x0) / hx)) - max(0, round((bx0 - x0) / hx)))
         cy = max(0, min(ny, round((by1 - y0) / hy)) - max(0, round((by0 - y0) / hy)))
         points += cx * cy * b["points_per_cell"] ** 2
@@ -616,8 +618,29 @@ def _consistency(case: dict[str, Any]) -> None:
     if len(set(names)) != len(names):
         raise ConfigError("materials", names, "material names must be unique")
     for i, b in enumerate(case["bodies"]):
-        bx0, bx1, by0, by1 = b["region"]
         path = f"bodies[{i}]"
+        if (b.get("region") is None) == (b.get("polygon") is None):
+            raise ConfigError(
+                path, "both" if b.get("region") is not None else "neither",
+                "give exactly one of region = [x0, x1, y0, y1] or polygon = [[x, y], ...] "
+                "(vertices counter-clockwise)",
+            )  # fmt: skip
+        if b.get("polygon") is not None:
+            try:
+                V = validate_polygon(b["polygon"], f"{path}.polygon")
+                MaterialPoints.fill_polygon(
+                    build_grid(case), get_kinematics(a["kinematics"]), V, 1, "regular"
+                )  # the outline's checks against the grid, on one point per cell
+            except CmpmInputError as exc:
+                raise ConfigError(exc.field, exc.value, exc.allowed) from None
+            if b["material"] not in names:
+                raise ConfigError(
+                    f"{path}.material", b["material"],
+                    f"must name a material: {', '.join(names)}"
+                    f"{did_you_mean(b['material'], names)}",
+                )  # fmt: skip
+            continue
+        bx0, bx1, by0, by1 = b["region"]
         if not (bx1 > bx0 and by1 > by0):
             raise ConfigError(
                 f"{path}.region", b["region"], "must be [x0, x1, y0, y1] with x0 < x1, y0 < y1"
@@ -955,23 +978,67 @@ def _build_stage(
     )  # fmt: skip
 
 
+def body_box(b: dict[str, Any]) -> tuple[float, float, float, float]:
+    """(x0, x1, y0, y1): a body's region, or the bounding box of its polygon."""
+    if b.get("polygon") is not None:
+        V = np.asarray(b["polygon"], dtype=float)
+        return (
+            float(V[:, 0].min()),
+            float(V[:, 0].max()),
+            float(V[:, 1].min()),
+            float(V[:, 1].max()),
+        )
+    if b.get("region") is None:  # neither: refused by the body checks
+        return 0.0, 0.0, 0.0, 0.0
+    x0, x1, y0, y1 = b["region"]
+    return x0, x1, y0, y1
+
+
 def _refuse_overlapping_bodies(grid: StructuredGrid, bodies: list[dict[str, Any]]) -> None:
-    """Two bodies filling the same cell would put two sets of points there (twice the
-    mass and stiffness): refuse it, naming the bodies and the cells."""
+    """Two bodies filling the same area would put two sets of points there (twice the
+    mass and stiffness): refuse it, naming the bodies.  A rectangular region owns the
+    cells whose centres it holds; a polygon owns its exact area in each cell, so two
+    polygons may share a cut cell (a layer boundary through it) as long as their areas
+    there add up to at most the cell's."""
+    cells = np.arange(grid.n_cells)
+    ex, ey = cells % grid.nx, cells // grid.nx
+    h = grid.cell_size(cells)
+    cell_area = h[:, 0] * h[:, 1]
     c = grid.cell_centres()
-    owner = np.full(grid.n_cells, -1)
+    filled = np.zeros(grid.n_cells)
+    first = np.full(grid.n_cells, -1)
     for i, b in enumerate(bodies):
-        x0, x1, y0, y1 = b["region"]
-        inside = (c[:, 0] > x0) & (c[:, 0] < x1) & (c[:, 1] > y0) & (c[:, 1] < y1)
-        clash = inside & (owner >= 0)
-        if clash.any():
-            j = int(owner[np.flatnonzero(clash)[0]])
-            raise ConfigError(
-                f"bodies[{i}].region", b["region"],
-                f"overlaps bodies[{j}] in {int(clash.sum())} cell(s): their points would be "
-                "duplicated; make the regions disjoint",
+        area = np.zeros(grid.n_cells)
+        if b.get("polygon") is not None:
+            key, value = "polygon", "overlapping"
+            V = np.asarray(b["polygon"], dtype=float)
+            if signed_area(V) < 0:
+                V = V[::-1]
+            x0, x1, y0, y1 = body_box(b)
+            near = np.flatnonzero(
+                (grid.xs[ex + 1] > x0) & (grid.xs[ex] < x1)
+                & (grid.ys[ey + 1] > y0) & (grid.ys[ey] < y1)
             )  # fmt: skip
-        owner[inside] = i
+            a, _, _ = rectangle_integrals(
+                V, grid.xs[ex[near]], grid.xs[ex[near] + 1], grid.ys[ey[near]],
+                grid.ys[ey[near] + 1],
+            )  # fmt: skip
+            area[near] = np.maximum(a, 0.0)
+        else:
+            key, value = "region", b["region"]
+            x0, x1, y0, y1 = b["region"]
+            inside = (c[:, 0] > x0) & (c[:, 0] < x1) & (c[:, 1] > y0) & (c[:, 1] < y1)
+            area[inside] = cell_area[inside]
+        over = (area > 1e-12 * cell_area) & (filled + area > cell_area * (1.0 + 1e-9))
+        if over.any():
+            j = int(first[np.flatnonzero(over)[0]])
+            raise ConfigError(
+                f"bodies[{i}].{key}", value,
+                f"overlaps bodies[{j}] in {int(over.sum())} cell(s): their points would be "
+                "duplicated; make the bodies disjoint",
+            )  # fmt: skip
+        first[(area > 0) & (first < 0)] = i
+        filled += area
 
 
 def build_problem(case: dict[str, Any]) -> Problem:
@@ -986,8 +1053,16 @@ def build_problem(case: dict[str, Any]) -> Problem:
     ]  # one per [[materials]] entry, in order: the points' material ids index this list
     parts = []
     for b in case["bodies"]:
-        x0, x1, y0, y1 = b["region"]
         dens = case["materials"][mats[b["material"]]]["density"]
+        if b.get("polygon") is not None:
+            parts.append(
+                MaterialPoints.fill_polygon(
+                    grid, kin, np.asarray(b["polygon"], dtype=float), b["points_per_cell"],
+                    b["placement"], material=mats[b["material"]], density=dens,
+                )
+            )  # fmt: skip
+            continue
+        x0, x1, y0, y1 = b["region"]
         parts.append(
             MaterialPoints.fill(
                 grid,

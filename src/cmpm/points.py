@@ -9,6 +9,7 @@ import numpy as np
 from . import kernels
 from ._types import BoolArray, FloatArray, IntArray
 from .errors import CmpmInputError, require_int
+from .geometry import contains, rectangle_integrals, validate_polygon
 from .grid.elements import cell_points
 from .grid.structured import StructuredGrid
 from .kinematics import Kinematics
@@ -203,4 +204,88 @@ class MaterialPoints:
         return cls(
             pos, vol, material=np.full(pos.shape[0], material, dtype=np.intp), mass=density * vol,
             domain=dom,
+        )  # fmt: skip
+
+    @classmethod
+    def fill_polygon(
+        cls,
+        grid: StructuredGrid,
+        kinematics: Kinematics,
+        vertices: FloatArray,
+        per_cell: int = 2,
+        placement: str = "gauss",
+        material: int = 0,
+        density: float = 0.0,
+    ) -> MaterialPoints:
+        """Points of a body with a polygonal outline (vertices (m, 2), counter-clockwise).
+
+        ``per_cell × per_cell`` points are generated in every cell the polygon overlaps
+        and kept where they fall inside it.  A cell wholly inside keeps the volumes of
+        :meth:`fill`; in a cut cell the kept points share the exact area of cell ∩
+        polygon (:mod:`cmpm.geometry`) in proportion to the area of their own sub-cell
+        inside the polygon; a cut cell with area but no point inside gets one point at
+        the centroid of the largest sub-cell piece, carrying the whole area.  So the
+        total area is the polygon's to round-off.  Domains (GIMP, CPDI) are the sub-cell
+        half-sizes scaled to the point's area.  Volumes are area × the kinematics
+        weight at the point (×r per radian in axisymmetry).
+        """
+        V = validate_polygon(vertices)
+        per_cell = require_int("points per cell", per_cell, 1)
+        (vx0, vy0), (vx1, vy1) = V.min(axis=0), V.max(axis=0)
+        x0, x1, y0, y1 = grid.bounds
+        scale = max(x1 - x0, y1 - y0)
+        tol = 1e-12 * scale
+        if vx0 < x0 - tol or vx1 > x1 + tol or vy0 < y0 - tol or vy1 > y1 + tol:
+            raise CmpmInputError(
+                "polygon", V.tolist()[:4], f"must lie inside the grid [{x0:g}, {x1:g}] x "
+                f"[{y0:g}, {y1:g}]",
+            )  # fmt: skip
+        ex = np.flatnonzero((grid.xs[1:] > vx0) & (grid.xs[:-1] < vx1))
+        ey = np.flatnonzero((grid.ys[1:] > vy0) & (grid.ys[:-1] < vy1))
+        cand = (ey[:, None] * grid.nx + ex[None, :]).ravel()
+        check_memory(
+            cand.size * per_cell**2, grid.n_nodes, "points per cell", per_cell,
+            "use fewer points per cell or fewer cells", grid.element.name,
+        )  # fmt: skip
+        full = cls.fill(grid, kinematics, per_cell=per_cell, placement=placement,
+                        cells=cand, material=material, density=density)  # fmt: skip
+        q = per_cell**2
+        n_c = cand.size
+        cx, cy = cand % grid.nx, cand // grid.nx
+        h = grid.cell_size(cand)
+        # each point's own sub-cell of the equal per_cell × per_cell subdivision
+        local, _ = cell_points(per_cell, placement)
+        sub = np.clip(np.floor(0.5 * (local + 1.0) * per_cell), 0, per_cell - 1)  # (q, 2)
+        lo = np.column_stack([grid.xs[cx], grid.ys[cy]])[:, None, :] + sub[None] * (
+            h[:, None, :] / per_cell
+        )
+        hi = lo + h[:, None, :] / per_cell
+        lo, hi = lo.reshape(-1, 2), hi.reshape(-1, 2)
+        area, mx, my = rectangle_integrals(V, lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1])
+        area = np.maximum(area, 0.0)  # round-off below zero on pieces of zero area
+        owner = np.repeat(np.arange(n_c), q)
+        cell_area = np.bincount(owner, weights=area, minlength=n_c)
+        whole = np.abs(cell_area - h[:, 0] * h[:, 1]) <= 1e-12 * h[:, 0] * h[:, 1]
+        pos = full.position.copy()
+        keep = contains(V, pos)
+        kept_area = np.bincount(owner, weights=np.where(keep, area, 0.0), minlength=n_c)
+        # a cut cell with area but no point inside: its largest piece's centroid
+        sliver = (cell_area > 1e-12 * h[:, 0] * h[:, 1]) & ~(kept_area > 0)
+        if sliver.any():
+            c = np.flatnonzero(sliver)
+            best = c * q + np.argmax(area.reshape(n_c, q)[c], axis=1)
+            pos[best] = np.column_stack([mx[best], my[best]]) / area[best][:, None]
+            keep[best] = True
+            kept_area[c] = area[best]
+        ratio = cell_area / np.where(kept_area > 0, kept_area, 1.0)
+        cut_area = np.where(keep, area, 0.0) * ratio[owner]  # the kept points' shares
+        kinematics.check_positions(pos)
+        vol = np.where(whole[owner], full.volume, cut_area * kinematics.weight(pos))
+        sub_area = (h[:, 0] * h[:, 1] / q)[owner]
+        stretch = np.sqrt(np.where(whole[owner], 1.0, cut_area / sub_area))
+        dom = full.domain * stretch[:, None, None]
+        keep &= vol > 0
+        return cls(
+            pos[keep], vol[keep], material=full.material[keep], mass=density * vol[keep],
+            domain=dom[keep],
         )  # fmt: skip

@@ -341,3 +341,41 @@ def test_load_factors_that_sum_to_zero_are_refused():
     assert "analysis.factors" in _error(raw) and "sum to zero" in _error(raw)
     raw["analysis"]["factors"] = [1.0] * n
     config.resolve(raw)
+
+
+def _two_layers():
+    """The surcharge example's block as two polygon layers meeting on a sloping line that
+    cuts cells (the ground of issue 'Slopes': layered bodies of any shape)."""
+    raw = _raw("surcharge")
+    (x0, x1, y0, y1) = raw["bodies"][0].pop("region")
+    mid = 0.5 * (y0 + y1)
+    low = [[x0, y0], [x1, y0], [x1, mid - 0.13], [x0, mid + 0.21]]
+    high = [[x0, mid + 0.21], [x1, mid - 0.13], [x1, y1], [x0, y1]]
+    raw["bodies"][0]["polygon"] = low
+    raw["bodies"].append(dict(raw["bodies"][0], polygon=high))
+    return raw, (x1 - x0) * (y1 - y0)
+
+
+def test_polygon_bodies_resolve_round_trip_and_share_cut_cells():
+    raw, area = _two_layers()
+    case = config.resolve(raw)
+    assert config.loads(config.dumps(case)) == case
+    pts = config.build_problem(case).points
+    assert abs(pts.volume.sum() - area) < 1e-11 * area  # the two layers tile the block
+
+
+def test_bad_polygon_bodies_are_refused_with_the_key():
+    raw, _ = _two_layers()
+    raw["bodies"][1]["region"] = [0.0, 1.0, 0.0, 1.0]
+    assert "give exactly one of region" in _error(raw) and "bodies[1]" in _error(raw)
+    raw, _ = _two_layers()
+    del raw["bodies"][0]["polygon"]
+    assert "bodies[0]" in _error(raw) and "neither" in _error(raw)
+    raw, _ = _two_layers()
+    raw["bodies"][0]["polygon"] = raw["bodies"][0]["polygon"][::-1]  # clockwise
+    assert "bodies[0].polygon" in _error(raw) and "counter-clockwise" in _error(raw)
+    raw, _ = _two_layers()
+    raw["bodies"][1]["polygon"][0][1] -= 0.5  # the upper layer dips into the lower one
+    with pytest.raises(ConfigError) as exc:  # refused when the problem is built (--check)
+        config.build_problem(config.resolve(raw))
+    assert "bodies[1].polygon" in str(exc.value) and "overlaps bodies[0]" in str(exc.value)
