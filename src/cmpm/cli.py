@@ -209,6 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "the middle line)")  # fmt: skip
     pl.add_argument("--map", action="store_true",
                     help="a 2-D map: the points coloured by the field, over the grid")  # fmt: skip
+    pl.add_argument("--paths", action="store_true",
+                    help="p-q stress paths of the monitored points ([output] monitor)")  # fmt: skip
     pl.add_argument("--out", type=Path, default=None, help="PNG path (default in the folder)")
     ex = sub.add_parser(
         "examples", help="copy the example case files out of the installed package",
@@ -301,11 +303,14 @@ def _cmd_lab(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from .plots import have_matplotlib, run_plot
+    from .plots import have_matplotlib, run_plot, stress_paths
 
     if not have_matplotlib():
         print("cmpm: error: plot needs matplotlib: pip install 'cmpm[plot]'", file=sys.stderr)
         return EXIT_USER_ERROR
+    if args.paths:
+        print(f"wrote {stress_paths(args.folder, args.out)}")
+        return 0
     path = run_plot(
         args.folder, args.field, args.along, args.step, args.history, args.out, args.at,
         args.map,

@@ -354,6 +354,7 @@ OUTPUT = table(
         "every": (integer(1), 1),
         "checkpoint_every": (integer(1), 1),
         "smoothing": (array(choice("dm", "dm_cmpm"), min_length=0), []),
+        "monitor": (array(array(number(), 2), min_length=0), []),
     }
 )
 ANALYTIC = table(

@@ -254,3 +254,32 @@ def _draw_grid(ax: Any, folder: Path) -> None:
         ax.plot([x, x], [y0, y1], color="0.85", lw=0.5, zorder=0)
     for y in np.linspace(y0, y1, ny + 1):
         ax.plot([x0, x1], [y, y], color="0.85", lw=0.5, zorder=0)
+
+
+def stress_paths(folder: Path, out: Path | None = None) -> Path:
+    """The monitored points' p–q paths and their stress components against the step
+    (``monitor.csv`` of a run with ``[output] monitor``), as one PNG."""
+    from .monitor import read
+
+    cols = read(Path(folder) / "monitor.csv")
+    plt = _pyplot()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5))
+    sig = [h for h in cols if h.startswith(("sigma_", "tau_"))]
+    for k in np.unique(cols["monitor"]).astype(int):
+        sel = cols["monitor"] == k
+        pid = int(cols["point"][sel][0])
+        a.plot(cols["p"][sel], cols["q"][sel], "o-", ms=3, label=f"monitor {k} (point {pid})")
+        for j, h in enumerate(sig):
+            b.plot(cols["step"][sel], cols[h][sel], ["-", "--", ":", "-."][j % 4],
+                   color=f"C{k % 10}", label=f"{h} ({k})" if k < 3 else None)  # fmt: skip
+    a.set_xlabel("p = −tr σ / 3 [kPa]")
+    a.set_ylabel("q = √(3 J₂) [kPa]")
+    a.set_title("stress paths")
+    a.grid(True, alpha=0.3)
+    a.legend(fontsize=7)
+    b.set_xlabel("step")
+    b.set_ylabel("stress [kPa]")
+    b.set_title("components (tension positive)")
+    b.grid(True, alpha=0.3)
+    b.legend(fontsize=6, ncol=2)
+    return save_figure(fig, out or Path(folder) / "stress_paths.png")

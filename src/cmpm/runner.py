@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from . import config
+from . import config, monitor
 from ._types import FloatArray
 from .analytic.lame import LameCylinder
 from .analytic.plastic_cylinder import TrescaCylinder
@@ -678,6 +678,11 @@ def _run_locked(
 
     groups = boundary_groups(case, problem)
     reaction_rows = read_reactions(out / "reactions.csv", state.step) if state else []
+    ax = problem.kinematics.axisymmetric
+    # the monitored points: nearest to the requested places at the start (so a resumed
+    # run monitors the same points)
+    watched = monitor.nearest_points(problem.points.position, o["monitor"])
+    monitor_rows = monitor.read_rows(out / MONITOR, state.step) if state else []
     # the per-step log (Newton history, timings, analytic records) is saved with every
     # checkpoint, so the summary of a resumed run covers all of it
     run_log = read_run_log(out / RUN_LOG, state.step) if state else []
@@ -710,6 +715,10 @@ def _run_locked(
         )  # fmt: skip
         log_file.write(json.dumps(run_log[-1], default=_jsonable) + "\n")
         reaction_rows.extend(reaction_table(groups[s.stage], s))
+        if watched.size:
+            monitor_rows.extend(monitor.rows(
+                s.step, s.stage, s.load_factor, watched, st.points.position, st.points.stress
+            ))  # fmt: skip
         last = s.step == problem.total_steps
         if s.step % every == 0 or last:
             smoothed = {
@@ -733,6 +742,8 @@ def _run_locked(
             write_csv(
                 out / "reactions.csv", REACTION_HEADER, list(zip(*reaction_rows, strict=True))
             )
+        if monitor_rows and (s.step % every == 0 or s.step % ck_every == 0 or last):
+            monitor.write(out / MONITOR, ax, monitor_rows)
         if s.step % ck_every == 0 or last:
             log_file.flush()  # before the checkpoint that it must cover
             os.fsync(log_file.fileno())
@@ -800,6 +811,7 @@ def _run_locked(
         "newton": [{k: r[k] for k in NEWTON_KEYS if k in r} for r in run_log],
         "timings": [{"step": r["step"], **r.get("timings", {})} for r in run_log],
         "errors": analytic_errors(case, problem, records, final.points),
+        "monitor": monitor.summary(monitor_rows, ax),
         "warnings": warnings,
     }
     # the commit point: status "complete" is written last, after everything it vouches for
@@ -810,6 +822,7 @@ def _run_locked(
 
 
 RUN_LOG = "run_log.jsonl"
+MONITOR = "monitor.csv"
 NEWTON_KEYS = ("step", "load_factor", "iterations", "substeps", "residuals")
 
 
@@ -864,8 +877,9 @@ def _remove_temporaries(out: Path) -> None:
 
 def _clear_run_files(out: Path) -> None:
     """Remove what a run writes, keeping the resolved case (a restart in place)."""
-    patterns = ("points_*.csv", "points_*.vtu", "grid_*.vtu", "*.pvd", "reactions.csv",
-                RUN_LOG, "summary.json", "status.json", "checkpoint.npz")  # fmt: skip
+    patterns = ("points_*.csv", "points_*.vtu", "points_*.parquet", "grid_*.vtu", "*.pvd",
+                "reactions.csv", MONITOR, RUN_LOG, "summary.json", "status.json",
+                "checkpoint.npz")  # fmt: skip
     for pat in patterns:
         for f in out.glob(pat):
             f.unlink()

@@ -71,6 +71,7 @@ def _long_case(tmp_path, steps=60):
     text = text.replace("every = 5", "every = 10").replace(
         "checkpoint_every = 5", "checkpoint_every = 1"
     )
+    text = text.replace("[output]\n", "[output]\nmonitor = [[0.4, 10.0], [1.2, 40.0]]\n")
     text = text.replace('formats = ["csv", "vtu"]', 'formats = ["csv"]')
     text = text.replace('mode = "paper"', 'mode = "newton"')  # the load factor is run state
     p = tmp_path / "long.toml"
@@ -131,6 +132,7 @@ def test_kill_and_resume_is_bit_for_bit(tmp_path):
     assert (ref / "points_00060.csv").read_bytes() == (out / "points_00060.csv").read_bytes()
     assert json.loads((out / "summary.json").read_text())["resumed_from"] == killed_at
     assert (ref / "reactions.csv").read_bytes() == (out / "reactions.csv").read_bytes()
+    assert (ref / "monitor.csv").read_bytes() == (out / "monitor.csv").read_bytes()
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT semantics")
