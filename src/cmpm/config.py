@@ -223,6 +223,7 @@ GRID = table(
         "x": (interval, _MISSING),
         "y": (interval, _MISSING),
         "cells": (array(integer(1), 2), _MISSING),
+        "pad": (array(integer(0), 4), None),
     }
 )
 MATERIAL_BASE: dict[str, tuple[Check, Any]] = {
@@ -523,10 +524,34 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
             case[key] = None  # absent, not a table of defaults
         else:
             case[key] = chk(key, {})
+    _pad_grid(case)
     _size_limits(case)  # first: the other checks may build the grid
     _consistency(case)
     _method_consistency(case)
     return case
+
+
+def _pad_grid(case: dict[str, Any]) -> None:
+    """``[grid] pad = [left, right, bottom, top]``: empty cells of the same spacing added
+    around x, y, room for the material to move into (a slope's run-out).  The resolved
+    case holds the padded extent and cell counts (and no pad), so resolving it again gives
+    the same grid."""
+    g = case["grid"]
+    pad = g.pop("pad", None)
+    if not pad:
+        return
+    left, right, bottom, top = pad
+    (x0, x1), (y0, y1) = g["x"], g["y"]
+    nx, ny = g["cells"]
+    hx, hy = (x1 - x0) / nx, (y1 - y0) / ny
+    if case["analysis"]["kinematics"] == "axisymmetric" and x0 - left * hx < 0:
+        raise ConfigError(
+            "grid.pad", pad, f"{left} cell(s) on the left would put the grid at r < 0 "
+            f"(x0 = {x0:g}, h = {hx:g})",
+        )  # fmt: skip
+    g["x"] = [x0 - left * hx, x1 + right * hx]
+    g["y"] = [y0 - bottom * hy, y1 + top * hy]
+    g["cells"] = [nx + left + right, ny + bottom + top]
 
 
 def estimate_memory(case: dict[str, Any]) -> tuple[int, int, float]:

@@ -379,3 +379,21 @@ def test_bad_polygon_bodies_are_refused_with_the_key():
     with pytest.raises(ConfigError) as exc:  # refused when the problem is built (--check)
         config.build_problem(config.resolve(raw))
     assert "bodies[1].polygon" in str(exc.value) and "overlaps bodies[0]" in str(exc.value)
+
+
+def test_grid_padding_adds_empty_cells_of_the_same_spacing():
+    raw = _raw("slope_gravity")
+    raw["grid"]["pad"] = [2, 5, 0, 3]
+    case = config.resolve(raw)
+    g = case["grid"]
+    assert "pad" not in g and g["cells"] == [37, 15]
+    assert g["x"] == [-2.0, 35.0] and g["y"] == [0.0, 15.0]
+    assert config.loads(config.dumps(case)) == case  # resolved again: padded once only
+    pts = config.build_problem(case).points
+    assert abs(pts.volume.sum() - 225.0) < 1e-10  # the body is unchanged
+    raw = _raw("cylinder")
+    raw["grid"]["pad"] = [100, 0, 0, 0]
+    assert "grid.pad" in _error(raw) and "r < 0" in _error(raw)
+    raw = _raw("column")
+    raw["grid"]["pad"] = [1, -1, 0, 0]
+    assert "grid.pad" in _error(raw)
