@@ -107,6 +107,28 @@ def corners(position: FloatArray, domain: FloatArray) -> FloatArray:
 
 
 @njit(cache=True)
+def _b_and_db(
+    B: FloatArray, DB: FloatArray, N: FloatArray, dN: FloatArray, x: FloatArray,
+    D: FloatArray, p: int, q: int, axisym: bool,
+) -> None:  # fmt: skip
+    """Point p's strain-displacement matrix into B (4, 2k) (``Kinematics.b_matrix``) and
+    D_q B into DB."""
+    k = N.shape[1]
+    for a in range(k):
+        B[0, 2 * a] = dN[p, a, 0]
+        B[1, 2 * a + 1] = dN[p, a, 1]
+        B[2, 2 * a] = N[p, a] / x[p, 0] if axisym else 0.0
+        B[3, 2 * a] = dN[p, a, 1]
+        B[3, 2 * a + 1] = dN[p, a, 0]
+    for i in range(4):
+        for c in range(2 * k):
+            s = 0.0
+            for j in range(4):
+                s += D[q, i, j] * B[j, c]
+            DB[i, c] = s
+
+
+@njit(cache=True)
 def cell_stiffness(
     cell: IntArray,
     N: FloatArray,
@@ -128,19 +150,7 @@ def cell_stiffness(
     DB = np.empty((4, m))
     shared = D.shape[0] == 1
     for p in range(n):
-        for a in range(k):
-            B[0, 2 * a] = dN[p, a, 0]
-            B[1, 2 * a + 1] = dN[p, a, 1]
-            B[2, 2 * a] = N[p, a] / x[p, 0] if axisym else 0.0
-            B[3, 2 * a] = dN[p, a, 1]
-            B[3, 2 * a + 1] = dN[p, a, 0]
-        q = 0 if shared else p
-        for i in range(4):
-            for c in range(m):
-                s = 0.0
-                for j in range(4):
-                    s += D[q, i, j] * B[j, c]
-                DB[i, c] = s
+        _b_and_db(B, DB, N, dN, x, D, p, 0 if shared else p, axisym)
         w = weight[p]
         row = slot[cell[p]]
         for r in range(m):
@@ -483,18 +493,7 @@ def window_stiffness(
     for p in range(n):
         for a in range(k):
             used[a] = N[p, a] != 0.0 or dN[p, a, 0] != 0.0 or dN[p, a, 1] != 0.0
-            B[0, 2 * a] = dN[p, a, 0]
-            B[1, 2 * a + 1] = dN[p, a, 1]
-            B[2, 2 * a] = N[p, a] / x[p, 0] if axisym else 0.0
-            B[3, 2 * a] = dN[p, a, 1]
-            B[3, 2 * a + 1] = dN[p, a, 0]
-        q = 0 if shared else p
-        for i in range(4):
-            for c in range(m):
-                s = 0.0
-                for j in range(4):
-                    s += D[q, i, j] * B[j, c]
-                DB[i, c] = s
+        _b_and_db(B, DB, N, dN, x, D, p, 0 if shared else p, axisym)
         w = weight[p]
         for a in range(k):
             if not used[a]:
