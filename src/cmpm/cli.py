@@ -13,6 +13,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from .errors import CmpmInputError, SolverError
 
@@ -177,6 +178,22 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", type=Path, default=Path("cmpm-out/compare"), help="output folder")
     cp.add_argument("--markdown", type=Path, default=None, help="also write the tables here")
     cp.add_argument("--steps", type=_int("--steps"), default=5, help="cylinder steps")
+    fs = sub.add_parser(
+        "fos", help="factor of safety of a case by strength reduction (bisection)",
+        description="Divide the strength (c, tan phi, tan psi; su; sigma_y) by F and bisect "
+        "F between a stable --lo and a failing --hi: a trial fails when Newton finds no "
+        "equilibrium after the allowed cut-backs, or its largest displacement exceeds "
+        "--max-displacement.",
+    )  # fmt: skip
+    fs.add_argument("case", type=Path)
+    fs.add_argument("--lo", type=_float("--lo"), default=0.5, help="a stable factor")
+    fs.add_argument("--hi", type=_float("--hi"), default=4.0, help="a failing factor")
+    fs.add_argument("--tolerance", type=_float("--tolerance"), default=0.01)
+    fs.add_argument(
+        "--max-displacement", type=_float("--max-displacement"), default=float("inf"),
+        help="[m] a larger displacement counts as failure",
+    )  # fmt: skip
+    fs.add_argument("--out", type=Path, default=None, help="default cmpm-out/<case>-fos")
     lb = sub.add_parser(
         "lab",
         help="one material point through a laboratory path (triaxial, biaxial, shear, oedometer)",
@@ -275,6 +292,52 @@ def _cmd_examples(args: argparse.Namespace) -> int:
     for f in cases:
         write_atomic(target / f.name, f.read_text(encoding="utf-8"))
     print(f"wrote {len(cases)} case files to {target} (run one: cmpm run {target}/column.toml)")
+    return 0
+
+
+def _cmd_fos(args: argparse.Namespace) -> int:
+    from . import config
+    from .io import write_csv, write_json
+    from .runner import point_table, preflight
+    from .strength import factor_of_safety
+
+    case = config.load(args.case)
+    problem, settings = preflight(case)
+    out = args.out or Path("cmpm-out") / f"{args.case.stem}-fos"
+    if out.exists() and not out.is_dir():
+        raise CmpmInputError("--out", str(out), "is a file, not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+
+    def said(t: Any) -> None:
+        state = "stable" if t.converged else "fails"
+        print(f"F = {t.factor:.5g}: {state} ({t.iterations} iterations, max displacement "
+              f"{t.max_displacement:.4g} m, {t.seconds:.2f} s)", flush=True)  # fmt: skip
+
+    fos = factor_of_safety(problem, settings, args.lo, args.hi, args.tolerance,
+                           max_displacement=args.max_displacement, on_trial=said)  # fmt: skip
+    cols = list(zip(*[(t.factor, int(t.converged), t.max_displacement, t.iterations,
+                       t.seconds) for t in fos.trials], strict=True))  # fmt: skip
+    head = ["factor", "converged", "max_displacement", "iterations", "seconds"]
+    write_csv(out / "fos_trials.csv", head, cols)
+    files = ["fos_trials.csv"]
+    if fos.result is not None:
+        pts = fos.result.points
+        cell = fos.result.steps[-1].cell  # at the start of the last step: a point of a
+        # mechanism may have moved out of the grid by its end
+        header, table = point_table(pts, cell, problem.kinematics.axisymmetric,
+                                    pts.position - problem.points.position)  # fmt: skip
+        write_csv(out / "points_mechanism.csv", header, table)
+        files.append("points_mechanism.csv")
+        from .plots import have_matplotlib, strength_reduction
+
+        if have_matplotlib():
+            files.append(strength_reduction(fos, problem, out).name)
+    write_json(out / "summary.json", {
+        "factor_of_safety": fos.factor, "bracket": list(fos.bracket),
+        "tolerance": args.tolerance, "trials": [vars(t) for t in fos.trials],
+    })  # fmt: skip
+    print(f"factor of safety {fos.factor:.4g} (bracket {fos.bracket[0]:.4g}–"
+          f"{fos.bracket[1]:.4g}); wrote {out} ({', '.join(files)}, summary.json)")  # fmt: skip
     return 0
 
 
@@ -455,6 +518,8 @@ def _main(argv: Sequence[str] | None = None) -> int:
             return _cmd_plot(args)
         if args.command == "lab":
             return _cmd_lab(args)
+        if args.command == "fos":
+            return _cmd_fos(args)
         if args.command == "examples":
             return _cmd_examples(args)
         if args.command == "compare":

@@ -283,3 +283,29 @@ def stress_paths(folder: Path, out: Path | None = None) -> Path:
     b.grid(True, alpha=0.3)
     b.legend(fontsize=6, ncol=2)
     return save_figure(fig, out or Path(folder) / "stress_paths.png")
+
+
+def strength_reduction(fos: Any, problem: Any, folder: Path) -> Path:
+    """The strength-reduction result as one PNG: the largest displacement of each stable
+    trial against F, and the mechanism (equivalent plastic strain of the points) at the
+    factor of safety."""
+    plt = _pyplot()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5))
+    ok = sorted((t.factor, t.max_displacement) for t in fos.trials if t.converged)
+    bad = [t.factor for t in fos.trials if not t.converged]
+    a.plot([f for f, _ in ok], [d for _, d in ok], "o-", label="stable")
+    for f in bad:
+        a.axvline(f, color="C3", alpha=0.3, lw=1)
+    a.axvline(fos.factor, color="k", ls="--", label=f"F = {fos.factor:.4g}")
+    a.set_xlabel("strength reduction factor F")
+    a.set_ylabel("largest displacement [m]")
+    a.set_title("trials (red lines: no equilibrium)")
+    a.grid(True, alpha=0.3)
+    a.legend(fontsize=8)
+    pts = fos.result.points
+    eq = pts.state.get("eps_q", np.zeros(pts.n))
+    sc = b.scatter(pts.position[:, 0], pts.position[:, 1], c=eq, s=4, cmap="viridis")
+    fig.colorbar(sc, ax=b, label="equivalent plastic strain")
+    b.set_aspect("equal")
+    b.set_title(f"mechanism at F = {fos.factor:.4g}")
+    return save_figure(fig, Path(folder) / "strength_reduction.png")
