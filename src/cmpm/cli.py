@@ -186,12 +186,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-displacement.",
     )  # fmt: skip
     fs.add_argument("case", type=Path)
-    fs.add_argument("--lo", type=_float("--lo"), default=0.5, help="a stable factor")
-    fs.add_argument("--hi", type=_float("--hi"), default=4.0, help="a failing factor")
-    fs.add_argument("--tolerance", type=_float("--tolerance"), default=0.01)
+    fs.add_argument("--lo", type=_float("--lo"), default=None,
+                    help="a stable factor (default [strength_reduction] lo, or 0.5)")  # fmt: skip
+    fs.add_argument("--hi", type=_float("--hi"), default=None,
+                    help="a failing factor (default: [strength_reduction] hi, else 4)")  # fmt: skip
+    fs.add_argument("--tolerance", type=_float("--tolerance"), default=None,
+                    help="bracket width to stop at (default 0.01)")  # fmt: skip
     fs.add_argument(
-        "--max-displacement", type=_float("--max-displacement"), default=float("inf"),
-        help="[m] a larger displacement counts as failure",
+        "--max-displacement", type=_float("--max-displacement"), default=None,
+        help="[m] a larger displacement counts as failure (default: none)",
     )  # fmt: skip
     fs.add_argument("--out", type=Path, default=None, help="default cmpm-out/<case>-fos")
     lb = sub.add_parser(
@@ -303,6 +306,13 @@ def _cmd_fos(args: argparse.Namespace) -> int:
 
     case = config.load(args.case)
     problem, settings = preflight(case)
+    sr = case.get("strength_reduction") or config.STRENGTH_REDUCTION("strength_reduction", {})
+    lo = args.lo if args.lo is not None else sr["lo"]
+    hi = args.hi if args.hi is not None else sr["hi"]
+    tol = args.tolerance if args.tolerance is not None else sr["tolerance"]
+    dmax = args.max_displacement
+    if dmax is None:
+        dmax = sr.get("max_displacement", float("inf"))
     out = args.out or Path("cmpm-out") / f"{args.case.stem}-fos"
     if out.exists() and not out.is_dir():
         raise CmpmInputError("--out", str(out), "is a file, not a folder")
@@ -313,8 +323,8 @@ def _cmd_fos(args: argparse.Namespace) -> int:
         print(f"F = {t.factor:.5g}: {state} ({t.iterations} iterations, max displacement "
               f"{t.max_displacement:.4g} m, {t.seconds:.2f} s)", flush=True)  # fmt: skip
 
-    fos = factor_of_safety(problem, settings, args.lo, args.hi, args.tolerance,
-                           max_displacement=args.max_displacement, on_trial=said)  # fmt: skip
+    fos = factor_of_safety(problem, settings, lo, hi, tol, max_displacement=dmax,
+                           on_trial=said)  # fmt: skip
     cols = list(zip(*[(t.factor, int(t.converged), t.max_displacement, t.iterations,
                        t.seconds) for t in fos.trials], strict=True))  # fmt: skip
     head = ["factor", "converged", "max_displacement", "iterations", "seconds"]
@@ -334,7 +344,7 @@ def _cmd_fos(args: argparse.Namespace) -> int:
             files.append(strength_reduction(fos, problem, out).name)
     write_json(out / "summary.json", {
         "factor_of_safety": fos.factor, "bracket": list(fos.bracket),
-        "tolerance": args.tolerance, "trials": [vars(t) for t in fos.trials],
+        "tolerance": tol, "trials": [vars(t) for t in fos.trials],
     })  # fmt: skip
     print(f"factor of safety {fos.factor:.4g} (bracket {fos.bracket[0]:.4g}–"
           f"{fos.bracket[1]:.4g}); wrote {out} ({', '.join(files)}, summary.json)")  # fmt: skip

@@ -374,7 +374,15 @@ ANALYTIC = table(
     }
 )
 #: sections that may be absent altogether (the others get their defaults)
-OPTIONAL_SECTIONS = ("analytic",)
+STRENGTH_REDUCTION = table(
+    {
+        "lo": (number(0.0, lo_open=True), 0.5),
+        "hi": (number(0.0, lo_open=True), 4.0),
+        "tolerance": (number(0.0, lo_open=True), 0.01),
+        "max_displacement": (number(0.0, lo_open=True), None),
+    }
+)
+OPTIONAL_SECTIONS = ("analytic", "strength_reduction")
 TOP: dict[str, tuple[Check, Any]] = {
     "analysis": (ANALYSIS, _MISSING),
     "grid": (GRID, _MISSING),
@@ -387,6 +395,7 @@ TOP: dict[str, tuple[Check, Any]] = {
     "solver": (SOLVER, None),
     "output": (OUTPUT, None),
     "analytic": (ANALYTIC, None),
+    "strength_reduction": (STRENGTH_REDUCTION, None),
 }
 
 

@@ -590,6 +590,11 @@ def run_case(
     releases if the process dies): a second run, resume or overwrite while this one is
     live is refused.
     """
+    if case.get("strength_reduction"):
+        log.warning(
+            "warning: [strength_reduction] is read by `cmpm fos`; `cmpm run` computes the "
+            "case once at full strength"
+        )
     problem, settings = preflight(case)
     try:
         if out.is_symlink() and not out.exists():

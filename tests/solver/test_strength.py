@@ -80,3 +80,24 @@ def test_cmpm_fos_on_the_plastic_cylinder_example(tmp_path, capsys):
     assert "factor of safety" in capsys.readouterr().out
     assert main(["fos", str(ROOT / "examples" / "plastic_cylinder.toml"), "--lo", "3",
                  "--hi", "4", "--out", str(tmp_path / "x")]) == 2  # fmt: skip
+
+
+def test_the_case_section_sets_the_bracket_and_run_says_it_does_not_use_it(tmp_path, caplog):
+    import json
+    import logging
+
+    from cmpm.cli import main
+
+    from ..io.test_run import ROOT
+
+    text = (ROOT / "examples" / "plastic_cylinder.toml").read_text()
+    case = tmp_path / "c.toml"
+    case.write_text(text + "\n[strength_reduction]\nlo = 1.0\nhi = 1.3\ntolerance = 0.02\n")
+    out = tmp_path / "fos"
+    assert main(["fos", str(case), "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["trials"][0]["factor"] == 1.0 and s["trials"][1]["factor"] == 1.3
+    assert s["tolerance"] == 0.02
+    with caplog.at_level(logging.WARNING):
+        assert main(["run", str(case), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
+    assert "cmpm fos" in caplog.text
