@@ -32,31 +32,15 @@ PHASES = ["setup", "locate", "basis", "assembly", "loads", "constrain", "analyse
 
 
 def one_case(n_points: int, case: str, solver: str, basis: str = "standard") -> dict[str, float]:
-    import numpy as np
+    from step_timing import block_problem  # the benchmark script beside this one
 
-    from cmpm import (
-        LinearElastic,
-        MaterialPoints,
-        PrescribedDisplacement,
-        Problem,
-        Settings,
-        StructuredGrid,
-        get_kinematics,
-    )
+    from cmpm import Settings
     from cmpm.solver.quasistatic import steps
 
     t0 = time.perf_counter()
-    n = max(1, round(np.sqrt(n_points / 4)))
-    grid = StructuredGrid.rectangle(0.0, 1.0, 0.0, 1.0, n, n, "q4")
-    kin = get_kinematics("plane_strain")
-    pts = MaterialPoints.fill(grid, kin)
     n_steps = 20 if case == "kconst" else 2
-    bcs = [
-        PrescribedDisplacement(grid.nodes_on("bottom"), 0, 0.0),
-        PrescribedDisplacement(grid.nodes_on("bottom"), 1, 0.0),
-        PrescribedDisplacement(grid.nodes_on("top"), 1, -1e-5),
-    ]
-    problem = Problem(grid, pts, kin, LinearElastic(1e4, 0.3), bcs, n_steps=n_steps)
+    problem = block_problem(n_points, n_steps, 1e-5)  # small: no point leaves the grid
+    grid, pts = problem.grid, problem.points
     settings = Settings(stiffness=case, solver=solver, solution="paper", basis=basis)
     gen = steps(problem, settings)
     out: dict[str, float] = dict.fromkeys(PHASES, 0.0)

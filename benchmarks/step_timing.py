@@ -19,9 +19,12 @@ import resource
 import subprocess
 import sys
 import time
+from typing import Any
 
 
-def one_case(n_points: int, stiffness: str, solver: str, solution: str) -> dict[str, float]:
+def block_problem(n_points: int, n_steps: int, top: float) -> Any:
+    """The benchmark block: a unit square of about ``n_points`` points (2×2 per Q4 cell),
+    plane strain, linear elastic, base fixed, top pushed down by ``top`` per step [m]."""
     import numpy as np
 
     from cmpm import (
@@ -29,10 +32,8 @@ def one_case(n_points: int, stiffness: str, solver: str, solution: str) -> dict[
         MaterialPoints,
         PrescribedDisplacement,
         Problem,
-        Settings,
         StructuredGrid,
         get_kinematics,
-        run,
     )
 
     n = max(1, round(np.sqrt(n_points / 4)))
@@ -42,9 +43,16 @@ def one_case(n_points: int, stiffness: str, solver: str, solution: str) -> dict[
     bcs = [
         PrescribedDisplacement(grid.nodes_on("bottom"), 0, 0.0),
         PrescribedDisplacement(grid.nodes_on("bottom"), 1, 0.0),
-        PrescribedDisplacement(grid.nodes_on("top"), 1, -1e-3),
+        PrescribedDisplacement(grid.nodes_on("top"), 1, -top),
     ]
-    problem = Problem(grid, pts, kin, LinearElastic(1e4, 0.3), bcs, n_steps=1)
+    return Problem(grid, pts, kin, LinearElastic(1e4, 0.3), bcs, n_steps=n_steps)
+
+
+def one_case(n_points: int, stiffness: str, solver: str, solution: str) -> dict[str, float]:
+    from cmpm import Settings, run
+
+    problem = block_problem(n_points, 1, 1e-3)
+    grid, pts = problem.grid, problem.points
     t0 = time.perf_counter()
     settings = Settings(stiffness=stiffness, solver=solver, solution=solution)
     result = run(problem, settings)

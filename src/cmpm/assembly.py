@@ -206,8 +206,10 @@ def _stiffness_coo(
     weight: FloatArray,
     n_dofs: int,
 ) -> sp.csr_matrix:
-    # in chunks of points, so the triplets of 16-node windows (1024 per point) stay small
-    K = sp.csr_matrix((n_dofs, n_dofs))
+    # in chunks of points, so the triplets of 16-node windows (1024 per point) stay small:
+    # each chunk's duplicates are summed at once, the compact chunks once at the end
+    # (adding CSR matrices chunk by chunk would copy the growing matrix every time)
+    parts: list[sp.coo_matrix] = []
     m = 2 * inter.node.shape[1]
     chunk = max(1, (_CHUNK * 64) // (m * m))
     for s in range(0, max(inter.n_points, 1), chunk):
@@ -219,7 +221,18 @@ def _stiffness_coo(
         rows = np.broadcast_to(dofs[:, :, None], (p.size, m, m)).ravel()
         cols = np.broadcast_to(dofs[:, None, :], (p.size, m, m)).ravel()
         # COO -> CSR sums the duplicate (row, col) pairs of points sharing nodes
-        K = K + sp.coo_matrix((Ke.ravel(), (rows, cols)), shape=(n_dofs, n_dofs)).tocsr()
+        parts.append(
+            sp.coo_matrix((Ke.ravel(), (rows, cols)), shape=(n_dofs, n_dofs)).tocsr().tocoo()
+        )
+    if not parts:
+        return sp.csr_matrix((n_dofs, n_dofs))
+    K = sp.coo_matrix(
+        (
+            np.concatenate([q.data for q in parts]),
+            (np.concatenate([q.row for q in parts]), np.concatenate([q.col for q in parts])),
+        ),
+        shape=(n_dofs, n_dofs),
+    ).tocsr()
     K.sum_duplicates()
     return K
 

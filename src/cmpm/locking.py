@@ -37,7 +37,6 @@ from .kinematics import Kinematics
 
 _M = np.array([1.0, 1.0, 1.0, 0.0])
 _P = np.eye(4) - np.outer(_M, _M) / 3.0
-_CHUNK = 1 << 15
 
 
 @dataclass(frozen=True)

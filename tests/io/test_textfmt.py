@@ -22,12 +22,11 @@ def _columns(n, seed):
     return [v, ints, rounded, v > 0, ints.astype(np.int32) % 7]
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_rows_equal_the_reference_writer(backend):
-    if backend == "numba" and not kernels.numba_available():
-        pytest.skip("numba not installed")
+@pytest.mark.skipif(not kernels.numba_available(), reason="numba not installed")
+def test_rows_equal_the_reference_writer():
+    """The compiled rows against csv.writer (the numpy backend is csv.writer itself)."""
     cols = _columns(20_000, seed=1)
-    with kernels.use(backend):
+    with kernels.use("numba"):
         assert bytes(format_rows(cols)) == reference_rows(cols)
         assert bytes(format_rows([c[:0] for c in cols])) == b""
 
