@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange  # type: ignore[import-not-found]
 
+from ._compiled_plastic import principal_update  # noqa: F401  (re-exported kernel)
 from ._types import FloatArray, IntArray
 
 
@@ -152,6 +153,69 @@ def cell_stiffness(
     for p in range(n):
         _b_and_db(B, DB, N, dN, x, D, p, 0 if shared else p, axisym)
         w = weight[p]
+        row = slot[cell[p]]
+        for r in range(m):
+            for c in range(m):
+                s = 0.0
+                for i in range(4):
+                    s += B[i, r] * DB[i, c]
+                data[row[r * m + c]] += s * w
+    return data
+
+
+@njit(cache=True)
+def bbar_cell_stiffness(
+    cell: IntArray,
+    group: IntArray,
+    share: FloatArray,
+    n_groups: int,
+    N: FloatArray,
+    dN: FloatArray,
+    x: FloatArray,
+    D: FloatArray,
+    volume: FloatArray,
+    slot: IntArray,
+    nnz: int,
+    axisym: bool,
+) -> FloatArray:
+    """CSR data of K = Σ_p B̄_pᵀ D_p B̄_p V_p with B̄_p = B_p + ⅓ m (b̄_e − mᵀ B_p), b̄_e the
+    volume-weighted cell average of mᵀ B (``share`` = V_p / Σ_{q∈e} V_q, ``group`` the
+    point's occupied cell): ``locking.bbar_stiffness`` on the cell path, the B̄ formed per
+    point instead of the point part plus the cells' rank-two blocks."""
+    n, k = N.shape
+    m = 2 * k
+    bbar = np.zeros((n_groups, m))
+    B = np.zeros((4, m))
+    DB = np.empty((4, m))
+    for p in range(n):
+        for a in range(k):
+            vx = dN[p, a, 0] + (N[p, a] / x[p, 0] if axisym else 0.0)
+            bbar[group[p], 2 * a] += share[p] * vx
+            bbar[group[p], 2 * a + 1] += share[p] * dN[p, a, 1]
+    data = np.zeros(nnz)
+    shared = D.shape[0] == 1
+    for p in range(n):
+        g = group[p]
+        for a in range(k):
+            hoop = N[p, a] / x[p, 0] if axisym else 0.0
+            cx = (bbar[g, 2 * a] - dN[p, a, 0] - hoop) / 3.0
+            cy = (bbar[g, 2 * a + 1] - dN[p, a, 1]) / 3.0
+            B[0, 2 * a] = dN[p, a, 0] + cx
+            B[1, 2 * a] = cx
+            B[2, 2 * a] = hoop + cx
+            B[3, 2 * a] = dN[p, a, 1]
+            B[0, 2 * a + 1] = cy
+            B[1, 2 * a + 1] = dN[p, a, 1] + cy
+            B[2, 2 * a + 1] = cy
+            B[3, 2 * a + 1] = dN[p, a, 0]
+        q = 0 if shared else p
+        for i in range(4):
+            for c in range(m):
+                s = 0.0
+                for j in range(4):
+                    s += D[q, i, j] * B[j, c]
+                DB[i, c] = s
+        w = volume[p]
         row = slot[cell[p]]
         for r in range(m):
             for c in range(m):

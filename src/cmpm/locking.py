@@ -94,13 +94,17 @@ def check_cell_node_sets(inter: Interactions, avg: CellAverage, what: str) -> No
 def bbar_strain(strain: FloatArray, avg: CellAverage) -> FloatArray:
     """ε̄ (n, 4): each point's volumetric strain replaced by its cell's average."""
     vol = strain[:, :3].sum(axis=1)
-    return strain + np.outer(avg.mean(vol) - vol, _M) / 3.0
+    out = strain.copy()
+    out[:, :3] += ((avg.mean(vol) - vol) / 3.0)[:, None]
+    return out
 
 
 def bbar_stress(stress: FloatArray, avg: CellAverage) -> FloatArray:
     """σ with its mean stress replaced by the cell average: Σ Bᵀ (this) V = Σ B̄ᵀ σ V."""
     p = stress[:, :3].sum(axis=1) / 3.0
-    return stress + np.outer(avg.mean(p) - p, _M)
+    out = stress.copy()
+    out[:, :3] += (avg.mean(p) - p)[:, None]
+    return out
 
 
 def _volumetric_rows(inter: Interactions, kin: Kinematics, x: FloatArray) -> FloatArray:
@@ -175,6 +179,46 @@ def bbar_tangent_correction(
     K = sp.coo_matrix((blocks.ravel(), (rows, cols)), shape=(n_dofs, n_dofs)).tocsr()
     K.sum_duplicates()
     return K
+
+
+def bbar_stiffness(
+    test: Interactions,
+    trial: Interactions,
+    kin: Kinematics,
+    x: FloatArray,
+    D: FloatArray,
+    volume: FloatArray,
+    avg: CellAverage,
+    n_dofs: int,
+    grid: StructuredGrid | None = None,
+) -> sp.csr_matrix:
+    """K = Σ_p B̄_pᵀ D_p B̄*_p V_p (the B-bar tangent; B̄* from the trial functions).
+
+    The reference: the point part Σ Bᵀ PᵀDP B* V (:func:`~cmpm.assembly.stiffness` or the
+    Petrov–Galerkin assembly) plus :func:`bbar_tangent_correction`.  With compiled kernels,
+    one cell node set (the standard basis) and B* = B, B̄_p is formed per point and summed
+    straight into the grid's cell pattern instead.
+    """
+    from . import kernels
+    from .assembly import cell_pattern, petrov_galerkin_stiffness, stiffness
+
+    nb = kernels.compiled()
+    if nb is not None and grid is not None and trial is test and test.cell_nodes:
+        pat = cell_pattern(grid)
+        data = nb.bbar_cell_stiffness(
+            test.cell, avg.group, avg.weight, avg.n_groups, test.N, test.dN,
+            np.ascontiguousarray(x, dtype=float),
+            np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
+            np.ascontiguousarray(volume, dtype=float), pat.slot, pat.indices.size,
+            kin.axisymmetric,
+        )  # fmt: skip
+        return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(pat.n_dofs, pat.n_dofs))
+    D_point = deviatoric_projection(D)
+    if trial is not test:
+        K = petrov_galerkin_stiffness(test, trial, kin, x, D_point, volume, n_dofs)
+    else:
+        K = stiffness(test, kin, x, D_point, volume, n_dofs, grid)
+    return K + bbar_tangent_correction(test, trial, kin, x, D, volume, avg, n_dofs, grid)
 
 
 def deviatoric_projection(D: FloatArray) -> FloatArray:

@@ -6,7 +6,7 @@ import pytest
 
 from cmpm import kernels
 from cmpm.assembly import internal_force, stiffness
-from cmpm.basis.base import BASES, deform
+from cmpm.basis.base import BASES, Interactions, deform
 from cmpm.grid.structured import StructuredGrid
 from cmpm.kinematics import get_kinematics
 from cmpm.points import MaterialPoints, domain_corners
@@ -77,6 +77,37 @@ def test_stiffness_and_internal_force_kernels_equal_the_numpy_reference(
     sig = rng.normal(size=(n, 4)) * 100
     ref, got = _both(lambda: internal_force(inter, kin, x, sig, w, g.n_nodes))
     assert np.allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+
+
+@needs_numba
+@pytest.mark.parametrize(("element", "kin_name"), CASES)
+def test_the_fused_bbar_stiffness_equals_point_part_plus_cell_blocks(element, kin_name):
+    """Σ B̄ᵀ D B̄ V formed per point (compiled) = Σ Bᵀ PᵀDP B V + the cells' rank-two blocks
+    (numpy), and both equal B̄ formed by hand for one cell."""
+    from cmpm.locking import CellAverage, bbar_stiffness
+
+    g, kin, pts, x, inter, _, rng = _setup(element, kin_name)
+    n = x.shape[0]
+    D = rng.normal(size=(n, 4, 4)) + 4 * np.eye(4)  # per point, non-symmetric
+    w = pts.volume * kin.weight(x) * rng.uniform(0.5, 1.5, n)
+    avg = CellAverage.of(inter.cell, w)
+    assert inter.cell_nodes  # so that the compiled path is the one taken
+    ref, got = _both(lambda: bbar_stiffness(inter, inter, kin, x, D, w, avg, g.n_dofs, g))
+    scale = np.abs(ref.data).max()
+    assert abs(got - ref).max() <= 1e-12 * scale
+    # by hand, the points of cell 0 alone: B̄_p = B_p + ⅓ m (b̄ − mᵀ B_p)
+    p = np.flatnonzero(inter.cell == inter.cell[0])
+    B = kin.b_matrix(inter.N[p], inter.dN[p], x[p])
+    m = np.array([1.0, 1.0, 1.0, 0.0])
+    b = np.einsum("i,pik,p->k", m, B, w[p]) / w[p].sum()
+    Bb = B + m[None, :, None] * (b[None, None, :] - np.einsum("i,pik->pk", m, B)[:, None]) / 3
+    Ke = np.einsum("pij,pjk,pkl,p->il", Bb.transpose(0, 2, 1), D[p], Bb, w[p])
+    sub = Interactions(inter.node[p], inter.N[p], inter.dN[p], inter.cell[p], True)
+    one = CellAverage.of(sub.cell, w[p])
+    with kernels.use("numba"):
+        K1 = bbar_stiffness(sub, sub, kin, x[p], D[p], w[p], one, g.n_dofs, g)
+    dofs = sub.dofs()[0]
+    assert np.allclose(K1[np.ix_(dofs, dofs)].toarray(), Ke, rtol=1e-12, atol=1e-12 * scale)
 
 
 @needs_numba
@@ -225,6 +256,61 @@ def test_von_mises_kernel_equals_the_numpy_return(H):
     for k in ("eps_p", "eps_q"):
         assert np.allclose(got[1][k], ref[1][k], rtol=1e-12, atol=1e-15)
     assert np.allclose(got[2], ref[2], rtol=1e-11, atol=1e-8)
+
+
+def _principal_models():
+    from cmpm.materials import DruckerPrager, MohrCoulomb, Tresca
+
+    soft = {"c": 2.0, "phi": 20.0, "psi": 0.0, "start": 0.0, "end": 0.02}
+    return {
+        "tresca": Tresca(1e4, 0.3, su=20.0),
+        "mc": MohrCoulomb(1e4, 0.3, c=10.0, phi=30.0, psi=10.0),
+        "mc-assoc": MohrCoulomb(1e4, 0.3, c=5.0, phi=25.0, psi=25.0),
+        "mc-cohesionless": MohrCoulomb(1e4, 0.3, c=0.0, phi=35.0, psi=5.0),
+        "mc-softening": MohrCoulomb(1e4, 0.3, c=10.0, phi=30.0, psi=10.0, softening=soft),
+        "mc-cutoff": MohrCoulomb(1e4, 0.3, c=10.0, phi=30.0, psi=10.0, tension_cutoff=5.0),
+        "mc-cutoff-softening": MohrCoulomb(
+            1e4,
+            0.3,
+            c=10.0,
+            phi=30.0,
+            psi=10.0,
+            tension_cutoff=2.0,
+            softening={**soft, "c": 4.0, "phi": 25.0},
+        ),
+        "dp-outer": DruckerPrager(1e4, 0.3, c=10.0, phi=30.0, psi=10.0, match="outer"),
+        "dp-plane-strain": DruckerPrager(1e4, 0.3, c=10.0, phi=30.0, psi=30.0),
+    }
+
+
+@needs_numba
+@pytest.mark.parametrize("name", list(_principal_models()))
+def test_principal_return_kernel_equals_the_numpy_return(name):
+    """Random states reach every return region (plane, both edges, apex, the cut-off
+    planes): the compiled update equals the numpy one to round-off, NaN for NaN."""
+    from cmpm.materials import principal
+
+    mat = _principal_models()[name]
+    rng = np.random.default_rng(11)
+    n = 4000
+    stress = rng.normal(size=(n, 4)) * 20 - np.array([30.0, 30.0, 30.0, 0.0])
+    stress[:200] = rng.uniform(20, 60, (200, 1)) * [1.0, 1.0, 1.0, 0.0]  # beyond the apex
+    dstrain = rng.normal(size=(n, 4)) * 3e-3
+    state = {"eps_p": rng.normal(size=(n, 4)) * 1e-3, "eps_q": rng.uniform(0, 3e-2, n)}
+    ref, got = _both(lambda: mat.update(stress, dstrain, state))
+    vals = np.sort(principal.decompose(ref[0])[0], axis=1)
+    scale = np.abs(vals).max()
+    plastic = np.abs(ref[1]["eps_p"] - state["eps_p"]).max(axis=1) > 0
+    double = plastic & ((vals[:, 1] - vals[:, 0] < 1e-9 * scale) |
+                        (vals[:, 2] - vals[:, 1] < 1e-9 * scale))  # fmt: skip
+    assert 0.3 < plastic.mean() < 0.98 and double.sum() > 50  # planes and edges/apex met
+    if getattr(mat, "tension_cutoff", None) is not None:  # and the cut-off planes
+        assert np.sum(np.abs(vals[:, 2] - mat.tension_cutoff) < 1e-9 * scale) > 50
+    assert np.array_equal(np.isnan(got[0]), np.isnan(ref[0]))
+    assert np.allclose(got[0], ref[0], rtol=0, atol=1e-12 * scale, equal_nan=True)
+    for k in ("eps_p", "eps_q"):
+        assert np.allclose(got[1][k], ref[1][k], rtol=0, atol=1e-14)
+    assert np.allclose(got[2], ref[2], rtol=0, atol=1e-12 * 1e4, equal_nan=True)
 
 
 @needs_numba

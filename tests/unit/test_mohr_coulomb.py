@@ -178,7 +178,8 @@ def test_drucker_prager_cone_and_apex_returns_and_tangent(match, psi, rng):
     state = m.initial_state(600)
     new, st, D = m.update(sig, np.zeros_like(sig), state)
     f, q = _dp_f(m, new)
-    plastic = st["eps_q"] > 0
+    # (not eps_q > 0: a hydrostatic trial beyond the apex flows volumetrically, κ stays 0)
+    plastic = np.abs(st["eps_p"]).max(axis=1) > 0
     apex = plastic & (q < 1e-9)
     assert apex[:100].all() and 100 < plastic.sum() < 600 and (plastic & ~apex).sum() > 100
     assert np.abs(f[plastic]).max() < 1e-10 * np.abs(new).max() and f.max() < 1e-10

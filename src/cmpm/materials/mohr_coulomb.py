@@ -23,6 +23,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .. import kernels
 from .._types import BoolArray, FloatArray
 from ..errors import CmpmInputError, require_positive
 from . import principal
@@ -346,14 +347,37 @@ class _PrincipalReturn:
         sig = np.take_along_axis(sig_r, inv, axis=1)
         return sig, J, np.take_along_axis(dep_r, inv, axis=1), kappa, plastic
 
+    def kernel_parameters(self) -> tuple[int, FloatArray]:
+        """The model code and parameter vector of the compiled update
+        (:data:`cmpm._compiled_plastic.PARAMETERS`): Mohr–Coulomb form by default."""
+        st = self.strength()
+        res = st.residual or (st.c, st.phi, st.psi)
+        t = st.tension
+        prm = [st.c, st.phi, st.psi, *res, st.start, st.end, float(st.residual is not None),
+               np.inf if t is None else t, float(t is not None), 0.0, 0.0, 0.0]  # fmt: skip
+        return 0, np.array(prm, dtype=float)
+
     def update(
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
     ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
         """Elastic predictor and principal-space return; D_alg (n, 4, 4)."""
-        K, G, De, trial = LinearElastic(self.E, self.nu).predictor(stress, dstrain)
         n = stress.shape[0]
         eps_p = state.get("eps_p", np.zeros((n, 4)))
         eps_q = state.get("eps_q", np.zeros(n))
+        nb = kernels.compiled()
+        if nb is not None:
+            el = LinearElastic(self.E, self.nu)
+            lam, G = el.lame
+            model, prm = self.kernel_parameters()
+            new, ep, eq, D = nb.principal_update(
+                np.ascontiguousarray(stress, dtype=float),
+                np.ascontiguousarray(dstrain, dtype=float),
+                np.ascontiguousarray(eps_p, dtype=float),
+                np.ascontiguousarray(eps_q, dtype=float), el.D, lam + 2.0 * G / 3.0, G,
+                model, prm, LOCAL_ITERATIONS, TOLERANCE, principal.EQUAL_TOLERANCE,
+            )  # fmt: skip
+            return new, {"eps_p": ep, "eps_q": eq}, D
+        K, G, De, trial = LinearElastic(self.E, self.nu).predictor(stress, dstrain)
         vals, cos, sin = principal.decompose(trial)
         sig_p, J, dep_p, kappa, plastic = self.principal_return(vals, eps_q, K, G)
         new = principal.recompose(sig_p, cos, sin)
@@ -584,6 +608,14 @@ class DruckerPrager(_PrincipalReturn):
     def symmetric_tangent(self) -> bool:
         """Associated flow (ψ = φ) gives a symmetric tangent."""
         return float(self.psi) == float(self.phi)
+
+    def kernel_parameters(self) -> tuple[int, FloatArray]:
+        """Model code 1 and c, η, ξ, η̄ of the compiled update."""
+        eta, xi = dp_constants(np.radians(float(self.phi)), self.match)
+        eta_b, _ = dp_constants(np.radians(float(self.psi)), self.match)
+        prm = np.zeros(14)
+        prm[0], prm[11], prm[12], prm[13] = float(self.c), eta, xi, eta_b
+        return 1, prm
 
     def principal_return(
         self, vals: FloatArray, kappa_n: FloatArray, K: float, G: float

@@ -295,6 +295,42 @@ def _has_diagonal(A: sp.csr_matrix) -> bool:
     return bool(np.count_nonzero(A.indices == rows) == A.shape[0])
 
 
+def _expand(starts: IntArray, lengths: IntArray) -> tuple[IntArray, IntArray]:
+    """(owner, position) of the concatenated ranges [starts_i, starts_i + lengths_i)."""
+    owner = np.repeat(np.arange(lengths.size), lengths)
+    offset = np.arange(owner.size) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    return owner, starts[owner] + offset
+
+
+def triple_product_map(
+    A: sp.csr_matrix, T: sp.csr_matrix
+) -> tuple[sp.csr_matrix, IntArray, IntArray]:
+    """The linear map from A's data to the data of Tᵀ A T on its own pattern.
+
+    A (m, m) CSR with sorted indices, T (m, r) CSR.  Returns (M, indptr, indices):
+    (Tᵀ A T).data = M @ A.data for every A of this pattern, the product's entries where
+    some A entry contributes (a structural pattern: entries that cancel stay, as zeros).
+    Each A entry (k, l) adds T_ki T_lj A_kl to (i, j) for the non-zeros of T's rows k
+    and l.
+    """
+    m, r = T.shape
+    rows = np.repeat(np.arange(m), np.diff(A.indptr))
+    tlen = np.diff(T.indptr)
+    # expand every entry s = (k, l) over the non-zeros of T's row k, then of row l
+    s1, ti = _expand(T.indptr[rows], tlen[rows])
+    s2, tj = _expand(T.indptr[A.indices[s1]], tlen[A.indices[s1]])
+    entry = s1[s2]
+    i, j = T.indices[ti[s2]], T.indices[tj]
+    w = T.data[ti[s2]] * T.data[tj]
+    code = i.astype(np.int64) * r + j
+    uniq, slot = np.unique(code, return_inverse=True)
+    M = sp.csr_matrix((w, (slot, entry)), shape=(uniq.size, A.nnz))
+    it = np.int32 if max(uniq.size, r) < 2**31 - 1 else np.int64
+    indptr = np.zeros(r + 1, dtype=it)
+    np.cumsum(np.bincount(uniq // r, minlength=r), out=indptr[1:])
+    return M, indptr, (uniq % r).astype(it)
+
+
 def _reduction_map(K: sp.csr_matrix, free: IntArray) -> tuple[IntArray, IntArray, IntArray]:
     """(data selection, indptr, indices) of K[free][:, free] for a CSR K with sorted
     indices and ascending ``free``: the reduced data is ``K.data[selection]``."""
@@ -398,6 +434,7 @@ class LinearSolver:
         # never keeping a knon step's matrices alive into the next step
         self._reduced: tuple[weakref.ref[Any], bytes, weakref.ref[Any]] | None = None
         self._map: tuple[Any, ...] | None = None
+        self._tmap: tuple[Any, ...] | None = None
 
     def reduce(self, K: sp.csr_matrix, con: Any) -> sp.csr_matrix:
         """``con.reduce_matrix(K)`` (K_ff, or Tᵀ K_ff T with surface constraints).
@@ -436,10 +473,27 @@ class LinearSolver:
             )
         sel, indptr, indices = m[3], m[4], m[5]  # int32 indices: scipy keeps them as given
         Kff = sp.csr_matrix((K.data[sel], indices, indptr), shape=(con.free.size,) * 2)
-        R = Kff if con.T is None else (con.T.T @ Kff @ con.T).tocsr()
-        if con.T is None:
-            self._reduced = (weakref.ref(K), key, weakref.ref(R))
-        return R
+        if con.T is not None:
+            return self._transform(Kff, con.T, key)
+        self._reduced = (weakref.ref(K), key, weakref.ref(Kff))
+        return Kff
+
+    def _transform(self, Kff: sp.csr_matrix, T: sp.csr_matrix, key: bytes) -> sp.csr_matrix:
+        """Tᵀ K_ff T as one sparse product with K_ff's data: the map of
+        :func:`triple_product_map` is kept while the free DOFs, K_ff's pattern and T stay
+        the same (the iterations of a step)."""
+        t = self._tmap
+        if not (
+            t is not None
+            and t[0] == key
+            and (t[1] is T or _same_matrix(t[1], T))
+            and np.array_equal(t[2], Kff.indptr)
+            and np.array_equal(t[3], Kff.indices)
+        ):
+            T = T.tocsr()
+            t = self._tmap = (key, T, Kff.indptr, Kff.indices, *triple_product_map(Kff, T))
+        M, indptr, indices = t[4], t[5], t[6]
+        return sp.csr_matrix((M @ Kff.data, indices, indptr), shape=(T.shape[1],) * 2)
 
     def factorize(
         self, K: sp.spmatrix, symmetric: bool = True, modes: FloatArray | None = None

@@ -32,10 +32,9 @@ from ..grid.structured import StructuredGrid
 from ..kinematics import Kinematics
 from ..locking import (
     CellAverage,
+    bbar_stiffness,
     bbar_strain,
     bbar_stress,
-    bbar_tangent_correction,
-    deviatoric_projection,
 )
 from ..points import MaterialPoints
 from .linear import Factorization, check_residual
@@ -130,23 +129,19 @@ class IncrementSystem:
             if self.method.settings.tangent == "consistent"
             else self.method.materials.elastic_tangents(p.material)
         )
-        D_point = D if self.average is None else deviatoric_projection(D)
-        if self.petrov_galerkin:
-            K = petrov_galerkin_stiffness(
-                self.basis, self.strain, self.kinematics, p.position, D_point, p.volume,
-                self.grid.n_dofs,
-            )  # fmt: skip
-        else:
-            K = assemble_stiffness(
-                self.basis, self.kinematics, p.position, D_point, p.volume, self.grid.n_dofs,
-                self.grid,
-            )  # fmt: skip
-        if self.average is not None:  # the cells' rank-two B-bar blocks
-            K = K + bbar_tangent_correction(
+        if self.average is not None:
+            return bbar_stiffness(
                 self.basis, self.strain, self.kinematics, p.position, D, p.volume,
                 self.average, self.grid.n_dofs, self.grid,
             )  # fmt: skip
-        return K
+        if self.petrov_galerkin:
+            return petrov_galerkin_stiffness(
+                self.basis, self.strain, self.kinematics, p.position, D, p.volume,
+                self.grid.n_dofs,
+            )  # fmt: skip
+        return assemble_stiffness(
+            self.basis, self.kinematics, p.position, D, p.volume, self.grid.n_dofs, self.grid
+        )
 
 
 def relative_residual(system: IncrementSystem, con: StepConstraints, trial: Trial) -> float:
