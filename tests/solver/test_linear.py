@@ -233,31 +233,27 @@ def test_the_reduction_map_follows_the_pattern_and_the_free_dofs():
         assert abs(R - con.reduce_matrix(A)).max() == 0.0
 
 
-def test_the_kept_triple_product_equals_the_reference_and_follows_t():
-    """With surface constraints, Tᵀ K_ff T is gathered by a kept map from K's data: equal to
-    the sparse products for new values on the pattern, rebuilt for another T."""
+def test_surface_constraints_reduce_to_the_products_and_selections_are_gathered():
+    """With surface constraints the reduction equals Tᵀ K_ff T: by the products when the
+    constraints couple DOFs, by the kept gather map when each sets one DOF alone."""
     from cmpm.constraints import StepConstraints
 
     K, _ = _stiffness(n=5)
     n = K.shape[0]
     active = np.ones(n // 2, dtype=bool)
     rng = np.random.default_rng(3)
-
-    def con(seed):  # two constraints tying a few DOFs (a sliding base)
-        r = np.random.default_rng(seed)
-        C = sp.csr_matrix(r.normal(size=(2, n)) * (r.uniform(size=(2, n)) < 0.1))
-        return StepConstraints(n, np.array([0, 1]), np.zeros(2), active, C, np.zeros(2))
-
-    a, b = con(1), con(2)
-    assert a.T is not None and b.T is not None
+    coupled = sp.csr_matrix(rng.normal(size=(2, n)) * (rng.uniform(size=(2, n)) < 0.1))
+    single = sp.csr_matrix((2.0 * np.ones(3), ([0, 1, 2], [4, 9, 13])), shape=(3, n))
     ls = LinearSolver("superlu")
     K2 = K.copy()
     K2.data = rng.normal(size=K.nnz)
-    for A, c in [(K, a), (K2, a), (K2, b), (K, a)]:
-        R = ls.reduce(A, c)
-        ref = c.reduce_matrix(A)
-        assert abs(R - ref).max() <= 1e-13 * abs(ref).max()
-        assert R.shape == ref.shape and R.has_sorted_indices
-    t = ls._tmap
-    ls.reduce(K2, a)
-    assert ls._tmap is t  # the same pattern, free set and T: the map is kept
+    for C in (coupled, single):
+        con = StepConstraints(n, np.array([0, 1]), np.zeros(2), active, C, np.ones(C.shape[0]))
+        assert con.T is not None
+        for A in (K, K2, K):
+            R = ls.reduce(A, con)
+            ref = con.reduce_matrix(A)
+            assert R.shape == ref.shape and R.has_sorted_indices
+            assert abs(R - ref).max() <= 1e-14 * abs(ref).max()
+        gathered = ls._map is not None and ls._map[0] == con.free[con.keep].tobytes()
+        assert gathered == (C is single)

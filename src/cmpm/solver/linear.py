@@ -295,40 +295,18 @@ def _has_diagonal(A: sp.csr_matrix) -> bool:
     return bool(np.count_nonzero(A.indices == rows) == A.shape[0])
 
 
-def _expand(starts: IntArray, lengths: IntArray) -> tuple[IntArray, IntArray]:
-    """(owner, position) of the concatenated ranges [starts_i, starts_i + lengths_i)."""
-    owner = np.repeat(np.arange(lengths.size), lengths)
-    offset = np.arange(owner.size) - np.repeat(np.cumsum(lengths) - lengths, lengths)
-    return owner, starts[owner] + offset
-
-
-def triple_product_map(
-    A: sp.csr_matrix, T: sp.csr_matrix
-) -> tuple[sp.csr_matrix, IntArray, IntArray]:
-    """The linear map from A's data to the data of Tᵀ A T on its own pattern.
-
-    A (m, m) CSR with sorted indices, T (m, r) CSR.  Returns (M, indptr, indices):
-    (Tᵀ A T).data = M @ A.data for every A of this pattern, the product's entries where
-    some A entry contributes (a structural pattern: entries that cancel stay, as zeros).
-    Each A entry (k, l) adds T_ki T_lj A_kl to (i, j) for the non-zeros of T's rows k
-    and l.
-    """
-    m, r = T.shape
-    rows = np.repeat(np.arange(m), np.diff(A.indptr))
-    tlen = np.diff(T.indptr)
-    # expand every entry s = (k, l) over the non-zeros of T's row k, then of row l
-    s1, ti = _expand(T.indptr[rows], tlen[rows])
-    s2, tj = _expand(T.indptr[A.indices[s1]], tlen[A.indices[s1]])
-    entry = s1[s2]
-    i, j = T.indices[ti[s2]], T.indices[tj]
-    w = T.data[ti[s2]] * T.data[tj]
-    code = i.astype(np.int64) * r + j
-    uniq, slot = np.unique(code, return_inverse=True)
-    M = sp.csr_matrix((w, (slot, entry)), shape=(uniq.size, A.nnz))
-    it = np.int32 if max(uniq.size, r) < 2**31 - 1 else np.int64
-    indptr = np.zeros(r + 1, dtype=it)
-    np.cumsum(np.bincount(uniq // r, minlength=r), out=indptr[1:])
-    return M, indptr, (uniq % r).astype(it)
+def _selection(T: sp.csr_matrix) -> IntArray | None:
+    """The kept rows when T (m, r) only selects: each of its r columns one row, ascending,
+    with weight 1 (surface constraints that each fix a DOF alone leave such a T), so that
+    Tᵀ A T = A[rows][:, rows]; None otherwise."""
+    T = T.tocsr()
+    counts = np.diff(T.indptr)
+    if T.nnz != T.shape[1] or counts.max(initial=0) > 1 or np.any(T.data != 1.0):
+        return None
+    rows = np.flatnonzero(counts)
+    if not np.array_equal(T.indices[T.indptr[rows]], np.arange(T.shape[1])):
+        return None
+    return rows
 
 
 def _reduction_map(K: sp.csr_matrix, free: IntArray) -> tuple[IntArray, IntArray, IntArray]:
@@ -434,7 +412,6 @@ class LinearSolver:
         # never keeping a knon step's matrices alive into the next step
         self._reduced: tuple[weakref.ref[Any], bytes, weakref.ref[Any]] | None = None
         self._map: tuple[Any, ...] | None = None
-        self._tmap: tuple[Any, ...] | None = None
 
     def reduce(self, K: sp.csr_matrix, con: Any) -> sp.csr_matrix:
         """``con.reduce_matrix(K)`` (K_ff, or Tᵀ K_ff T with surface constraints).
@@ -442,13 +419,20 @@ class LinearSolver:
         Kept whole while K is the same object and the free DOFs are the same (the kconst
         stiffness of a run); for a new K on the same CSR pattern (knon assembles into a
         fixed pattern) K_ff is gathered from K's data by a map kept per pattern and free
-        set, which is ~10x faster than slicing."""
+        set, which is ~10x faster than slicing.  Surface constraints that each set one DOF
+        alone leave a T that only selects: gathered the same way; others coupling DOFs
+        go through the sparse products."""
         if not isinstance(K, sp.csr_matrix) or not K.has_sorted_indices:
             return con.reduce_matrix(K)  # type: ignore[no-any-return]
-        key = con.free.tobytes()
+        free = con.free
+        if con.T is not None:
+            kept = _selection(con.T)
+            if kept is None:  # constraints that couple DOFs: the products
+                return con.reduce_matrix(K)  # type: ignore[no-any-return]
+            free = free[kept]  # each a DOF set alone: Tᵀ K_ff T = K[free'][:, free']
+        key = free.tobytes()
         if (
-            con.T is None
-            and self._reduced is not None
+            self._reduced is not None
             and self._reduced[0]() is K
             and self._reduced[1] == key
             and self._reduced[2]() is not None
@@ -461,7 +445,7 @@ class LinearSolver:
             and (m[1] is K.indptr or np.array_equal(m[1], K.indptr))
             and (m[2] is K.indices or np.array_equal(m[2], K.indices))
         ):
-            sel, ptr, idx = _reduction_map(K, con.free)
+            sel, ptr, idx = _reduction_map(K, free)
             it = np.int32 if sel.size < 2**31 - 1 else np.int64
             m = self._map = (
                 key,
@@ -472,28 +456,9 @@ class LinearSolver:
                 idx.astype(it),
             )
         sel, indptr, indices = m[3], m[4], m[5]  # int32 indices: scipy keeps them as given
-        Kff = sp.csr_matrix((K.data[sel], indices, indptr), shape=(con.free.size,) * 2)
-        if con.T is not None:
-            return self._transform(Kff, con.T, key)
+        Kff = sp.csr_matrix((K.data[sel], indices, indptr), shape=(free.size,) * 2)
         self._reduced = (weakref.ref(K), key, weakref.ref(Kff))
         return Kff
-
-    def _transform(self, Kff: sp.csr_matrix, T: sp.csr_matrix, key: bytes) -> sp.csr_matrix:
-        """Tᵀ K_ff T as one sparse product with K_ff's data: the map of
-        :func:`triple_product_map` is kept while the free DOFs, K_ff's pattern and T stay
-        the same (the iterations of a step)."""
-        t = self._tmap
-        if not (
-            t is not None
-            and t[0] == key
-            and (t[1] is T or _same_matrix(t[1], T))
-            and np.array_equal(t[2], Kff.indptr)
-            and np.array_equal(t[3], Kff.indices)
-        ):
-            T = T.tocsr()
-            t = self._tmap = (key, T, Kff.indptr, Kff.indices, *triple_product_map(Kff, T))
-        M, indptr, indices = t[4], t[5], t[6]
-        return sp.csr_matrix((M @ Kff.data, indices, indptr), shape=(T.shape[1],) * 2)
 
     def factorize(
         self, K: sp.spmatrix, symmetric: bool = True, modes: FloatArray | None = None
