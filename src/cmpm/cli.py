@@ -393,7 +393,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
-    from .verification import BENCHMARKS, verify
+    from .experiments.verification import BENCHMARKS, verify
 
     if args.list:
         for name, b in BENCHMARKS.items():
@@ -416,8 +416,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .errors import require_int
+    from .experiments.reproduce import reproduce
     from .plots import have_matplotlib
-    from .reproduce import reproduce
 
     require_int("steps", args.steps, 1)
     if not have_matplotlib():
@@ -534,7 +534,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
             return _cmd_examples(args)
         if args.command == "compare":
             from .errors import require_int
-            from .study import compare, write
+            from .experiments.study import compare, write
 
             require_int("steps", args.steps, 1)
             outcomes = compare(lambda s: print(s, flush=True), args.steps)

@@ -47,7 +47,7 @@ def oscillation(error: FloatArray, coordinate: FloatArray) -> float:
     """
     order = np.argsort(np.asarray(coordinate, float), kind="stable")
     e = np.asarray(error, float)[order]
-    return float(np.sum(np.abs(np.diff(e))) - abs(e[-1] - e[0])) if e.size > 1 else 0.0
+    return total_variation(e, np.arange(e.size)) - abs(e[-1] - e[0]) if e.size > 1 else 0.0
 
 
 @dataclass(frozen=True)

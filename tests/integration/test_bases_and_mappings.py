@@ -15,10 +15,10 @@ from cmpm import (
     run,
 )
 from cmpm.basis import get_basis
+from cmpm.experiments.study import compare, markdown, study_method
 from cmpm.recovery.base import RecoveryContext
 from cmpm.recovery.double_mapping import forward_map
 from cmpm.stiffness import get_stiffness
-from cmpm.study import Combo, compare, markdown
 
 MAT = LinearElastic(1000.0, 0.3)
 
@@ -99,16 +99,16 @@ def test_gauss_mapping_equals_kconst_for_full_cells():
 
 
 def test_comparison_table_names_the_best_and_checks_p20():
-    combos = [Combo("standard", "standard", "mp"), Combo("gimp", "dm_cmpm", "gauss"),
-              Combo("cpdi", "cmpm", "mp")]  # fmt: skip
+    combos = [study_method("standard", "standard", "mp"), study_method("gimp", "dm_cmpm", "gauss"),
+              study_method("cpdi", "cmpm", "mp")]  # fmt: skip
     outcomes = compare(steps=3, combos=combos)
     md = markdown(outcomes)
     assert "Best on cylinder nu=0.35" in md and "P20's claim" in md and "Verdict:" in md
     by = {(o.benchmark, o.combo.label): o for o in outcomes}
     # the modifications reduce the oscillation of standard MPM on the knon cylinder
     for nu in ("0.35", "0.49"):
-        std = by[(f"cylinder nu={nu}", "standard/standard/mp")].mean_oscillation
-        mod = by[(f"cylinder nu={nu}", "gimp/dm_cmpm/gauss")].mean_oscillation
+        std = by[(f"cylinder nu={nu}", combos[0].label)].mean_oscillation
+        mod = by[(f"cylinder nu={nu}", combos[1].label)].mean_oscillation
         assert mod < std / 2
 
 

@@ -397,3 +397,25 @@ def test_grid_padding_adds_empty_cells_of_the_same_spacing():
     raw = _raw("column")
     raw["grid"]["pad"] = [1, -1, 0, 0]
     assert "grid.pad" in _error(raw)
+
+
+def test_a_newly_registered_strategy_is_a_case_choice_and_joins_the_studies(monkeypatch):
+    """Choice lists come from the registries when a case is read: a recovery or basis
+    registered after import is accepted by case files and studied by `cmpm compare` and
+    `cmpm verify` without editing them."""
+    from cmpm.basis import BASES
+    from cmpm.experiments import study, verification
+    from cmpm.recovery import RECOVERIES
+
+    raw = _raw()
+    raw["method"]["recovery"] = "my_recovery"
+    assert "must be one of" in _error(copy.deepcopy(raw))
+    monkeypatch.setitem(RECOVERIES._items, "my_recovery", RECOVERIES._items["standard"])
+    monkeypatch.setitem(BASES._items, "my_basis", BASES._items["gimp"])
+    assert config.resolve(copy.deepcopy(raw))["method"]["recovery"] == "my_recovery"
+    raw["method"]["basis"] = "my_basis"
+    assert config.resolve(raw)["method"]["basis"] == "my_basis"
+    combos = study.all_combos()
+    assert {c.recovery for c in combos} >= {"my_recovery"}
+    assert {c.basis for c in combos} >= {"my_basis"}
+    assert any(m.basis == "my_basis" for m in verification.all_methods())

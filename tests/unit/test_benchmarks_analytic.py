@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from cmpm import LameCylinder, LinearElastic
+from cmpm.experiments.verification import lame_plane_field
 from cmpm.problems.column import ColumnCase, exact_displacement, exact_stress
-from cmpm.verification import lame_plane_field
 
 
 @pytest.mark.parametrize("kind", ["self_weight", "surcharge"])

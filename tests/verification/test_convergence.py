@@ -10,7 +10,7 @@ change in either direction shows.  The default run uses the three coarse levels
 import numpy as np
 import pytest
 
-from cmpm.verification import BENCHMARKS, Method, run_benchmark
+from cmpm.experiments.verification import BENCHMARKS, Method, run_benchmark
 
 
 class ConvergenceStudy:

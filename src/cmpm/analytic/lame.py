@@ -93,7 +93,3 @@ class LameCylinder:
     def stress_displacement_driven(self, r: FloatArray, delta: float) -> FloatArray:
         """Stress (n, 4) for u(ri) = δ, u(re) = 0."""
         return self.stress(r, *self.constants_displacement(delta))
-
-    def with_inner_radius(self, ri: float) -> LameCylinder:
-        """The same cylinder with another inner radius (updated geometry, docs/cylinder.md)."""
-        return LameCylinder(ri, self.re, self.E, self.nu)

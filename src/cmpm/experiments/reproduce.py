@@ -24,13 +24,13 @@ from typing import Any
 
 import numpy as np
 
-from .analytic.lame import LameCylinder
-from .fields import strain_at
-from .io import write_atomic, write_csv
-from .kinematics import get_kinematics
-from .materials.linear_elastic import LinearElastic
-from .plots import save_figure
-from .problems.cylinder import (
+from ..analytic.lame import LameCylinder
+from ..fields import strain_at
+from ..io import write_atomic, write_csv
+from ..kinematics import get_kinematics
+from ..materials.linear_elastic import LinearElastic
+from ..plots import save_figure
+from ..problems.cylinder import (
     CylinderCase,
     CylinderRun,
     build_cylinder,
@@ -38,7 +38,8 @@ from .problems.cylinder import (
     mp_a_index,
     run_cylinder,
 )
-from .recovery.base import get_recovery
+from ..recovery.base import get_recovery
+from .methods import Method
 
 NUS = (0.35, 0.49)
 ELEMENTS = {"q4": 1, "q8": 2}  # element -> rows (Q8 composite needs 2×2 sub-regions)
@@ -48,35 +49,51 @@ RECOVERIES = ("standard", "cmpm", "cmpm-q17")  # cmpm-q17: quartic Q8 sub-region
 
 @dataclass(frozen=True)
 class Combo:
-    """One cylinder configuration of the reproduction."""
+    """One cylinder configuration of the reproduction: a method and ν."""
 
-    element: str
-    stiffness: str
-    bc: str
-    recovery: str
+    method: Method
     nu: float
+
+    @classmethod
+    def of(cls, element: str, stiffness: str, bc: str, recovery: str, nu: float) -> Combo:
+        """From the element, stiffness, inner condition, recovery and ν."""
+        return cls(Method(element, stiffness, recovery, bc=bc), nu)
+
+    @property
+    def element(self) -> str:
+        """q4 | q8."""
+        return self.method.element
+
+    @property
+    def stiffness(self) -> str:
+        """kconst | knon."""
+        return self.method.stiffness
+
+    @property
+    def bc(self) -> str:
+        """grid | surface."""
+        return self.method.bc
+
+    @property
+    def recovery(self) -> str:
+        """standard | cmpm | cmpm-q17."""
+        return self.method.recovery
 
     @property
     def label(self) -> str:
-        """Short label, e.g. ``CMPM-kconst``."""
-        rec = {"standard": "MPM", "cmpm": "CMPM", "cmpm-q17": "CMPM17"}[self.recovery]
-        bc = (
-            ""
-            if (self.stiffness, self.bc) in (("kconst", "grid"), ("knon", "surface"))
-            else f"({self.bc})"
-        )
-        return f"{rec}-{self.stiffness}{bc}"
+        """The paper's legend, e.g. ``CMPM-kconst``."""
+        return self.method.paper_label
 
     def case(self, steps: int) -> CylinderCase:
         """The cylinder case of this combination."""
-        q17 = self.recovery == "cmpm-q17"
+        recovery, q8 = self.method.rec
         return CylinderCase(
             element=self.element,
             cells_z=ELEMENTS[self.element],
             stiffness=self.stiffness,
             bc=self.bc,
-            recovery="cmpm" if q17 else self.recovery,
-            cmpm_q8="quartic17" if q17 else "serendipity8",
+            recovery=recovery,
+            cmpm_q8=q8,
             nu=self.nu,
             steps=steps,
         )
@@ -99,7 +116,7 @@ def _recovery(rec: str) -> Any:
 def all_combos() -> list[Combo]:
     """Element × (stiffness, bc) × recovery × ν."""
     return [
-        Combo(el, st, bc, rec, nu)
+        Combo.of(el, st, bc, rec, nu)
         for el in ELEMENTS
         for st, bc in METHODS
         for rec in RECOVERIES
@@ -168,7 +185,7 @@ def _fig2(out: Path, plt: Any) -> list[str]:
                         s[sl, 0],
                         style,
                         lw=1.0,
-                        label=Combo(el, "kconst", "grid", rec, nu).label.split("-")[0]
+                        label=Combo.of(el, "kconst", "grid", rec, nu).label.split("-")[0]
                         if c == 0
                         else None,
                     )
@@ -227,7 +244,7 @@ def _fig8(out: Path, plt: Any, runs: dict[Combo, CylinderRun]) -> list[str]:
     for ax, nu in zip(axes, NUS, strict=True):
         for k, (st, bc) in enumerate(METHODS[:2]):
             for rec, mk in _recs("q4"):
-                c = Combo("q4", st, bc, rec, nu)
+                c = Combo.of("q4", st, bc, rec, nu)
                 run = runs[c]
                 last = run.result.steps[-1]
                 bottom = last.position[:, 1] < 0.5 * run.case.h
@@ -244,8 +261,8 @@ def _fig8(out: Path, plt: Any, runs: dict[Combo, CylinderRun]) -> list[str]:
                     label=c.label,
                 )
                 rows += _profile_rows("fig8", c, run, len(run.result.steps) - 1)
-            ex = _cumulative_exact(runs[Combo("q4", st, bc, "standard", nu)])
-            last = runs[Combo("q4", st, bc, "standard", nu)].result.steps[-1]
+            ex = _cumulative_exact(runs[Combo.of("q4", st, bc, "standard", nu)])
+            last = runs[Combo.of("q4", st, bc, "standard", nu)].result.steps[-1]
             bottom = last.position[:, 1] < 0.5 * runs[c].case.h
             o = np.argsort(last.position[bottom, 0])
             ax.plot(
@@ -284,7 +301,7 @@ def _history(
 ) -> None:
     for k, (st, bc) in enumerate(METHODS[:2]):
         for rec, mk in _recs(element):
-            c = Combo(element, st, bc, rec, nu)
+            c = Combo.of(element, st, bc, rec, nu)
             run = runs[c]
             p = mp_a_index(run.case)
             n = [s.step for s in run.result.steps]
@@ -304,7 +321,7 @@ def _history(
                 )
                 for s, e in zip(run.result.steps, run.exact, strict=True)
             ]
-        ex = [e[p, 0] for e in runs[Combo(element, st, bc, "standard", nu)].exact]
+        ex = [e[p, 0] for e in runs[Combo.of(element, st, bc, "standard", nu)].exact]
         ax.plot(
             n,
             ex,
@@ -312,7 +329,7 @@ def _history(
             lw=1.2,
             label=f"Lamé ({'fixed' if st == 'kconst' else 'updated'})",
         )
-    jump = crossing_jump(runs[Combo(element, "kconst", "grid", "standard", nu)], p)
+    jump = crossing_jump(runs[Combo.of(element, "kconst", "grid", "standard", nu)], p)
     if jump.step is not None:
         ax.axvline(jump.step - 0.5, color="grey", lw=0.8, ls="--")
         ax.text(jump.step - 0.45, ax.get_ylim()[1], "cell crossing", fontsize=7, va="top")
@@ -352,7 +369,7 @@ def _fig10(out: Path, plt: Any, runs: dict[Combo, CylinderRun]) -> list[str]:
     nu = 0.35
     for k, (st, bc) in enumerate(METHODS[:2]):
         for rec, mk in _recs("q8"):
-            c = Combo("q8", st, bc, rec, nu)
+            c = Combo.of("q8", st, bc, rec, nu)
             run = runs[c]
             for si in (0, 2, 4):
                 if si >= len(run.result.steps):
@@ -454,8 +471,8 @@ def _ratios(runs: dict[Combo, CylinderRun]) -> str:
         for st, bc in METHODS[:2]:
             for nu in NUS:
                 for rec in [r for r, _ in _recs(el)][1:]:
-                    a = runs[Combo(el, st, bc, "standard", nu)]
-                    b = runs[Combo(el, st, bc, rec, nu)]
+                    a = runs[Combo.of(el, st, bc, "standard", nu)]
+                    b = runs[Combo.of(el, st, bc, rec, nu)]
                     ratio = ", ".join(
                         f"{x.rms / y.rms:.1f}" for x, y in zip(a.errors, b.errors, strict=True)
                     )
@@ -534,8 +551,8 @@ def reproduce(
     out: Path, steps: int = 5, progress: Callable[[str], None] | None = None
 ) -> list[Path]:
     """Run the reproduction and write everything into ``out``; returns the files written."""
-    from . import __version__
-    from .plots import _pyplot
+    from .. import __version__
+    from ..plots import _pyplot
 
     plt = _pyplot()
     if plt is None:

@@ -32,20 +32,21 @@ from pathlib import Path
 
 import numpy as np
 
-from .analytic.lame import LameCylinder
-from .constraints import PrescribedDisplacement
-from .errors import CmpmInputError, SolverError, did_you_mean
-from .grid.structured import PointsOutsideGridError, StructuredGrid
-from .io import write_atomic, write_csv
-from .kinematics import get_kinematics
-from .loads import SurfaceTraction
-from .materials.linear_elastic import LinearElastic
-from .measures import fitted_rate, l2_volume, max_abs, oscillation, rms
-from .points import MaterialPoints
-from .problem import Problem, Settings
-from .problems.column import ColumnCase, run_column
-from .problems.cylinder import CylinderCase, run_cylinder
-from .solver.quasistatic import run
+from ..analytic.lame import LameCylinder
+from ..constraints import PrescribedDisplacement
+from ..errors import CmpmInputError, SolverError, did_you_mean
+from ..grid.structured import PointsOutsideGridError, StructuredGrid
+from ..io import write_atomic, write_csv
+from ..kinematics import get_kinematics
+from ..loads import SurfaceTraction
+from ..materials.linear_elastic import LinearElastic
+from ..measures import fitted_rate, l2_volume, max_abs, oscillation, rms
+from ..points import MaterialPoints
+from ..problem import Problem
+from ..problems.column import ColumnCase, run_column
+from ..problems.cylinder import CylinderCase, run_cylinder
+from ..solver.quasistatic import run
+from .methods import CMPM_Q17, Method, studied_bases, studied_recoveries
 
 EXPLANATION = """# Verification
 
@@ -101,61 +102,17 @@ stress field whose principal directions rotate across the cells.
 """
 
 
-@dataclass(frozen=True)
-class Method:
-    """One combination of element, stiffness and recovery."""
-
-    element: str
-    stiffness: str
-    recovery: str  # standard | cmpm | cmpm-q17 | dm | dm_cmpm
-    basis: str = "standard"
-    integration: str = "mp"
-    locking: str = "none"  # none | bbar (Newton only)
-    solution: str = "paper"  # paper (one solve per step, elastic) | newton
-
-    @property
-    def label(self) -> str:
-        """e.g. ``q4-kconst-cmpm``, ``q4-knon-gimp-cmpm``, ``q4-knon-dm-gauss``,
-        ``q4-knon-standard-bbar``."""
-        parts = [self.element, self.stiffness]
-        if self.basis != "standard":
-            parts.append(self.basis)
-        parts.append(self.recovery)
-        if self.integration != "mp":
-            parts.append(self.integration)
-        if self.locking != "none":
-            parts.append(self.locking)
-        return "-".join(parts)
-
-    def settings(self) -> Settings:
-        """Settings of this method."""
-        rec, q8 = self.rec
-        opts: dict[str, object] = {"q8": q8} if rec in ("cmpm", "dm_cmpm") else {}
-        return Settings(
-            self.stiffness, self.basis, rec, opts, integration=self.integration,
-            solution=self.solution, locking=self.locking,
-        )  # fmt: skip
-
-    @property
-    def rec(self) -> tuple[str, str]:
-        """(recovery, cmpm_q8) for the problem case classes."""
-        if self.recovery == "cmpm-q17":
-            return "cmpm", "quartic17"
-        return self.recovery, "serendipity8"
-
-
 def all_methods() -> list[Method]:
     """Element × stiffness × recovery (quartic Q8 sub-regions on Q8 only), plus, on Q4 with
-    knon, the GIMP/CPDI/B-spline bases, double mapping and Gauss mapping."""
+    knon, every other studied basis × recovery × integration (double and Gauss mapping)."""
     out = []
     for el in ("q4", "q8"):
-        recs = ("standard", "cmpm", "cmpm-q17") if el == "q8" else ("standard", "cmpm")
+        recs = ("standard", "cmpm", CMPM_Q17) if el == "q8" else ("standard", "cmpm")
         out += [Method(el, st, rec) for st in ("kconst", "knon") for rec in recs]
-    # every other basis × recovery × integration, on Q4 with the knon stiffness
     out += [
         Method("q4", "knon", rec, basis=b, integration=integ)
-        for b in ("standard", "gimp", "cpdi", "cpdi2", "bspline")
-        for rec in ("standard", "cmpm", "dm", "dm_cmpm")
+        for b in studied_bases()
+        for rec in studied_recoveries()
         for integ in ("mp", "gauss")
         if not (b == "standard" and rec in ("standard", "cmpm") and integ == "mp")
     ]
@@ -362,7 +319,7 @@ def _plastic_patch(level: int, m: Method) -> Measure:
     """Plane-strain unconfined compression of a Mohr–Coulomb square (c = 10 kPa, φ = 30°,
     ψ = 10°) on level × level cells, the top pushed to 3× the failure strain in 8 steps:
     every point must end at σ_yy = −2 c tan(45° + φ/2), σ_xx = σ_xy = 0."""
-    from .materials.mohr_coulomb import MohrCoulomb
+    from ..materials.mohr_coulomb import MohrCoulomb
 
     c, phi = 10.0, 30.0
     mat = MohrCoulomb(1.0e4, 0.3, c, phi, 10.0)
@@ -389,8 +346,8 @@ def _plastic_patch(level: int, m: Method) -> Measure:
 def _plastic_cylinder(level: int, m: Method) -> Measure:
     """Hill's Tresca tube at 0.9 p_lim (E/su = 500, ν = 0.49); displacement column: the
     plastic radius error / (re − ri)."""
-    from .analytic.plastic_cylinder import TrescaCylinder
-    from .problems.plastic_cylinder import run_plastic_cylinder
+    from ..analytic.plastic_cylinder import TrescaCylinder
+    from ..problems.plastic_cylinder import run_plastic_cylinder
 
     r = run_plastic_cylinder(level, m.element, m.recovery, locking=m.locking)
     ana = TrescaCylinder(0.5, 1.1, 10.0)
@@ -410,7 +367,7 @@ def _footing(rough: bool, phi: float = 0.0, psi: float = 0.0) -> Callable[[int, 
     plateau; Mohr–Coulomb: Prandtl–Reissner, the peak of the curve)."""
 
     def runner(level: int, m: Method) -> Measure:
-        from .problems.footing import bearing_factor_nc, drained_footing, run_footing
+        from ..problems.footing import bearing_factor_nc, drained_footing, run_footing
 
         if phi == 0.0:
             r = run_footing(1.0 / level, m.element, m.recovery, m.locking, rough=rough)
@@ -664,7 +621,7 @@ def write_outputs(rows: list[Row], out: Path, markdown_path: Path | None = None)
     files.append(write_atomic(out / "verification.md", md))
     if markdown_path is not None:
         files.append(write_atomic(markdown_path, md))
-    from .plots import _pyplot, save_figure
+    from ..plots import _pyplot, save_figure
 
     plt = _pyplot()
     if plt is not None:

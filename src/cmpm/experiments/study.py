@@ -18,30 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SolverError
-from .grid.structured import PointsOutsideGridError
-from .io import write_atomic, write_csv
-from .measures import oscillation, rms
-from .problems.column import ColumnCase, run_column
-from .problems.cylinder import CylinderCase, run_cylinder
+from ..errors import SolverError
+from ..grid.structured import PointsOutsideGridError
+from ..io import write_atomic, write_csv
+from ..measures import oscillation, rms
+from ..problems.column import ColumnCase, run_column
+from ..problems.cylinder import CylinderCase, run_cylinder
+from .methods import Method, studied_bases, studied_recoveries
 
-BASES = ("standard", "gimp", "cpdi", "cpdi2", "bspline")
-RECOVERIES = ("standard", "cmpm", "dm", "dm_cmpm")
 INTEGRATIONS = ("mp", "gauss")
-
-
-@dataclass(frozen=True)
-class Combo:
-    """basis × recovery × integration."""
-
-    basis: str
-    recovery: str
-    integration: str
-
-    @property
-    def label(self) -> str:
-        """e.g. ``gimp/dm_cmpm/gauss``."""
-        return f"{self.basis}/{self.recovery}/{self.integration}"
 
 
 @dataclass
@@ -49,7 +34,7 @@ class Outcome:
     """Per-step RMS errors and oscillation measures of one benchmark run (NaN: diverged)."""
 
     benchmark: str
-    combo: Combo
+    combo: Method
     rms: list[float]
     oscillation: list[float]
 
@@ -64,12 +49,22 @@ class Outcome:
         return float(np.mean(self.oscillation))
 
 
-def all_combos() -> list[Combo]:
-    """Every basis × recovery × integration."""
-    return [Combo(b, r, i) for b in BASES for r in RECOVERIES for i in INTEGRATIONS]
+def study_method(basis: str, recovery: str, integration: str) -> Method:
+    """The studied combination: Q4, knon, and the given basis, recovery and integration."""
+    return Method("q4", "knon", recovery, basis=basis, integration=integration)
 
 
-def cylinder_outcome(c: Combo, nu: float, steps: int = 5) -> Outcome:
+def all_combos() -> list[Method]:
+    """Every studied basis × recovery × integration."""
+    return [
+        study_method(b, r, i)
+        for b in studied_bases()
+        for r in studied_recoveries()
+        for i in INTEGRATIONS
+    ]
+
+
+def cylinder_outcome(c: Method, nu: float, steps: int = 5) -> Outcome:
     """knon cylinder with the surface-following inner condition."""
     case = CylinderCase(
         stiffness="knon",
@@ -93,7 +88,7 @@ def cylinder_outcome(c: Combo, nu: float, steps: int = 5) -> Outcome:
     return Outcome(f"cylinder nu={nu}", c, [e.rms for e in run.errors], osc)
 
 
-def column_outcome(c: Combo, cells: int = 32, load: str = "large") -> Outcome:
+def column_outcome(c: Method, cells: int = 32, load: str = "large") -> Outcome:
     """Column (default E = 10 kPa, 40 steps): error after the last step."""
     case = ColumnCase(
         cells=cells,
@@ -114,7 +109,9 @@ def column_outcome(c: Combo, cells: int = 32, load: str = "large") -> Outcome:
 
 
 def compare(
-    progress: Callable[[str], None] | None = None, steps: int = 5, combos: list[Combo] | None = None
+    progress: Callable[[str], None] | None = None,
+    steps: int = 5,
+    combos: list[Method] | None = None,
 ) -> list[Outcome]:
     """Outcomes on the cylinder (ν 0.35, 0.49) and the columns for every combination."""
     out = []
@@ -127,7 +124,7 @@ def compare(
             column_outcome(c, load="large"),
         ]
         if progress:
-            progress(f"{c.label:<26} {time.perf_counter() - t:.1f} s")
+            progress(f"{c.label:<30} {time.perf_counter() - t:.1f} s")
     return out
 
 
@@ -142,8 +139,8 @@ def p20_claim(outcomes: list[Outcome]) -> list[tuple[str, float, float, float]]:
     rows = []
     for b in dict.fromkeys(o.benchmark for o in outcomes):
         get = {o.combo: o for o in outcomes if o.benchmark == b}
-        std = get[Combo("standard", "standard", "mp")].mean_oscillation
-        mod = get[Combo("gimp", "dm_cmpm", "gauss")].mean_oscillation
+        std = get[study_method("standard", "standard", "mp")].mean_oscillation
+        mod = get[study_method("gimp", "dm_cmpm", "gauss")].mean_oscillation
         ratio = std / mod if np.isfinite(mod) and mod > 0 else float("nan")
         rows.append((b, std, mod, ratio))
     return rows
@@ -168,7 +165,7 @@ def markdown(outcomes: list[Outcome]) -> str:
         lines += [
             f"## {b}",
             "",
-            "| basis/recovery/integration | "
+            "| method (element-stiffness-basis-recovery-integration) | "
             + " | ".join(f"RMS {i + 1}" for i in range(n))
             + " | mean RMS | mean oscillation |",
             "|---" * (n + 3) + "|",
