@@ -265,16 +265,23 @@ class MaterialPoints:
         area = np.maximum(area, 0.0)  # round-off below zero on pieces of zero area
         owner = np.repeat(np.arange(n_c), q)
         cell_area = np.bincount(owner, weights=area, minlength=n_c)
-        whole = np.abs(cell_area - h[:, 0] * h[:, 1]) <= 1e-12 * h[:, 0] * h[:, 1]
+        # the pieces come from differences of polygon-sized quadrant integrals, so their
+        # areas carry an absolute round-off of a few eps × the polygon's extent²: a cell
+        # touched by the outline within that noise is not cut (nor a sliver)
+        noise = 1e3 * np.finfo(float).eps * (vx1 - vx0) * (vy1 - vy0)
+        a_cell = h[:, 0] * h[:, 1]
+        whole = np.abs(cell_area - a_cell) <= np.maximum(1e-12 * a_cell, noise)
         pos = full.position.copy()
         keep = contains(V, pos)
         kept_area = np.bincount(owner, weights=np.where(keep, area, 0.0), minlength=n_c)
-        # a cut cell with area but no point inside: its largest piece's centroid
-        sliver = (cell_area > 1e-12 * h[:, 0] * h[:, 1]) & ~(kept_area > 0)
+        # a cut cell with area but no point inside: its largest piece's centroid (inside
+        # that piece's sub-cell: the moments' round-off is divided by a small area)
+        sliver = (cell_area > np.maximum(1e-12 * a_cell, noise)) & ~(kept_area > 0)
         if sliver.any():
             c = np.flatnonzero(sliver)
             best = c * q + np.argmax(area.reshape(n_c, q)[c], axis=1)
-            pos[best] = np.column_stack([mx[best], my[best]]) / area[best][:, None]
+            centroid = np.column_stack([mx[best], my[best]]) / area[best][:, None]
+            pos[best] = np.clip(centroid, lo[best], hi[best])
             keep[best] = True
             kept_area[c] = area[best]
         ratio = cell_area / np.where(kept_area > 0, kept_area, 1.0)

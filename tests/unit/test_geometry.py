@@ -117,3 +117,20 @@ def test_bad_outlines_are_refused_with_the_reason(poly, message):
     g = StructuredGrid.rectangle(0.0, 10.0, 0.0, 5.0, 10, 5, "q4")
     with pytest.raises(CmpmInputError, match=message):
         MaterialPoints.fill_polygon(g, get_kinematics("plane_strain"), poly)
+
+
+@pytest.mark.parametrize("cells", [(190, 71), (400, 150), (97, 31)])
+def test_an_outline_through_grid_nodes_leaves_no_stray_points(cells):
+    """The Griffiths-Lane outline on fine grids: its edges pass through grid nodes, where
+    the cut pieces' areas are round-off of polygon-sized integrals; no such noise may
+    become a point (before: points at (-8, 0) outside the grid), the volumes still sum to
+    the polygon's area, and every point lies in the cell it was generated for."""
+    V = np.array([[0.0, 0.0], [32.0, 0.0], [12.0, 10.0], [0.0, 10.0]])
+    g = StructuredGrid.rectangle(0.0, 40.0, 0.0, 15.0, *cells, "q4")
+    p = MaterialPoints.fill_polygon(g, get_kinematics("plane_strain"), V)
+    assert abs(p.volume.sum() - signed_area(V)) < 1e-11 * signed_area(V)
+    assert np.all(p.position >= 0.0) and np.all(p.position <= [32.0, 10.0])
+    inside = contains(V, p.position)
+    assert inside.mean() > 0.99  # only sliver points may sit just outside
+    near = np.abs(p.position[~inside, 1] - (10.0 - (p.position[~inside, 0] - 12.0) / 2.0))
+    assert np.all(near < max(40.0 / cells[0], 15.0 / cells[1]))  # and then at the slope
