@@ -178,6 +178,23 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", type=Path, default=Path("cmpm-out/compare"), help="output folder")
     cp.add_argument("--markdown", type=Path, default=None, help="also write the tables here")
     cp.add_argument("--steps", type=_int("--steps"), default=5, help="cylinder steps")
+    sl = sub.add_parser(
+        "study", help="comparison studies: 'slope' = every method on one slope by strength "
+        "reduction (factor of safety, stress smoothness, mechanisms, run time)",
+        description="Every method combination on one slope case: the factor of safety by "
+        "strength reduction, the smoothness of the stress field and of the stress paths, "
+        "the mechanisms side by side and the run time (docs/slopes.md).",
+    )  # fmt: skip
+    sl.add_argument("study", choices=["slope"])
+    sl.add_argument("case", type=Path, nargs="?", default=None,
+                    help="a slope case (default: the bundled Griffiths-Lane slope)")  # fmt: skip
+    sl.add_argument("--methods", nargs="+", default=None,
+                    help="method labels to run (default: every one; see the table)")  # fmt: skip
+    sl.add_argument("--reference", type=float, default=None,
+                    help="a reference factor of safety (bundled case: 1.4)")  # fmt: skip
+    sl.add_argument("--quick", action="store_true",
+                    help="half the cells each way and a 0.05 bisection tolerance")  # fmt: skip
+    sl.add_argument("--out", type=Path, default=None, help="default cmpm-out/<case>-study")
     fs = sub.add_parser(
         "fos", help="factor of safety of a case by strength reduction (bisection)",
         description="Divide the strength (c, tan phi, tan psi; su; sigma_y) by F and bisect "
@@ -348,6 +365,44 @@ def _cmd_fos(args: argparse.Namespace) -> int:
     })  # fmt: skip
     print(f"factor of safety {fos.factor:.4g} (bracket {fos.bracket[0]:.4g}–"
           f"{fos.bracket[1]:.4g}); wrote {out} ({', '.join(files)}, summary.json)")  # fmt: skip
+    return 0
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from . import config
+    from .errors import did_you_mean
+    from .experiments.slope_study import run_study, slope_methods, write
+
+    bundled = args.case is None
+    path = args.case or Path(__file__).parent / "examples" / "slope_griffiths_lane.toml"
+    case = config.load(path)
+    reference = args.reference if args.reference is not None else (1.4 if bundled else None)
+    tolerance = None
+    if args.quick:
+        raw = {k: v for k, v in case.items() if v is not None}
+        raw["grid"]["cells"] = [max(1, c // 2) for c in raw["grid"]["cells"]]
+        case = config.resolve(raw)
+        tolerance = 0.05
+    methods = slope_methods()
+    if args.methods:
+        labels = [m.label for m in methods]
+        for name in args.methods:
+            if name not in labels:
+                raise CmpmInputError(
+                    "--methods", name, f"must be one of {', '.join(labels)}"
+                    f"{did_you_mean(name, labels)}",
+                )  # fmt: skip
+        methods = [m for m in methods if m.label in args.methods]
+    out = args.out or Path("cmpm-out") / f"{path.stem}-study"
+    if out.exists() and not out.is_dir():
+        raise CmpmInputError("--out", str(out), "is a file, not a folder")
+    outcomes = run_study(case, methods, tolerance=tolerance,
+                         progress=lambda s: print(s, flush=True))  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    problem = config.build_problem(case)
+    title = case["analysis"].get("title") or path.stem
+    files = write(outcomes, out, problem, title, reference)
+    print(f"wrote {out} ({', '.join(files)})")
     return 0
 
 
@@ -530,6 +585,8 @@ def _main(argv: Sequence[str] | None = None) -> int:
             return _cmd_lab(args)
         if args.command == "fos":
             return _cmd_fos(args)
+        if args.command == "study":
+            return _cmd_study(args)
         if args.command == "examples":
             return _cmd_examples(args)
         if args.command == "compare":

@@ -47,7 +47,11 @@ def oscillation(error: FloatArray, coordinate: FloatArray) -> float:
     """
     order = np.argsort(np.asarray(coordinate, float), kind="stable")
     e = np.asarray(error, float)[order]
-    return total_variation(e, np.arange(e.size)) - abs(e[-1] - e[0]) if e.size > 1 else 0.0
+    return (
+        total_variation(e, np.arange(e.size, dtype=float)) - abs(e[-1] - e[0])
+        if e.size > 1
+        else 0.0
+    )
 
 
 @dataclass(frozen=True)
