@@ -122,7 +122,8 @@ def _line_oscillations(run_points: Any, problem: Any, settings: Any,
     for name, sig in fields.items():
         s = sig[line, 1]
         net = abs(s[-1] - s[0])
-        out[name] = oscillation(s, start[line, 1]) / net if net > 0 else math.nan
+        v = oscillation(s, start[line, 1]) / net if net > 0 else math.nan
+        out[name] = 0.0 if abs(v) < 1e-12 else v  # a monotone line: zero but for round-off
     return out
 
 
@@ -203,6 +204,17 @@ def _fmt(v: float, spec: str = ".4g") -> str:
     return "n/a" if v is None or not np.isfinite(v) else format(v, spec)
 
 
+def _winners(values: dict[str, float]) -> str:
+    """The labels with the smallest finite value (ties within 1e-12 all named)."""
+    finite = {k: v for k, v in values.items() if np.isfinite(v)}
+    if not finite:
+        return "none measured"
+    low = min(finite.values())
+    best = [k for k, v in finite.items() if v <= low + 1e-12]
+    names = "every method" if len(best) == len(values) else ", ".join(f"**{b}**" for b in best)
+    return f"{names} ({low:.3g})"
+
+
 def markdown(outcomes: list[SlopeOutcome], title: str, reference: float | None) -> str:
     """The comparison table, the verdicts and what could not run."""
     lines = [
@@ -236,20 +248,11 @@ def markdown(outcomes: list[SlopeOutcome], title: str, reference: float | None) 
     ok = [o for o in outcomes if not o.message and np.isfinite(o.factor)]
     lines.append("")
     if ok:
-        smooth = [o for o in ok if np.isfinite(o.line_oscillation.get("points", math.nan))]
-        if smooth:
-            best = min(smooth, key=lambda o: o.line_oscillation["points"])
-            lines.append(
-                f"Smoothest stress field (points' own stresses): **{best.method.label}** "
-                f"(line oscillation {best.line_oscillation['points']:.3g})."
-            )
-        paths = [o for o in ok if np.isfinite(o.path_oscillation)]
-        if paths:
-            best = min(paths, key=lambda o: o.path_oscillation)
-            lines.append(
-                f"Smoothest stress path: **{best.method.label}** "
-                f"(path oscillation {best.path_oscillation:.3g})."
-            )
+        line = {o.method.label: o.line_oscillation.get("points", math.nan) for o in ok}
+        path = {o.method.label: o.path_oscillation for o in ok}
+        for what, values in (("stress field (points' own stresses)", line),
+                             ("stress path", path)):  # fmt: skip
+            lines.append(f"Smoothest {what}: {_winners(values)}.")
         if reference is not None:
             best = min(ok, key=lambda o: abs(o.factor - reference))
             lines.append(
