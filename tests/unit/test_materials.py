@@ -108,3 +108,64 @@ def test_material_set_refuses_clashing_state_shapes():
 
     with pytest.raises(CmpmInputError, match="eps_q"):
         MaterialSet([VonMises(1.0, 0.2, 1.0), Odd(1.0, 0.2)])
+
+
+def _strength_models():
+    from cmpm.materials import DruckerPrager, MohrCoulomb, Tresca, VonMises
+
+    return [
+        (Tresca(1e4, 0.3, su=20.0), lambda s: Tresca(1e4, 0.3, su=20.0 * s)),
+        (MohrCoulomb(1e4, 0.3, c=10.0, phi=30.0, psi=10.0),
+         lambda s: MohrCoulomb(1e4, 0.3, c=10.0 * s, phi=30.0, psi=10.0)),
+        (MohrCoulomb(1e4, 0.3, c=10.0, phi=30.0, psi=10.0, tension_cutoff=4.0),
+         lambda s: MohrCoulomb(1e4, 0.3, c=10.0 * s, phi=30.0, psi=10.0, tension_cutoff=4.0 * s)),
+        (VonMises(1e4, 0.3, 20.0, 300.0), lambda s: VonMises(1e4, 0.3, 20.0 * s, 300.0)),
+        (DruckerPrager(1e4, 0.3, c=10.0, phi=30.0, psi=10.0),
+         lambda s: DruckerPrager(1e4, 0.3, c=10.0 * s, phi=30.0, psi=10.0)),
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize("k", range(5))
+def test_a_points_own_strength_equals_a_material_of_that_strength(k):
+    """state["strength"] = s_p makes each point behave as its material with c (su, σ_y,
+    and the cut-off: every stress parameter) times s_p: stress, tangent and state to
+    round-off; elastic points keep the predictor exactly; in a MaterialSet too."""
+    mat, scaled = _strength_models()[k]
+    rng = np.random.default_rng(k)
+    n = 400
+    stress = rng.normal(size=(n, 4)) * 20 - np.array([30.0, 30.0, 30.0, 0.0])
+    dstrain = rng.normal(size=(n, 4)) * 3e-3
+    s = rng.uniform(0.5, 2.0, n)
+    state = {"eps_p": rng.normal(size=(n, 4)) * 1e-3, "eps_q": rng.uniform(0, 1e-2, n),
+             "strength": s}  # fmt: skip
+    new, st, D = mat.update(stress, dstrain, state)
+    plastic = np.any(st["eps_p"] != state["eps_p"], axis=1)
+    assert 0.2 < plastic.mean() < 0.95
+    for i in range(0, n, 7):
+        one = {"eps_p": state["eps_p"][i : i + 1], "eps_q": state["eps_q"][i : i + 1]}
+        r = scaled(s[i]).update(stress[i : i + 1], dstrain[i : i + 1], one)
+        assert np.allclose(r[0][0], new[i], rtol=0, atol=1e-12 * 100)
+        assert np.allclose(np.broadcast_to(r[2], (1, 4, 4))[0], D[i], rtol=0, atol=1e-10 * 1e4)
+        assert np.allclose(r[1]["eps_p"][0], st["eps_p"][i], rtol=0, atol=1e-15)
+        assert abs(r[1]["eps_q"][0] - st["eps_q"][i]) < 1e-15
+    De = mat.elastic_tangent()
+    trial = stress + dstrain @ De.T
+    assert np.array_equal(new[~plastic], trial[~plastic])
+    # two materials: the strength reaches the points of the plastic one
+    ids = np.arange(n) % 2
+    ms = MaterialSet([LinearElastic(1e4, 0.3), mat])
+    full = {**ms.initial_state(ids), "strength": s}
+    full["eps_p"][:], full["eps_q"][:] = state["eps_p"], state["eps_q"]
+    sig2, st2, _ = ms.update(stress, dstrain, full, ids)
+    assert np.allclose(sig2[ids == 1], new[ids == 1], rtol=0, atol=1e-12)
+    assert np.array_equal(st2["strength"], s)
+
+
+def test_a_softening_material_refuses_a_strength_field():
+    from cmpm.materials import MohrCoulomb
+
+    soft = {"c": 2.0, "phi": 20.0, "psi": 0.0, "start": 0.0, "end": 0.1}
+    m = MohrCoulomb(1e4, 0.3, c=10.0, phi=30.0, psi=0.0, softening=soft)
+    st = {"eps_p": np.zeros((2, 4)), "eps_q": np.zeros(2), "strength": np.array([1.0, 1.5])}
+    with pytest.raises(CmpmInputError, match="softening"):
+        m.update(np.zeros((2, 4)), np.zeros((2, 4)), st)

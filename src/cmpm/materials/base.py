@@ -166,13 +166,54 @@ class MaterialSet:
             sel = np.flatnonzero(ids == i)
             if sel.size == 0:
                 continue
-            mine = {k: v[sel] for k, v in state.items() if k in m.initial_state(0)}
+            own = set(m.initial_state(0))
+            if getattr(m, "point_strength", False):
+                own.add(STRENGTH)
+            mine = {k: v[sel] for k, v in state.items() if k in own}
             s_i, st_i, D_i = m.update(stress[sel], dstrain[sel], mine)
             sig[sel] = s_i
             D[sel] = _per_point(D_i, sel.size)
             for k, v in st_i.items():
                 new[k][sel] = v
         return sig, new, D
+
+
+#: the state variable of a point's own strength: the ratio of its strength (su, c, σ_y)
+#: to its material's (a random field; 1 where absent)
+STRENGTH = "strength"
+
+
+def with_point_strength(
+    update: Any, De: FloatArray, stress: FloatArray, dstrain: FloatArray,
+    state: dict[str, FloatArray],
+) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:  # fmt: skip
+    """``update`` of a perfectly plastic (or linearly hardening) model whose strength is
+    s_p (n,) times its material's at each point (``state["strength"]``).
+
+    The yield functions are homogeneous of degree one in (σ, strength) — Tresca,
+    Mohr–Coulomb and Drucker–Prager in c (φ, ψ fixed), von Mises in σ_y with κ scaled —
+    and the returns are linear in the multiplier, so the point's update is exactly
+    σ = s F(σ^tr / s) with the material's own F: the trial and the state are scaled by 1/s,
+    the stress and the plastic increments back by s, and the tangent is F's.  Elastic
+    points keep the predictor bit for bit.
+    """
+    sc = state.get(STRENGTH)
+    if sc is None or np.all(sc == 1.0):
+        return update(stress, dstrain, state)  # type: ignore[no-any-return]
+    sv = np.asarray(sc, dtype=float)
+    n = stress.shape[0]
+    eps_p = state.get("eps_p", np.zeros((n, 4)))
+    eps_q = state.get("eps_q", np.zeros(n))
+    inner = {k: v for k, v in state.items() if k != STRENGTH}
+    inner["eps_p"] = np.zeros_like(eps_p)
+    inner["eps_q"] = eps_q / sv
+    new, st, D = update(stress / sv[:, None], dstrain / sv[:, None], inner)
+    dep = st["eps_p"]
+    out = new * sv[:, None]
+    elastic = ~np.any(dep != 0.0, axis=1)
+    out[elastic] = (stress + dstrain @ De.T)[elastic]
+    st = {**st, "eps_p": eps_p + sv[:, None] * dep, "eps_q": st["eps_q"] * sv, STRENGTH: sv}
+    return out, st, D
 
 
 def _per_point(D: FloatArray, n: int) -> FloatArray:

@@ -27,7 +27,7 @@ from .. import kernels
 from .._types import BoolArray, FloatArray
 from ..errors import CmpmInputError, require_positive
 from . import principal
-from .base import MATERIALS
+from .base import MATERIALS, STRENGTH, with_point_strength
 from .linear_elastic import LinearElastic
 
 #: yield and ordering tolerance, relative to the stress scale of the point
@@ -357,10 +357,28 @@ class _PrincipalReturn:
                np.inf if t is None else t, float(t is not None), 0.0, 0.0, 0.0]  # fmt: skip
         return 0, np.array(prm, dtype=float)
 
+    #: a point's own strength (``state["strength"]``, a random field) scales c or su
+    point_strength: ClassVar[bool] = True
+
     def update(
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
     ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
-        """Elastic predictor and principal-space return; D_alg (n, 4, 4)."""
+        """Elastic predictor and principal-space return; D_alg (n, 4, 4).  With
+        ``state["strength"]`` the points' c (su) is that multiple of the material's
+        (:func:`~cmpm.materials.base.with_point_strength`)."""
+        if STRENGTH in state:
+            if getattr(self, "softening", None) is not None and np.any(state[STRENGTH] != 1):
+                raise CmpmInputError(
+                    "strength", "random field", "cannot scale a softening material (its "
+                    "softening strains do not scale with the strength)",
+                )  # fmt: skip
+            return with_point_strength(self._update, self.elastic_tangent(), stress, dstrain,
+                                       state)  # fmt: skip
+        return self._update(stress, dstrain, state)
+
+    def _update(
+        self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
+    ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
         n = stress.shape[0]
         eps_p = state.get("eps_p", np.zeros((n, 4)))
         eps_q = state.get("eps_q", np.zeros(n))

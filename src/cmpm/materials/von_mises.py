@@ -23,7 +23,7 @@ import numpy as np
 from .. import kernels
 from .._types import FloatArray
 from ..errors import CmpmInputError, require_positive
-from .base import MATERIALS
+from .base import MATERIALS, STRENGTH, with_point_strength
 from .linear_elastic import LinearElastic
 
 #: relative yield tolerance: f > TOL σ_y counts as plastic
@@ -74,10 +74,22 @@ class VonMises:
         """Zero plastic strain."""
         return {"eps_p": np.zeros((n, 4)), "eps_q": np.zeros(n)}
 
+    #: a point's own strength (``state["strength"]``, a random field) scales σ_y
+    point_strength: ClassVar[bool] = True
+
     def update(
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
     ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
-        """Elastic predictor, radial return where f_trial > 0; D_alg (n, 4, 4)."""
+        """Elastic predictor, radial return where f_trial > 0; D_alg (n, 4, 4).  With
+        ``state["strength"]`` the points' σ_y is that multiple of the material's."""
+        if STRENGTH in state:
+            return with_point_strength(self._update, self.elastic_tangent(), stress, dstrain,
+                                       state)  # fmt: skip
+        return self._update(stress, dstrain, state)
+
+    def _update(
+        self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
+    ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
         n = stress.shape[0]
         eps_p = state.get("eps_p", np.zeros((n, 4)))
         eps_q = state.get("eps_q", np.zeros(n))
