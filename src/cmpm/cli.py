@@ -11,6 +11,7 @@ import argparse
 import logging
 import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -195,6 +196,22 @@ def build_parser() -> argparse.ArgumentParser:
     sl.add_argument("--quick", action="store_true",
                     help="half the cells each way and a 0.05 bisection tolerance")  # fmt: skip
     sl.add_argument("--out", type=Path, default=None, help="default cmpm-out/<case>-study")
+    sw = sub.add_parser(
+        "sweep", help="many runs of one case on Dask: random-field realisations or parameter "
+        "ranges (docs/reliability.md)",
+        description="Run every realisation of a sweep file on a Dask LocalCluster (one "
+        "worker per core) or an existing cluster; finished realisations are skipped on a "
+        "restart.  Writes sweep.csv, sweep.parquet, summary.json (probability of failure "
+        "with its 95 %% interval) and sweep.png.",
+    )  # fmt: skip
+    sw.add_argument("sweep", type=Path, help="the sweep file ([sweep] table)")
+    sw.add_argument("--out", type=Path, default=None, help="default cmpm-out/<sweep>")
+    sw.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    sw.add_argument("--workers", type=_int("--workers"), default=None,
+                    help="local workers (default: one per core)")  # fmt: skip
+    sw.add_argument("--only", type=int, nargs="+", default=None,
+                    help="re-run these realisations alone (indices)")  # fmt: skip
+    sw.add_argument("--check", action="store_true", help="validate the sweep and stop")
     fs = sub.add_parser(
         "fos", help="factor of safety of a case by strength reduction (bisection)",
         description="Divide the strength (c, tan phi, tan psi; su; sigma_y) by F and bisect "
@@ -365,6 +382,37 @@ def _cmd_fos(args: argparse.Namespace) -> int:
     })  # fmt: skip
     print(f"factor of safety {fos.factor:.4g} (bracket {fos.bracket[0]:.4g}–"
           f"{fos.bracket[1]:.4g}); wrote {out} ({', '.join(files)}, summary.json)")  # fmt: skip
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .experiments import sweep as sw
+
+    sweep = sw.load(args.sweep)  # every error before any worker starts
+    n = len(sweep.realisations)
+    if args.check:
+        print(f"sweep {args.sweep}: {n} realisation(s) of {sweep.analysis}, case valid")
+        return 0
+    out = args.out or Path("cmpm-out") / args.sweep.stem
+    if out.exists() and not out.is_dir():
+        raise CmpmInputError("--out", str(out), "is a file, not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+
+    def said(done: int, total: int, row: dict[str, Any]) -> None:
+        f = row.get("factor")
+        what = f"F = {f:.4g}" if isinstance(f, float) else row.get("status", "")
+        bar = "#" * int(30 * done / max(total, 1))
+        print(f"[{bar:<30}] {done}/{total} r{row['index']:05d} {what} "
+              f"({row.get('seconds', 0.0):.1f} s)", flush=True)  # fmt: skip
+
+    rows = sw.run_sweep(sweep, out, args.scheduler, args.workers, args.only, said)
+    if args.only is not None:  # the table covers every finished realisation
+        rows = [r for x in sweep.realisations if (r := sw.finished(out, x)) is not None]
+    files = sw.write_results(sweep, rows, out)
+    took = time.perf_counter() - t0
+    print(f"{len(rows)} of {n} realisation(s) in {took:.1f} s; wrote {out} "
+          f"({', '.join(files)})")  # fmt: skip
     return 0
 
 
@@ -587,6 +635,8 @@ def _main(argv: Sequence[str] | None = None) -> int:
             return _cmd_fos(args)
         if args.command == "study":
             return _cmd_study(args)
+        if args.command == "sweep":
+            return _cmd_sweep(args)
         if args.command == "examples":
             return _cmd_examples(args)
         if args.command == "compare":

@@ -225,6 +225,8 @@ class PointField:
 
 
 def realisation_seeds(seed: int, n: int) -> list[int]:
-    """n independent integer seeds spawned from ``seed`` (realisation i's seed does not
-    depend on n, so any realisation can be re-run alone)."""
-    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(int(seed)).spawn(n)]
+    """n independent integer seeds (31 bits, as case files take them) spawned from
+    ``seed``; realisation i's seed does not depend on n, so any realisation can be re-run
+    alone."""
+    children = np.random.SeedSequence(int(seed)).spawn(n)
+    return [int(s.generate_state(1)[0]) & 0x7FFFFFFF for s in children]

@@ -419,3 +419,51 @@ def test_a_newly_registered_strategy_is_a_case_choice_and_joins_the_studies(monk
     assert {c.recovery for c in combos} >= {"my_recovery"}
     assert {c.basis for c in combos} >= {"my_basis"}
     assert any(m.basis == "my_basis" for m in verification.all_methods())
+
+
+def test_random_fields_give_the_points_their_own_strength_reproducibly():
+    """[[random_fields]]: the material's points get state "strength" = su_p / su with a
+    log-normal su_p of the given mean (within the sampling error of one realisation's
+    spatial average), the same for the same seed, another for another seed; elsewhere 1."""
+    pytest.importorskip("gstools")
+    from cmpm.materials.base import STRENGTH
+
+    raw = _raw("slope_random")
+    case = config.resolve(copy.deepcopy(raw))
+    p1 = config.build_problem(case).points
+    s = p1.state[STRENGTH]
+    assert s.shape == (p1.n,) and np.all(s > 0) and s.std() > 0.05
+    assert abs(np.mean(s) - 1.0) < 0.5  # one realisation: θh = 20 m spans the slope
+    again = config.build_problem(config.resolve(copy.deepcopy(raw))).points.state[STRENGTH]
+    assert np.array_equal(s, again)
+    raw["random_fields"][0]["seed"] = 2
+    other = config.build_problem(config.resolve(copy.deepcopy(raw))).points.state[STRENGTH]
+    assert not np.allclose(other, s)
+    homogeneous = config.build_problem(config.load(ROOT / "examples" / "slope_fos.toml"))
+    assert "strength" not in homogeneous.points.state
+
+
+@pytest.mark.parametrize(("change", "field", "what"), [
+    ({"material": "sand"}, "random_fields[0].material", "is not a material"),
+    ({"cov": 0.0}, "random_fields[0].cov", "must be"),
+    ({"scale": [1.0]}, "random_fields[0].scale", ""),
+    ({"covariance": "spherical"}, "random_fields[0].covariance", "must be one of"),
+    ({"sub_points": 40}, "random_fields[0].sub_points", "1..16"),
+])  # fmt: skip
+def test_bad_random_fields_name_the_key(change, field, what):
+    raw = _raw("slope_random")
+    raw["random_fields"][0].update(change)
+    msg = _error(raw)
+    assert field in msg and what in msg
+
+
+def test_a_random_strength_needs_a_plastic_material_that_does_not_soften():
+    raw = _raw("slope_random")
+    raw["materials"][0] = {"name": "soil", "type": "linear_elastic", "E": 2e4, "nu": 0.3,
+                           "density": 2.0}  # fmt: skip
+    assert "a random strength needs one of" in _error(copy.deepcopy(raw))
+    raw["materials"][0] = {"name": "soil", "type": "mohr_coulomb", "E": 2e4, "nu": 0.3,
+                           "c": 10.0, "phi": 25.0, "psi": 0.0, "density": 2.0,
+                           "softening": {"c": 2.0, "phi": 20.0, "psi": 0.0, "start": 0.0,
+                                         "end": 0.1}}  # fmt: skip
+    assert "softens" in _error(raw)

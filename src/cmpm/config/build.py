@@ -18,7 +18,7 @@ from ..materials.base import MATERIALS
 from ..points import MaterialPoints
 from ..problem import GeostaticStress, Problem, Settings, Stage
 from .checks import ConfigError
-from .schema import COMPONENTS, MATERIAL_BASE, stage_tables
+from .schema import COMPONENTS, FIELD_STRENGTH, MATERIAL_BASE, stage_tables
 
 
 # -- building the problem ----------------------------------------------------------------------
@@ -254,6 +254,27 @@ def _refuse_overlapping_bodies(grid: StructuredGrid, bodies: list[dict[str, Any]
         filled += area
 
 
+def _random_strength(case: dict[str, Any], points: MaterialPoints, materials: list[Any]) -> None:
+    """``state["strength"]``: each [[random_fields]] material's points get their own
+    strength (the field's value / the material's su, c or σ_y); 1 elsewhere."""
+    if not case["random_fields"]:
+        return
+    from ..materials.base import STRENGTH
+    from ..randomfield import FieldSpec, PointField
+
+    ids = {m["name"]: i for i, m in enumerate(case["materials"])}
+    s = np.ones(points.n)
+    for rf in case["random_fields"]:
+        i = ids[rf["material"]]
+        sel = np.flatnonzero(points.material == i)
+        spec = FieldSpec(rf["mean"], rf["cov"], tuple(rf["scale"]), rf["covariance"], rf["nu"])
+        pf = PointField([spec], averaging=rf["averaging"], k=rf["sub_points"])
+        value = pf.values(points.position[sel], points.domain[sel], rf["seed"])[0]
+        nominal = case["materials"][i][FIELD_STRENGTH[case["materials"][i]["type"]]]
+        s[sel] = value / nominal
+    points.state[STRENGTH] = s
+
+
 def build_problem(case: dict[str, Any]) -> Problem:
     """The :class:`~cmpm.problem.Problem` of a resolved case."""
     a = case["analysis"]
@@ -295,6 +316,7 @@ def build_problem(case: dict[str, Any]) -> Problem:
         mass=np.concatenate([p.mass for p in parts]),
         domain=np.concatenate([p.domain for p in parts]),
     )
+    _random_strength(case, points, materials)
     stages = []
     for k, (_, st) in enumerate(stage_tables(case)):
         stage = _build_stage(

@@ -201,6 +201,23 @@ ANALYTIC = table(
         ),
     }
 )
+#: a log-normal random field of one material's strength (cmpm.randomfield)
+RANDOM_FIELD = table(
+    {
+        "material": (text, _MISSING),
+        "mean": (number(0.0, lo_open=True), _MISSING),
+        "cov": (number(0.0, lo_open=True), _MISSING),
+        "scale": (array(number(0.0, lo_open=True), 2), _MISSING),
+        "covariance": (choice("exponential", "gaussian", "matern"), "exponential"),
+        "nu": (number(0.0, lo_open=True), 1.5),
+        "averaging": (choice("point", "domain"), "domain"),
+        "sub_points": (integer(1), 4),
+        "seed": (integer(0), 0),
+    }
+)
+#: the strength parameter a random field replaces, by material type
+FIELD_STRENGTH = {"tresca": "su", "mohr_coulomb": "c", "drucker_prager": "c",
+                  "von_mises": "sigma_y"}  # fmt: skip
 #: sections that may be absent altogether (the others get their defaults)
 STRENGTH_REDUCTION = table(
     {
@@ -219,6 +236,7 @@ TOP: dict[str, tuple[Check, Any]] = {
     "boundary": (None, []),  # type: ignore[dict-item]
     "loads": (None, []),  # type: ignore[dict-item]
     "stages": (None, []),  # type: ignore[dict-item]
+    "random_fields": (None, []),  # type: ignore[dict-item]
     "method": (METHOD, None),
     "solver": (SOLVER, None),
     "output": (OUTPUT, None),
@@ -334,6 +352,7 @@ _ARRAYS = {
     "boundary": (_boundary, 0),
     "loads": (_load, 0),
     "stages": (_stage, 0),
+    "random_fields": (lambda p, v: RANDOM_FIELD(p, v), 0),
 }
 
 

@@ -17,7 +17,14 @@ from ..kinematics import get_kinematics
 from ..points import MaterialPoints
 from .build import body_box, boundary_nodes, build_grid, settings
 from .checks import _MISSING, ConfigError, table_array
-from .schema import _ARRAYS, OPTIONAL_SECTIONS, TOP, _nonzero_sum, stage_tables
+from .schema import (
+    _ARRAYS,
+    FIELD_STRENGTH,
+    OPTIONAL_SECTIONS,
+    TOP,
+    _nonzero_sum,
+    stage_tables,
+)
 
 
 def resolve(raw: dict[str, Any]) -> dict[str, Any]:
@@ -113,7 +120,46 @@ def _size_limits(case: dict[str, Any]) -> None:
         )  # fmt: skip
 
 
+def _random_fields(case: dict[str, Any]) -> None:
+    """Each [[random_fields]] names a material of a type with a scalable strength, once;
+    the strength it replaces is positive; the material does not soften; gstools is
+    installed."""
+    by_name = {m["name"]: m for m in case["materials"]}
+    seen: set[str] = set()
+    for i, rf in enumerate(case["random_fields"]):
+        path = f"random_fields[{i}]"
+        name = rf["material"]
+        if name not in by_name:
+            raise ConfigError(f"{path}.material", name,
+                              f"is not a material{did_you_mean(name, by_name)}")  # fmt: skip
+        if name in seen:
+            raise ConfigError(f"{path}.material", name, "has a random field already")
+        seen.add(name)
+        m = by_name[name]
+        key = FIELD_STRENGTH.get(m["type"])
+        if key is None:
+            raise ConfigError(
+                f"{path}.material", name, f"is {m['type']}: a random strength needs one of "
+                f"{', '.join(FIELD_STRENGTH)}",
+            )  # fmt: skip
+        if not m.get(key, 0.0) > 0:
+            what = f"has {key} = {m.get(key)}: the field scales it, give it > 0"
+            raise ConfigError(f"{path}.material", name, what)
+        if m.get("softening") is not None:
+            raise ConfigError(f"{path}.material", name, "softens: its softening strains do "
+                              "not scale with a random strength")  # fmt: skip
+        if rf["sub_points"] > 16:
+            raise ConfigError(f"{path}.sub_points", rf["sub_points"], "must be 1..16")
+        try:
+            import gstools  # noqa: F401
+        except ImportError:
+            raise ConfigError(
+                path, "gstools", "needs gstools: pip install 'cmpm[random]'"
+            ) from None
+
+
 def _consistency(case: dict[str, Any]) -> None:
+    _random_fields(case)
     a, g = case["analysis"], case["grid"]
     if case["stages"]:
         for key in ("steps", "factors"):
