@@ -103,3 +103,10 @@ def test_the_wilson_interval():
     assert abs(lo - 0.2366) < 1e-4 and abs(hi - 0.7634) < 1e-4
     assert sw.wilson(0, 8)[0] == 0.0 and abs(sw.wilson(0, 8)[1] - 0.3244) < 1e-4
     assert all(math.isnan(x) for x in sw.wilson(0, 0))
+
+
+def test_the_example_sweeps_are_valid():
+    for path in sorted((ROOT / "examples").glob("*.sweep.toml")):
+        s = sw.load(path)
+        assert len(s.realisations) >= 100 and s.analysis == "fos"
+        assert main(["sweep", str(path), "--check"]) == 0

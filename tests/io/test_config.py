@@ -10,7 +10,8 @@ from cmpm.cli import main
 from cmpm.config import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
-EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
+EXAMPLES = sorted(p for p in (ROOT / "examples").glob("*.toml")
+                  if not p.name.endswith(".sweep.toml"))  # fmt: skip
 
 
 def _raw(name="column"):

@@ -459,14 +459,16 @@ def _cell(v: Any) -> Any:
 
 
 def _plot(rows: list[dict[str, Any]], out: Path) -> Path:
-    """Histogram and empirical CDF of F with P[F < 1] and its 95 % interval, and the
-    convergence of that probability with the number of realisations."""
+    """Histogram and empirical CDF of F with P[F < 1] and its 95 % interval, the
+    convergence of that probability with the number of realisations, and the weakest
+    realisation's field of strength with its mechanism."""
     from ..plots import _pyplot, save_figure
 
     plt = _pyplot()
     F = np.array([r["factor"] for r in rows if isinstance(r.get("factor"), float | int)
                   and math.isfinite(r["factor"])])  # fmt: skip
-    fig, (a, b, c) = plt.subplots(1, 3, figsize=(14, 4))
+    fig, axes = plt.subplots(2, 3, figsize=(14, 8))
+    (a, b, c), (d, e, f) = axes
     a.hist(F, bins=max(5, int(np.sqrt(F.size))), color="C0", alpha=0.8)
     a.axvline(1.0, color="C3", ls="--", label="F = 1")
     a.set_xlabel("factor of safety F")
@@ -493,5 +495,25 @@ def _plot(rows: list[dict[str, Any]], out: Path) -> Path:
     c.legend()
     for ax in (a, b, c):
         ax.grid(True, alpha=0.3)
+    # the weakest realisation: its field of strength and its mechanism
+    finite = [r for r in rows if isinstance(r.get("factor"), float | int)
+              and math.isfinite(r["factor"])]  # fmt: skip
+    weakest = min(finite, key=lambda r: r["factor"])
+    pts = out / f"r{weakest['index']:05d}" / "points.csv"
+    if pts.is_file():
+        t = np.genfromtxt(pts, delimiter=",", names=True)
+        for ax, col, label in ((d, "strength", "strength / material's"),
+                               (e, "eps_q", "equivalent plastic strain")):  # fmt: skip
+            sc = ax.scatter(t["x"], t["y"], c=t[col], s=3, cmap="viridis")
+            fig.colorbar(sc, ax=ax, label=label)
+            ax.set_aspect("equal")
+            ax.set_xlabel("x [m]")
+            ax.set_ylabel("y [m]")
+        d.set_title(f"weakest realisation r{weakest['index']:05d}: its strength")
+        e.set_title(f"its mechanism at F = {weakest['factor']:.4g}")
+    else:
+        d.set_visible(False)
+        e.set_visible(False)
+    f.set_visible(False)
     fig.tight_layout()
     return save_figure(fig, out / "sweep.png")
