@@ -487,6 +487,11 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     if args.paths:
         print(f"wrote {stress_paths(args.folder, args.out)}")
         return 0
+    if (args.folder / "sweep.csv").is_file():  # a sweep: F histogram, CDF, P[F < 1]
+        from .experiments.sweep import plot_folder
+
+        print(f"wrote {plot_folder(args.folder, args.out)}")
+        return 0
     path = run_plot(
         args.folder, args.field, args.along, args.step, args.history, args.out, args.at,
         args.map,

@@ -110,3 +110,20 @@ def test_the_example_sweeps_are_valid():
         s = sw.load(path)
         assert len(s.realisations) >= 100 and s.analysis == "fos"
         assert main(["sweep", str(path), "--check"]) == 0
+
+
+def test_cmpm_plot_draws_a_sweep_folder(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "out"
+    for i, f in enumerate([1.2, 0.9, 1.5]):
+        d = out / f"r{i:05d}"
+        d.mkdir(parents=True)
+        (d / "row.json").write_text(json.dumps({"index": i, "status": "complete",
+                                                "factor": f, "failed": f < 1}))  # fmt: skip
+    (out / "sweep.csv").write_text("index\n")
+    assert main(["plot", str(out)]) == 0
+    assert (out / "sweep.png").stat().st_size > 1000
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "sweep.csv").write_text("index\n")
+    assert main(["plot", str(empty)]) == 2

@@ -446,8 +446,27 @@ def write_results(sweep: Sweep, rows: list[dict[str, Any]], out: Path) -> list[s
     from ..plots import have_matplotlib
 
     if have_matplotlib() and fs:
-        files.append(_plot(ok, out).name)
+        files.append(_plot(ok, out, out / "sweep.png").name)
     return files
+
+
+def plot_folder(folder: Path, target: Path | None = None) -> Path:
+    """``cmpm plot`` of a sweep folder: sweep.png (or ``target``) from the rows of its
+    finished realisations."""
+    rows = []
+    for f in sorted(Path(folder).glob("r*/row.json")):
+        try:
+            row = json.loads(f.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        if isinstance(row, dict) and row.get("status") == "complete":
+            rows.append(row)
+    finite = [r for r in rows if isinstance(r.get("factor"), float | int)
+              and math.isfinite(r["factor"])]  # fmt: skip
+    if not finite:
+        raise CmpmInputError("folder", str(folder), "holds no finished realisation with a "
+                             "factor of safety (r#####/row.json)")  # fmt: skip
+    return _plot(rows, Path(folder), target or Path(folder) / "sweep.png")
 
 
 def _cell(v: Any) -> Any:
@@ -458,7 +477,7 @@ def _cell(v: Any) -> Any:
     return v
 
 
-def _plot(rows: list[dict[str, Any]], out: Path) -> Path:
+def _plot(rows: list[dict[str, Any]], out: Path, target: Path) -> Path:
     """Histogram and empirical CDF of F with P[F < 1] and its 95 % interval, the
     convergence of that probability with the number of realisations, and the weakest
     realisation's field of strength with its mechanism."""
@@ -516,4 +535,4 @@ def _plot(rows: list[dict[str, Any]], out: Path) -> Path:
         e.set_visible(False)
     f.set_visible(False)
     fig.tight_layout()
-    return save_figure(fig, out / "sweep.png")
+    return save_figure(fig, target)
