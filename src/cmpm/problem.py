@@ -86,6 +86,10 @@ class Stage:
         when the initial stress balances the loads).
     settings : method settings for this stage (default: the run's).
     name : a label for reports.
+    strength_reduction : the stage of a staged factor of safety
+        (:func:`cmpm.strength.factor_of_safety`): no loads; its steps ramp the strength
+        reduction from 1 to F after the earlier stages.  A plain run keeps F = 1 (its
+        steps only hold equilibrium).
     """
 
     n_steps: int = 1
@@ -99,6 +103,7 @@ class Stage:
     initial_stress: GeostaticStress | None = None
     settings: Settings | None = None
     name: str = ""
+    strength_reduction: bool = False
 
     def __post_init__(self) -> None:
         self.n_steps = require_int("steps", self.n_steps, 0 if self.initial_stress else 1)

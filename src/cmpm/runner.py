@@ -595,6 +595,11 @@ def run_case(
             "warning: [strength_reduction] is read by `cmpm fos`; `cmpm run` computes the "
             "case once at full strength"
         )
+    if any(st.get("type") == "strength_reduction" for st in case["stages"]):
+        log.warning(
+            "warning: the strength_reduction stage is used by `cmpm fos`; `cmpm run` keeps "
+            "F = 1 there (its steps only hold equilibrium)"
+        )
     problem, settings = preflight(case)
     try:
         if out.is_symlink() and not out.exists():

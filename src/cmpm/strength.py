@@ -9,6 +9,13 @@ has formed), or when its largest point displacement exceeds ``max_displacement``
 jump of the monitored displacement).  F is bracketed between a stable ``lo`` and a
 failing ``hi`` and bisected until hi − lo <= ``tolerance``; the factor of safety is the
 largest stable F (a lower estimate, within the tolerance).
+
+**After other stages.**  When the problem's last stage is a strength-reduction stage
+(``[[stages]] type = "strength_reduction"``), the earlier stages (an initial stress, a
+gravity loading, an excavation) run once at full strength; every trial then starts from
+their end state and ramps the reduction over the stage's n steps, F_i = 1 + (F − 1) i/n.
+A step without equilibrium is cut back by halving its strength increment (up to
+``max_cutbacks`` times); the displacement measured is the one during the reduction.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from .errors import CmpmInputError, SolverError
+from .grid.structured import PointsOutsideGridError
 from .materials.base import MaterialSet, as_material_set
 from .problem import Problem, Settings
 
@@ -98,18 +106,23 @@ def factor_of_safety(
     base = as_material_set(problem.materials)
     trials: list[Trial] = []
     results: dict[float, Any] = {}
+    staged = bool(problem.stages) and problem.all_stages[-1].strength_reduction
+    if staged:
+        start = run(replace(problem, stages=problem.stages[:-1]), settings)
+        reference = start.points.position
+    else:
+        reference = problem.points.position
 
     def attempt(F: float) -> bool:
         mats = MaterialSet([reduced(m, F) for m in base.materials])
         prob = replace(problem, material=mats)
         t0 = time.perf_counter()
         try:
-            res = run(prob, settings)
-        except SolverError as exc:
+            res = _ramp(problem, base, settings, start, F) if staged else run(prob, settings)
+        except (SolverError, PointsOutsideGridError) as exc:
             trial = Trial(F, False, math.inf, 0, time.perf_counter() - t0, str(exc))
         else:
-            d = float(np.max(np.linalg.norm(res.points.position - problem.points.position,
-                                            axis=1)))  # fmt: skip
+            d = float(np.max(np.linalg.norm(res.points.position - reference, axis=1)))
             its = sum(s.iterations for s in res.steps)
             ok = d <= max_displacement
             why = "" if ok else f"displacement {d:.4g} m > {max_displacement:g}"
@@ -134,3 +147,52 @@ def factor_of_safety(
         else:
             hi = mid
     return FactorOfSafety(lo, (lo, hi), trials, results.get(lo))
+
+
+def _ramp(problem: Problem, base: MaterialSet, settings: Settings, start: Any,
+          F: float) -> Any:  # fmt: skip
+    """The strength-reduction stage of one trial from the end state of the earlier stages:
+    its steps ramp the factor to F, a step without equilibrium is split in two halves of
+    its strength increment (``max_cutbacks`` times at most); returns a Result of the
+    stage's steps.  Raises SolverError when a step cannot be split further."""
+    from .solver.quasistatic import Result, steps
+
+    stage = problem.all_stages[-1]
+    chosen = stage.settings or settings
+    cuts = chosen.max_cutbacks
+    n = stage.n_steps
+    # the stage, long enough for every sub-step; each call of one step uses its own F
+    # and no cut-back of its own (the load increment it would halve is zero)
+    room = n * 2**cuts
+    long = replace(stage, n_steps=room, scale=np.ones(room),
+                   settings=replace(chosen, max_cutbacks=0))  # fmt: skip
+    stages = [*problem.stages[:-1], long]
+    inner = replace(settings, max_cutbacks=0)
+    out: list[Any] = []
+
+    def one(state: Any, f: float) -> Any:
+        mats = MaterialSet([reduced(m, f) for m in base.materials])
+        prob = replace(problem, material=mats, stages=stages)
+        gen = steps(prob, inner, state)
+        try:
+            res, new = next(gen)
+        finally:
+            gen.close()
+        out.append(res)
+        return new
+
+    def advance(state: Any, fa: float, fb: float, left: int) -> Any:
+        try:
+            return one(state, fb)
+        except (SolverError, PointsOutsideGridError):
+            if left == 0:
+                raise
+            mid = 0.5 * (fa + fb)
+            return advance(advance(state, fa, mid, left - 1), mid, fb, left - 1)
+
+    state, f_prev = start.state, 1.0
+    for i in range(1, n + 1):
+        f = 1.0 + (F - 1.0) * i / n
+        state = advance(state, f_prev, f, cuts)
+        f_prev = f
+    return Result(out, state.points, settings, state)

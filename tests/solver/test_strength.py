@@ -101,3 +101,57 @@ def test_the_case_section_sets_the_bracket_and_run_says_it_does_not_use_it(tmp_p
     with caplog.at_level(logging.WARNING):
         assert main(["run", str(case), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
     assert "cmpm fos" in caplog.text
+
+
+def test_a_strength_reduction_stage_after_the_loading_stage_finds_hills_factor():
+    """Stage 1 applies the pressure at full strength (elastic: 0.8 of the limit); the
+    strength-reduction stage then ramps F over its steps from that state: the same exact
+    factor 1.25, the displacement measured from the end of stage 1, and the loading stage
+    run once (not per trial)."""
+    from dataclasses import replace
+
+    from cmpm.problem import Stage
+    from cmpm.solver import quasistatic
+
+    su, a, b = 10.0, 0.5, 1.1
+    p = 0.8 * 2.0 * su * math.log(b / a)
+    one = _cylinder(p)
+    srm = Stage(n_steps=4, displacements=one.displacements, strength_reduction=True)
+    staged = replace(one, stages=[srm])
+    calls = []
+    orig = quasistatic.run
+
+    def counting(problem, *args, **kw):
+        calls.append(len(problem.all_stages))
+        return orig(problem, *args, **kw)
+
+    quasistatic.run = counting
+    try:
+        fos = factor_of_safety(staged, Settings("knon", locking="bbar", max_cutbacks=2),
+                               lo=1.0, hi=1.6, tolerance=0.01)  # fmt: skip
+    finally:
+        quasistatic.run = orig
+    assert calls == [1]  # the loading stage alone, once
+    assert abs(fos.factor - 1.25) < 0.03 and fos.bracket[1] - fos.bracket[0] <= 0.01
+    assert fos.result is not None and len(fos.result.steps) >= 4
+    assert all(s.stage == 1 for s in fos.result.steps)
+    stable = [t for t in fos.trials if t.converged]
+    assert stable and all(t.max_displacement < 0.05 for t in stable)
+
+
+def test_a_strength_reduction_stage_is_the_last_of_several():
+    from cmpm import config
+    from tests.io.test_config import _raw
+
+    raw = _raw("staged_column")
+    raw["stages"][-1]["type"] = "strength_reduction"
+    with pytest.raises(CmpmInputError, match="has no loads"):
+        config.resolve(raw)
+    raw["stages"][-1].pop("loads")
+    case = config.resolve(raw)  # a reduction stage after the K0 stage: accepted
+    assert config.build_problem(case).all_stages[-1].strength_reduction
+    raw = _raw("staged_column")
+    raw["stages"].insert(0, {**raw["stages"][-1], "type": "strength_reduction"})
+    raw["stages"][0].pop("loads")
+    with pytest.raises(CmpmInputError, match="must be the last stage"):
+        config.resolve(raw)

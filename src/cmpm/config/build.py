@@ -325,6 +325,7 @@ def build_problem(case: dict[str, Any]) -> Problem:
         )  # fmt: skip
         if case["stages"] and "solver" in st:
             stage.settings = settings(case, k)
+        stage.strength_reduction = st.get("type") == "strength_reduction"
         stages.append(stage)
     first = stages[0]
     return Problem(

@@ -325,6 +325,7 @@ def _stage(path: str, v: dict[str, Any]) -> dict[str, Any]:
     out = table(
         {
             "name": (text, None),
+            "type": (choice("load", "strength_reduction"), "load"),
             "steps": (integer(0), _MISSING),
             "factors": (array(number()), None),
             "initial_stress": (INITIAL_STRESS, None),
@@ -343,6 +344,15 @@ def _stage(path: str, v: dict[str, Any]) -> dict[str, Any]:
         )
     if "factors" in out and "initial_stress" not in out:
         _nonzero_sum(f"{path}.factors", out["factors"])
+    if out["type"] == "strength_reduction":
+        for key in ("loads", "initial_stress", "factors"):
+            if out.get(key):
+                raise ConfigError(
+                    f"{path}.{key}", "(given)", "a strength_reduction stage has no loads, "
+                    "factors or initial stress: its steps ramp the strength reduction",
+                )  # fmt: skip
+        if out["steps"] < 1:
+            raise ConfigError(f"{path}.steps", out["steps"], "must be >= 1 (the ramp of F)")
     return out
 
 

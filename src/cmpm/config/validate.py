@@ -158,8 +158,22 @@ def _random_fields(case: dict[str, Any]) -> None:
             ) from None
 
 
+def _reduction_stage(case: dict[str, Any]) -> None:
+    """A strength_reduction stage is the last of two or more stages."""
+    st = case["stages"]
+    for i, s in enumerate(st):
+        if s["type"] != "strength_reduction":
+            continue
+        if i != len(st) - 1:
+            raise ConfigError(f"stages[{i}].type", s["type"], "must be the last stage")
+        if i == 0:
+            raise ConfigError(f"stages[{i}].type", s["type"], "needs earlier stages to "
+                              "start from (else use [strength_reduction] alone)")  # fmt: skip
+
+
 def _consistency(case: dict[str, Any]) -> None:
     _random_fields(case)
+    _reduction_stage(case)
     a, g = case["analysis"], case["grid"]
     if case["stages"]:
         for key in ("steps", "factors"):

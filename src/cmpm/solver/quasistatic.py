@@ -17,7 +17,7 @@ incremental right-hand side (González Acosta et al. 2017), for linear elasticit
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -186,7 +186,7 @@ def finish_stage(state: RunState) -> RunState:
 
 def steps(
     problem: Problem, settings: Settings | None = None, state: RunState | None = None
-) -> Iterator[tuple[StepResult, RunState]]:
+) -> Generator[tuple[StepResult, RunState], None, None]:
     """Run the stages and steps of ``problem`` one step at a time (from ``state`` when
     resuming).
 
