@@ -10,14 +10,23 @@ The realisation is `examples/slope_random.toml` on a coarser grid, analysis "run
 gravity steps; its random field generated per realisation).  The sequential loop calls
 `cmpm.experiments.sweep.run_one` in this process (after one warm-up realisation, so
 numba's compiled kernels are loaded); the Dask runs include starting the cluster.
-Overhead per realisation = (1-worker time − sequential time) / n.  No timing is asserted
-anywhere; the table is for the notes.
+The Dask runs are timed on a started cluster whose workers have each run one
+realisation (start-up, imports and compiled kernels: the "start" column, paid once per
+sweep).  Dask workers run single-threaded (numba, MKL, OpenMP: one thread each), so the
+overhead per realisation, (1-worker time − sequential time) / n, is taken against the
+sequential loop run single-threaded as well (a subprocess with one thread each); the
+default-threads loop is shown too.  No timing is asserted anywhere; the table is for the
+notes.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -45,39 +54,58 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--n", type=int, default=16, help="realisations")
     p.add_argument("--cells", type=int, nargs=2, default=[20, 8], help="grid cells")
+    p.add_argument("--sequential", type=Path, help=argparse.SUPPRESS)
     args = p.parse_args()
     from cmpm.experiments import sweep as sw
 
+    if args.sequential:  # the loop alone (in a subprocess with one thread each)
+        s = sw.load(args.sequential)
+        sw.run_one(s, s.realisations[0], args.sequential.parent / "warm1")
+        t0 = time.perf_counter()
+        for r in s.realisations:
+            sw.run_one(s, r, args.sequential.parent / "seq1")
+        print(json.dumps({"seconds": time.perf_counter() - t0}))
+        return
     tmp = Path(tempfile.mkdtemp(prefix="cmpm-sweep-bench-"))
     try:
-        s = sw.load(_sweep_files(tmp, args.n, tuple(args.cells)))
+        path = _sweep_files(tmp, args.n, tuple(args.cells))
+        s = sw.load(path)
         sw.run_one(s, s.realisations[0], tmp / "warm")  # compiled kernels loaded
         t0 = time.perf_counter()
         rows = [sw.run_one(s, r, tmp / "seq") for r in s.realisations]
-        seq = time.perf_counter() - t0
+        many = time.perf_counter() - t0
+        one_thread = {k: "1" for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                                       "NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS")}  # fmt: skip
+        out = subprocess.run([sys.executable, __file__, "--sequential", str(path)],
+                             capture_output=True, text=True, check=True,
+                             env={**os.environ, **one_thread})  # fmt: skip
+        seq = json.loads(out.stdout.strip().splitlines()[-1])["seconds"]
         per = seq / args.n
-        print(f"{args.n} realisations of {per:.2f} s each (sequential, one process)")
-        print(f"{'mode':>12} {'seconds':>8} {'speed-up':>8} {'overhead/realisation':>21} "
-              f"{'worker MB':>9}")  # fmt: skip
-        print(f"{'sequential':>12} {seq:>8.2f} {1.0:>8.2f} {'':>21} {'':>9}")
+        print(f"{args.n} realisations of {per:.2f} s each (sequential, one thread)")
+        print(f"{'mode':>14} {'seconds':>8} {'speed-up':>8} {'overhead/realisation':>21} "
+              f"{'start s':>8} {'worker MB':>9}")  # fmt: skip
+        print(f"{'seq, threads':>14} {many:>8.2f} {seq / many:>8.2f}")
+        print(f"{'seq, 1 thread':>14} {seq:>8.2f} {1.0:>8.2f}")
         for w in (1, 2):
-            out = tmp / f"w{w}"
             t0 = time.perf_counter()
-            got = sw.run_sweep(s, out, workers=w)
-            dt = time.perf_counter() - t0
-            assert [r["index"] for r in got] == [r["index"] for r in rows]
-            client, cluster = sw._client(None, w, w)  # memory of a worker after a task
-            try:
-                client.submit(sw.run_one, s, s.realisations[0], tmp / "mem", pure=False).result()
+            client, cluster = sw._client(None, w, w)
+            try:  # start-up: the cluster, then one realisation per worker (imports, kernels)
+                warm = [client.submit(sw.run_one, s, s.realisations[0], tmp / f"warm{w}{k}",
+                                      pure=False, workers=[a]) for k, a in
+                        enumerate(client.scheduler_info()["workers"])]  # fmt: skip
+                client.gather(warm)
+                start = time.perf_counter() - t0
+                t0 = time.perf_counter()
+                got = sw.run_sweep(s, tmp / f"w{w}", scheduler=cluster.scheduler_address)
+                dt = time.perf_counter() - t0
                 mb = max(client.run(_worker_rss).values())
             finally:
                 client.close()
                 cluster.close()
+            assert [r["index"] for r in got] == [r["index"] for r in rows]
             over = (dt - seq) / args.n if w == 1 else float("nan")
-            print(f"{f'dask {w} worker':>12} {dt:>8.2f} {seq / dt:>8.2f} "
-                  f"{over:>15.3f} s ({100 * over / per:>3.0f} %) {mb:>9.0f}"
-                  if w == 1 else
-                  f"{f'dask {w} workers':>12} {dt:>8.2f} {seq / dt:>8.2f} {'':>21} {mb:>9.0f}",
+            print(f"{f'dask {w} worker' + ('s' if w > 1 else ''):>14} {dt:>8.2f} {seq / dt:>8.2f} "
+                  f"{over:>9.3f} s ({100 * over / per:>4.0f} %) {start:>8.1f} {mb:>9.0f}",
                   flush=True)  # fmt: skip
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
