@@ -127,3 +127,15 @@ def test_cmpm_plot_draws_a_sweep_folder(tmp_path, capsys):
     empty.mkdir()
     (empty / "sweep.csv").write_text("index\n")
     assert main(["plot", str(empty)]) == 2
+
+
+def test_a_failing_realisation_is_recorded_and_the_sweep_goes_on(tmp_path):
+    text = ('[sweep]\ncase = "small.toml"\nanalysis = "run"\n[[sweep.parameters]]\n'
+            'key = "materials[0].su"\nvalues = [20.0, -1.0, 30.0]\n')  # fmt: skip
+    s = sw.load(_files(tmp_path, text))  # the first and last are valid: accepted
+    rows = sw.run_sweep(s, tmp_path / "out", workers=1)
+    assert [r["status"] for r in rows] == ["complete", "failed", "complete"]
+    assert "su" in rows[1]["message"] and rows[1]["materials[0].su"] == -1.0
+    sw.write_results(s, rows, tmp_path / "out")
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["complete"] == 2 and summary["failed_runs"] == 1

@@ -50,6 +50,7 @@ import numpy as np
 
 from .. import config
 from ..errors import CmpmInputError, SolverError, did_you_mean
+from ..grid.structured import PointsOutsideGridError
 from ..io import write_atomic, write_csv, write_json
 
 ANALYSES = ("fos", "run")
@@ -280,8 +281,10 @@ def run_one(sweep: Sweep, r: Realisation, out: Path) -> dict[str, Any]:
         write_atomic(folder / "case.toml", config.dumps(case))
         row.update(_analyse(sweep, case, folder))
         row["status"], row["message"] = "complete", ""
-    except (CmpmInputError, SolverError, ValueError, ArithmeticError, MemoryError) as exc:
-        row.update(status="failed", message=str(exc)[:500])
+    except Exception as exc:  # any failure is this realisation's: recorded, the sweep goes on
+        what = str(exc) if isinstance(exc, CmpmInputError | SolverError) else (
+            f"{type(exc).__name__}: {exc}")  # fmt: skip
+        row.update(status="failed", message=what[:500])
     row["seconds"] = time.perf_counter() - t0
     write_json(folder / "row.json", row)
     return row
@@ -316,7 +319,7 @@ def _analyse(sweep: Sweep, case: dict[str, Any], folder: Path) -> dict[str, Any]
 
     try:
         res = run(problem, settings)
-    except SolverError as exc:
+    except (SolverError, PointsOutsideGridError) as exc:  # no equilibrium, or run out
         return {"factor": math.nan, "failed": True, "note": str(exc)[:300]}
     d = float(np.max(np.linalg.norm(res.points.position - problem.points.position, axis=1)))
     _write_points(folder, res.points, problem)
@@ -423,8 +426,10 @@ def write_results(sweep: Sweep, rows: list[dict[str, Any]], out: Path) -> list[s
         pass
     else:
         sink = pa.BufferOutputStream()
-        pq.write_table(pa.table({k: pa.array(c) for k, c in zip(keys, cols, strict=True)}),
-                       sink, compression="zstd")  # fmt: skip
+        # missing values as nulls (the CSV leaves them empty)
+        table = {k: pa.array([int(v) if isinstance(v, bool) else v
+                              for v in (r.get(k) for r in rows)]) for k in keys}  # fmt: skip
+        pq.write_table(pa.table(table), sink, compression="zstd")
         write_atomic(out / "sweep.parquet", memoryview(sink.getvalue()))
         files.append("sweep.parquet")
     ok = [r for r in rows if r.get("status") == "complete"]
