@@ -231,6 +231,12 @@ def test_examples_are_copied_out_of_the_installed_package(tmp_path, capsys):
     assert names == sorted(p.name for p in repo.glob("*.toml")) and len(names) >= 9
     for n in names:
         assert (target / n).read_text() == (repo / n).read_text()
+        if n.endswith(".sweep.toml"):  # a sweep file: valid with its case beside it
+            pytest.importorskip("distributed")
+            from cmpm.experiments import sweep
+
+            sweep.load(target / n)
+            continue
         config.load(target / n)  # each is a valid case as shipped
     capsys.readouterr()
     assert main(["examples", str(target)]) == 2  # never over a user's edited copies
