@@ -84,6 +84,7 @@ def main() -> None:
         print(f"{args.n} realisations of {per:.2f} s each (sequential, one thread)")
         print(f"{'mode':>14} {'seconds':>8} {'speed-up':>8} {'overhead/realisation':>21} "
               f"{'start s':>8} {'worker MB':>9}")  # fmt: skip
+        notes: list[str] = []
         print(f"{'seq, threads':>14} {many:>8.2f} {seq / many:>8.2f}")
         print(f"{'seq, 1 thread':>14} {seq:>8.2f} {1.0:>8.2f}")
         for w in (1, 2):
@@ -104,9 +105,19 @@ def main() -> None:
                 cluster.close()
             assert [r["index"] for r in got] == [r["index"] for r in rows]
             over = (dt - seq) / args.n if w == 1 else float("nan")
+            if w == 1:  # Dask's own share: the wall time beyond the realisations' own
+                inside = sum(r["seconds"] for r in got)
+                alone = sum(json.loads((tmp / "seq1" / r.folder / "row.json").read_text())
+                            ["seconds"] for r in s.realisations)  # fmt: skip
+                notes.append(f"one worker: Dask's own overhead {(dt - inside) / args.n:.3f} s "
+                             f"per realisation ({100 * (dt - inside) / inside:.1f} %); the "
+                             f"realisations themselves take {inside:.2f} s in the worker "
+                             f"against {alone:.2f} s in a single-threaded process")  # fmt: skip
             print(f"{f'dask {w} worker' + ('s' if w > 1 else ''):>14} {dt:>8.2f} {seq / dt:>8.2f} "
                   f"{over:>9.3f} s ({100 * over / per:>4.0f} %) {start:>8.1f} {mb:>9.0f}",
                   flush=True)  # fmt: skip
+        for line in notes:
+            print(line)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
