@@ -139,3 +139,19 @@ def test_a_failing_realisation_is_recorded_and_the_sweep_goes_on(tmp_path):
     sw.write_results(s, rows, tmp_path / "out")
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["complete"] == 2 and summary["failed_runs"] == 1
+
+
+def test_local_workers_keep_single_threaded_blas_but_not_dasks_malloc_trim():
+    """Dask's default MALLOC_TRIM_THRESHOLD_=65536 made the realisations ~40 % slower
+    (freed numpy buffers handed back to the system each time): the sweep's workers run
+    without it, single-threaded."""
+    import os
+
+    client, cluster = sw._client(None, 1, 1)
+    try:
+        env = list(client.run(lambda: (os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+                                       os.environ.get("OMP_NUM_THREADS"))).values())  # fmt: skip
+    finally:
+        client.close()
+        cluster.close()
+    assert env == [(None, "1")]

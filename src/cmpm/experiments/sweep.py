@@ -393,6 +393,14 @@ def _client(scheduler: str | None, workers: int | None, n: int) -> tuple[Any, An
         return Client(scheduler), None
     w = workers or os.cpu_count() or 1
     quiet = logging.getLogger("cmpm").getEffectiveLevel() > logging.DEBUG
+    import dask
+
+    # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536, which makes glibc hand
+    # every freed numpy buffer back to the system: measured 40 % slower realisations
+    # (benchmarks/sweep_timing.py).  Keep its single-threaded BLAS/OpenMP, drop the trim.
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    dask.config.set({"distributed.nanny.pre-spawn-environ": env})
     cluster = LocalCluster(n_workers=max(1, min(w, n)), threads_per_worker=1,
                            processes=True, dashboard_address=None,
                            silence_logs=logging.ERROR if quiet else logging.INFO)  # fmt: skip
