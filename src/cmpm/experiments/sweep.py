@@ -400,10 +400,10 @@ def _client(scheduler: str | None, workers: int | None, n: int) -> tuple[Any, An
     # (benchmarks/sweep_timing.py).  Keep its single-threaded BLAS/OpenMP, drop the trim.
     env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
     env.pop("MALLOC_TRIM_THRESHOLD_", None)
-    dask.config.set({"distributed.nanny.pre-spawn-environ": env})
-    cluster = LocalCluster(n_workers=max(1, min(w, n)), threads_per_worker=1,
-                           processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR if quiet else logging.INFO)  # fmt: skip
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):  # this cluster only
+        cluster = LocalCluster(n_workers=max(1, min(w, n)), threads_per_worker=1,
+                               processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR if quiet else logging.INFO)  # fmt: skip
     return Client(cluster), cluster
 
 
