@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit, prange  # type: ignore[import-not-found]
 
 from ._types import FloatArray
+from .materials.mohr_coulomb import CUTOFF_SETS
 
 #: slots of the parameter vector: peak c, φ, ψ [rad]; residual c, φ, ψ and the κ where
 #: softening starts and ends (softening = 1 when present); the tension cut-off σ_t
@@ -30,11 +31,10 @@ MOHR_COULOMB, DRUCKER_PRAGER = 0, 1
 _SQ23 = np.sqrt(2.0 / 3.0)
 _SQ2 = np.sqrt(2.0)
 _S = np.array([1.0, 1.0, 1.0, 1.0 / np.sqrt(2.0)])
-#: the active sets of the cut-off return, in the order of ``CUTOFF_SETS``, then (3, 4, 5)
-_SETS = np.array(
-    [[0, -1, -1], [3, -1, -1], [0, 1, -1], [0, 2, -1], [0, 3, -1], [3, 4, -1], [0, 2, 3],
-     [0, 3, 4], [3, 4, 5]], dtype=np.int64,
-)  # fmt: skip
+#: the active sets of the cut-off return: ``CUTOFF_SETS`` in order, then (3, 4, 5), padded
+#: with -1 to three planes
+_SETS = np.array([(*p, *(-1,) * (3 - len(p))) for p in (*CUTOFF_SETS, (3, 4, 5))],
+                 dtype=np.int64)  # fmt: skip
 
 
 # Scratch layout (allocated once per chunk of points, indexed by these slots so the

@@ -427,7 +427,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
     reference = args.reference if args.reference is not None else (1.4 if bundled else None)
     tolerance = None
     if args.quick:
-        raw = {k: v for k, v in case.items() if v is not None}
+        raw = config.editable(case)
         raw["grid"]["cells"] = [max(1, c // 2) for c in raw["grid"]["cells"]]
         case = config.resolve(raw)
         tolerance = 0.05

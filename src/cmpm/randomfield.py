@@ -31,7 +31,7 @@ optional extra: ``pip install 'cmpm[random]'``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -200,7 +200,6 @@ class PointField:
     averaging: str = "point"
     k: int = 4
     modes: int = 1000
-    names: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if self.averaging not in AVERAGING:

@@ -114,11 +114,13 @@ def factor_of_safety(
         reference = problem.points.position
 
     def attempt(F: float) -> bool:
-        mats = MaterialSet([reduced(m, F) for m in base.materials])
-        prob = replace(problem, material=mats)
         t0 = time.perf_counter()
         try:
-            res = _ramp(problem, base, settings, start, F) if staged else run(prob, settings)
+            if staged:
+                res = _ramp(problem, base, settings, start, F)
+            else:
+                mats = MaterialSet([reduced(m, F) for m in base.materials])
+                res = run(replace(problem, material=mats), settings)
         except (SolverError, PointsOutsideGridError) as exc:
             trial = Trial(F, False, math.inf, 0, time.perf_counter() - t0, str(exc))
         else:

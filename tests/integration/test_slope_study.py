@@ -15,8 +15,7 @@ from tests.io.test_config import ROOT
 
 
 def _coarse_case():
-    raw = {k: v for k, v in config.load(ROOT / "examples" / "slope_griffiths_lane.toml").items()
-           if v is not None}  # fmt: skip
+    raw = config.editable(config.load(ROOT / "examples" / "slope_griffiths_lane.toml"))
     raw["grid"]["cells"] = [20, 8]
     return config.resolve(raw)
 

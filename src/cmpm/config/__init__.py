@@ -13,7 +13,7 @@ in; it is written next to the results.
 from .build import body_box, boundary_nodes, build_grid, build_problem, settings, surface_points
 from .checks import ConfigError
 from .schema import COMPONENTS, MATERIAL_BASE, SIDES, STRENGTH_REDUCTION, stage_tables
-from .validate import estimate_memory, load, loads, resolve
+from .validate import editable, estimate_memory, load, loads, resolve
 from .writer import dumps
 
 __all__ = [
@@ -27,6 +27,7 @@ __all__ = [
     "build_grid",
     "build_problem",
     "dumps",
+    "editable",
     "estimate_memory",
     "load",
     "loads",

@@ -4,6 +4,7 @@ cross-checks between sections (all before any computation or output).
 
 from __future__ import annotations
 
+import copy
 import math
 import tomllib
 from pathlib import Path
@@ -56,6 +57,12 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
     _consistency(case)
     _method_consistency(case)
     return case
+
+
+def editable(case: dict[str, Any]) -> dict[str, Any]:
+    """A deep copy of a resolved case that :func:`resolve` takes again after edits (the
+    optional sections it left absent, None, are dropped)."""
+    return {k: copy.deepcopy(v) for k, v in case.items() if v is not None}
 
 
 def _pad_grid(case: dict[str, Any]) -> None:

@@ -24,7 +24,6 @@ silently.  The run time and Newton iterations of each bisection are reported.
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from collections.abc import Callable
@@ -84,7 +83,7 @@ class SlopeOutcome:
 
 
 def _method_case(case: dict[str, Any], m: Method) -> dict[str, Any]:
-    raw = {k: v for k, v in copy.deepcopy(case).items() if v is not None}
+    raw = config.editable(case)
     raw["method"].update(
         stiffness=m.stiffness, basis=m.basis, recovery=m.recovery,
         integration=m.integration, locking=m.locking,

@@ -32,7 +32,6 @@ failure P[F < 1] with its 95 % Wilson interval in ``summary.json``.
 
 from __future__ import annotations
 
-import copy
 import itertools
 import json
 import logging
@@ -126,10 +125,6 @@ def set_key(case: dict[str, Any], key: str, value: float) -> None:
             seq[idx] = value
         else:
             node = seq[idx]
-
-
-def _raw(case: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in copy.deepcopy(case).items() if v is not None}
 
 
 def load(path: str | Path) -> Sweep:
@@ -250,7 +245,7 @@ def _parameters(params: Any, base: dict[str, Any], seed: int) -> list[dict[str, 
 
 def case_of(sweep: Sweep, r: Realisation) -> dict[str, Any]:
     """The resolved case of realisation ``r``."""
-    raw = _raw(sweep.case)
+    raw = config.editable(sweep.case)
     if r.seed is not None:
         for rf in raw["random_fields"]:
             rf["seed"] = r.seed
@@ -442,8 +437,7 @@ def write_results(sweep: Sweep, rows: list[dict[str, Any]], out: Path) -> list[s
         files.append("sweep.parquet")
     ok = [r for r in rows if r.get("status") == "complete"]
     k = sum(1 for r in ok if r.get("failed"))
-    fs = [r["factor"] for r in ok if isinstance(r.get("factor"), float | int)
-          and math.isfinite(r["factor"])]  # fmt: skip
+    fs = [r["factor"] for r in with_factor(ok)]
     summary = {
         "realisations": len(sweep.realisations),
         "run": len(rows),
@@ -475,12 +469,16 @@ def plot_folder(folder: Path, target: Path | None = None) -> Path:
             continue
         if isinstance(row, dict) and row.get("status") == "complete":
             rows.append(row)
-    finite = [r for r in rows if isinstance(r.get("factor"), float | int)
-              and math.isfinite(r["factor"])]  # fmt: skip
-    if not finite:
+    if not with_factor(rows):
         raise CmpmInputError("folder", str(folder), "holds no finished realisation with a "
                              "factor of safety (r#####/row.json)")  # fmt: skip
     return _plot(rows, Path(folder), target or Path(folder) / "sweep.png")
+
+
+def with_factor(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows holding a finite factor of safety."""
+    return [r for r in rows if isinstance(r.get("factor"), float | int)
+            and not isinstance(r["factor"], bool) and math.isfinite(r["factor"])]  # fmt: skip
 
 
 def _cell(v: Any) -> Any:
@@ -498,8 +496,8 @@ def _plot(rows: list[dict[str, Any]], out: Path, target: Path) -> Path:
     from ..plots import _pyplot, save_figure
 
     plt = _pyplot()
-    F = np.array([r["factor"] for r in rows if isinstance(r.get("factor"), float | int)
-                  and math.isfinite(r["factor"])])  # fmt: skip
+    finite = with_factor(rows)
+    F = np.array([r["factor"] for r in finite])
     fig, axes = plt.subplots(2, 3, figsize=(14, 8))
     (a, b, c), (d, e, f) = axes
     a.hist(F, bins=max(5, int(np.sqrt(F.size))), color="C0", alpha=0.8)
@@ -515,8 +513,7 @@ def _plot(rows: list[dict[str, Any]], out: Path, target: Path) -> Path:
     b.set_title(f"P[F < 1] = {k / F.size:.3g} (95 %: {lo:.3g}–{hi:.3g})")
     b.set_xlabel("factor of safety F")
     b.set_ylabel("empirical CDF")
-    order = np.array([r["index"] for r in rows if isinstance(r.get("factor"), float | int)
-                      and math.isfinite(r["factor"])])  # fmt: skip
+    order = np.array([r["index"] for r in finite])
     fails = (F[np.argsort(order)] < 1.0).astype(float)
     n = np.arange(1, fails.size + 1)
     pf = np.cumsum(fails) / n
@@ -529,8 +526,6 @@ def _plot(rows: list[dict[str, Any]], out: Path, target: Path) -> Path:
     for ax in (a, b, c):
         ax.grid(True, alpha=0.3)
     # the weakest realisation: its field of strength and its mechanism
-    finite = [r for r in rows if isinstance(r.get("factor"), float | int)
-              and math.isfinite(r["factor"])]  # fmt: skip
     weakest = min(finite, key=lambda r: r["factor"])
     pts = out / f"r{weakest['index']:05d}" / "points.csv"
     if pts.is_file():
