@@ -14,6 +14,7 @@ them.  Two assembly paths give the same matrix (tested):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -406,3 +407,61 @@ def petrov_galerkin_stiffness(
     ).tocsr()
     K.sum_duplicates()
     return K
+
+
+def block_stiffness(
+    test: Interactions,
+    trial: Interactions,
+    blocks: Callable[[IntArray], FloatArray],
+    n_dofs: int,
+    grid: StructuredGrid | None = None,
+) -> sp.csr_matrix:
+    """K = Σ_p K_p from point blocks K_p (2k × 2k*) that ``blocks(p)`` returns for an index
+    array p of points, shape (len(p), 2k, 2k*) — rows in the DOF order of ``test``, columns
+    of ``trial`` (:meth:`Interactions.dofs`).
+
+    Whatever operator formed the blocks (the finite-strain G ᵀ a G*), the scatter is the
+    one of :func:`stiffness`: per cell into the grid's pattern when test and trial are the
+    same cell-node table, else COO triplets in chunks of points.
+    """
+    n = test.n_points
+    m, ms = 2 * test.node.shape[1], 2 * trial.node.shape[1]
+    chunk = max(1, (_CHUNK * 64) // (m * ms))
+    if grid is not None and trial is test and test.cell_nodes and n > 0:
+        order = np.argsort(test.cell, kind="stable")
+        cell_sorted = test.cell[order]
+        starts = np.flatnonzero(np.r_[True, cell_sorted[1:] != cell_sorted[:-1]])
+        cells = cell_sorted[starts]
+        bounds = np.append(starts, order.size)
+        Kc = np.empty((cells.size, m * m))
+        i = 0
+        while i < cells.size:  # chunks end on cell boundaries: each cell summed in one piece
+            j = int(np.searchsorted(bounds, bounds[i] + chunk, side="right")) - 1
+            j = min(max(j, i + 1), cells.size)
+            p = order[bounds[i] : bounds[j]]
+            Ke = blocks(p).reshape(p.size, -1)
+            Kc[i:j] = np.add.reduceat(Ke, bounds[i:j] - bounds[i], axis=0)
+            i = j
+        return assemble_cell_blocks(grid, cells, Kc)
+    data, rows, cols = [], [], []
+    for a in range(0, n, chunk):
+        p = np.arange(a, min(a + chunk, n))
+        Ke = blocks(p)
+        rd, cd = _dofs(test, p), _dofs(trial, p)
+        nz = Ke != 0.0  # padded slots carry zeros
+        data.append(Ke[nz])
+        rows.append(np.broadcast_to(rd[:, :, None], Ke.shape)[nz])
+        cols.append(np.broadcast_to(cd[:, None, :], Ke.shape)[nz])
+    if not data:
+        return sp.csr_matrix((n_dofs, n_dofs))
+    K = sp.coo_matrix(
+        (np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(n_dofs, n_dofs),
+    ).tocsr()
+    K.sum_duplicates()
+    return K
+
+
+def _dofs(inter: Interactions, p: IntArray) -> IntArray:
+    """(len(p), 2k) global DOFs of points p in B-column order."""
+    return (2 * inter.node[p, :, None] + np.array([0, 1])).reshape(p.size, -1)

@@ -21,6 +21,7 @@ SOLUTIONS = ("newton", "paper")
 TANGENTS = ("consistent", "elastic")
 REFRESH = ("iteration", "step")
 LOCKING = ("none", "bbar")
+STRAINS = ("small", "finite")
 #: recoveries that can be the strain operator of a Newton step (interaction recoveries)
 STRAIN_OPERATORS = ("standard", "cmpm")
 RHS_FORMS = ("incremental", "equilibrium")
@@ -246,6 +247,9 @@ class Settings:
     max_cutbacks : times a step's increment may be halved before the run fails
     locking : ``none`` or ``bbar`` (Newton, standard basis: the volumetric strain averaged
         over each cell, against the locking of Q4 under isochoric flow; ``cmpm.locking``)
+    strain : ``small`` (incremental small strain, the default) or ``finite`` (updated
+        Lagrangian with the deformation gradient, Hencky elasticity and the
+        exponential-map return; Newton only, docs/finite-strain.md)
     """
 
     stiffness: str = "kconst"
@@ -266,6 +270,7 @@ class Settings:
     line_search: bool = True
     max_cutbacks: int = 5
     locking: str = "none"
+    strain: str = "small"
 
     def __post_init__(self) -> None:
         for name, allowed in (
@@ -319,6 +324,18 @@ class Settings:
                     "derivative of its internal force (Newton stagnates); use integration = "
                     "'mp', or the paper solution mode",
                 )
+        if self.strain not in STRAINS:
+            raise CmpmInputError("strain", self.strain, f"one of {STRAINS}")
+        if self.strain == "finite":
+            for key, value, ok, why in (
+                ("solution", self.solution, "newton", "the paper's one-solve step is linear"),
+                ("locking", self.locking, "none", "B-bar is small-strain (no F-bar yet)"),
+                ("volume_update", self.volume_update, "det_f", "volumes follow V = det F V0"),
+            ):
+                if value != ok:
+                    raise CmpmInputError(
+                        "strain", "finite", f"needs {key} = {ok!r}, not {value!r}: {why}"
+                    )
         if self.volume_update not in VOLUME_UPDATES:
             raise CmpmInputError("volume_update", self.volume_update, f"one of {VOLUME_UPDATES}")
         if self.rhs not in RHS_FORMS:

@@ -54,17 +54,44 @@ def test_linear_reproduction_in_the_interior(name, rng):
     assert np.allclose(grad, np.eye(2)[None], atol=1e-10)
 
 
-@pytest.mark.parametrize("name", ["gimp", "bspline"])
+def _next_to_the_boundary(name, rng, basis=None):
+    g = _grid()
+    x = np.column_stack([np.full(50, 0.1), rng.uniform(0.1, 3.9, 50)])
+    x[:25] = x[:25, ::-1] * [1.0, 0.5]  # and next to the bottom edge
+    dom = np.zeros((50, 2, 2))
+    dom[:, 0, 0], dom[:, 1, 1] = 0.3, 0.2
+    b = basis or get_basis(name)
+    loc = g.locate(x)
+    return g, x, b.interactions(g, x, loc.cell, loc.local, dom)
+
+
+@pytest.mark.parametrize("name", ["gimp", "bspline-renormalise"])
 @pytest.mark.xfail(
     strict=True, reason="renormalised at the grid boundary: PU kept, linear reproduction lost"
 )
-def test_linear_reproduction_fails_next_to_the_boundary(name, rng):
-    g = _grid()
-    x = np.column_stack([np.full(50, 0.1), rng.uniform(0.1, 3.9, 50)])
-    dom = np.zeros((50, 2, 2))
-    dom[:, 0, 0], dom[:, 1, 1] = 0.3, 0.2
-    it = _inter(name, g, x, dom)
+def test_linear_reproduction_fails_next_to_a_renormalised_boundary(name, rng):
+    from cmpm.basis.bspline import BSpline
+
+    basis = BSpline(boundary="renormalise") if name.startswith("bspline") else None
+    g, x, it = _next_to_the_boundary(name, rng, basis)
     assert np.allclose(np.einsum("pk,pkc->pc", it.N, g.nodes[it.node]), x, atol=1e-10)
+
+
+def test_bspline_extrapolated_at_the_boundary_reproduces_linear_fields_up_to_it(rng):
+    """The ghost spline folded into the two edge nodes by linear extrapolation: partition of
+    unity, linear reproduction of values and gradients, non-negative functions."""
+    g, x, it = _next_to_the_boundary("bspline", rng)
+    xn = g.nodes[it.node]
+    assert np.allclose(it.N.sum(axis=1), 1.0, atol=1e-14) and it.N.min() >= 0.0
+    assert np.allclose(np.einsum("pk,pkc->pc", it.N, xn), x, atol=1e-13)
+    assert np.allclose(np.einsum("pkc,pkd->pcd", xn, it.dN), np.eye(2)[None], atol=1e-12)
+
+
+def test_bspline_boundary_choice_is_checked():
+    from cmpm.basis.bspline import BSpline
+
+    with pytest.raises(CmpmInputError, match="bspline boundary"):
+        BSpline(boundary="mirror")
 
 
 def test_cpdi_reproduces_linear_fields_everywhere_even_deformed(rng):

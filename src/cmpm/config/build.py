@@ -49,6 +49,7 @@ def settings(case: dict[str, Any], stage: int | None = None) -> Settings:
         integration=m["integration"],
         tolerance=solver["tolerance"],
         solution=solver["mode"],
+        strain=case["analysis"]["strain"],
         **{k: solver[k] for k in NEWTON_KEYS},
     )
 

@@ -39,6 +39,7 @@ COMPONENTS = ("x", "y")
 ANALYSIS = table(
     {
         "kinematics": (registered(KINEMATICS), "plane_strain"),
+        "strain": (choice("small", "finite"), "small"),
         "steps": (integer(1), None),
         "factors": (array(number()), None),
         "title": (text, None),

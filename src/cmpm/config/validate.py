@@ -334,6 +334,7 @@ _SETTING_KEYS = {
     "recovery": "method.recovery",
     "integration": "method.integration",
     "rhs": "method.rhs",
+    "strain": "analysis.strain",
 }
 
 

@@ -38,7 +38,7 @@ from ..locking import (
 )
 from ..points import MaterialPoints
 from .linear import Factorization, check_residual
-from .step import Clock, Method
+from .step import Clock, Method, PointsInvertedError
 
 #: Armijo constant and halvings of the backtracking line search
 ARMIJO = 1e-4
@@ -64,6 +64,8 @@ class Trial:
     D: FloatArray  # (4, 4) or (n, 4, 4)
     f_int: FloatArray  # (n_dof,)
     residual: FloatArray  # (n_dof,) f_ext − f_int
+    finite: object | None = None  # what a finite-strain tangent needs (solver.finite)
+    inverted: int = 0  # points this trial would turn inside out (det ΔF <= 0)
 
 
 @dataclass
@@ -145,7 +147,10 @@ class IncrementSystem:
 
 
 def relative_residual(system: IncrementSystem, con: StepConstraints, trial: Trial) -> float:
-    """‖Tᵀ r_f‖ / (‖f_ext‖ + ‖reactions‖ + ‖multipliers‖) (falls back to ‖f_int‖)."""
+    """‖Tᵀ r_f‖ / (‖f_ext‖ + ‖reactions‖ + ‖multipliers‖) (falls back to ‖f_int‖); infinite
+    for a trial that inverts points (even when every DOF is prescribed)."""
+    if trial.inverted:
+        return float("inf")
     R, lam = con.reactions(trial.residual)
     scale = float(np.linalg.norm(system.f_ext) + np.linalg.norm(R) + np.linalg.norm(lam))
     if scale == 0.0:
@@ -203,6 +208,11 @@ def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -
             break
         if res <= st.residual_tolerance or (it >= 2 and corr <= st.correction_tolerance):
             return _done(con, trial, it, history, clock)
+    if trial.inverted:
+        raise PointsInvertedError(
+            f"{label}: iteration {len(history)}: {trial.inverted} material point(s) would "
+            "invert (det ΔF <= 0)"
+        )
     raise NotConverged(
         f"{label}: Newton did not converge in {st.max_iterations} iterations; relative "
         f"residuals {', '.join(f'{h:.2e}' for h in history)}",

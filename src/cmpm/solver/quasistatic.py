@@ -32,6 +32,7 @@ from ..locking import CellAverage, check_cell_node_sets
 from ..points import MaterialPoints
 from ..problem import Problem, Settings, Stage
 from ..recovery.base import RecoveryContext
+from .finite import FiniteIncrementSystem
 from .newton import IncrementSystem, NotConverged, solve_increment
 from .step import (
     Clock,
@@ -294,7 +295,8 @@ def newton_increment(
     if method.settings.locking == "bbar":
         average = CellAverage.of(loc.cell, points.volume)
         check_cell_node_sets(strain, average, f"recovery {method.settings.recovery!r}")
-    system = IncrementSystem(grid, kin, method, points, inter, strain, f_ext, fixed_K, average)
+    kind = FiniteIncrementSystem if method.settings.strain == "finite" else IncrementSystem
+    system = kind(grid, kin, method, points, inter, strain, f_ext, fixed_K, average)
     eq = solve_increment(system, con, f"step {n}, load factor {lam:.6g}")
     clock.lap("newton")
     for k, v in eq.timings.items():  # where the Newton time went

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .. import kernels
+from .. import finite, kernels
 from .._types import BoolArray, FloatArray, IntArray
 from ..assembly import body_force
 from ..basis.base import BASES, Basis, Interactions
@@ -162,6 +162,8 @@ def new_points(
     domains with ΔF, CPDI2 corners with the nodal motion.
     """
     disp, grad, det = point_motion(inter, kinematics, du, points.position)
+    if method.settings.strain == "finite":  # V = det F V0 with the stress's own F
+        det = finite.det5(state["F"]) / finite.det5(points.state.get("F", _F0(points.n)))
     ratio = volume_ratio(method.settings, dstrain, step, det)
     new = points.evolve(
         position=points.position + disp,
@@ -228,6 +230,11 @@ def volume_ratio(settings: Settings, dstrain: FloatArray, step: int, det: FloatA
             "large for the discretisation or the stiffness is near-singular"
         )
     return ratio
+
+
+def _F0(n: int) -> FloatArray:
+    """(n, 5) identity deformation gradients."""
+    return np.tile(finite.IDENTITY5, (n, 1))
 
 
 class PointsInvertedError(SolverError):

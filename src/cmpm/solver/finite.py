@@ -1,0 +1,153 @@
+"""The finite-strain increment: residual and consistent tangent of the updated-Lagrangian
+step with Hencky elasto-plasticity (docs/finite-strain.md).
+
+With the start-of-step configuration x_n as reference and the strain operator's functions
+N* (the basis's, or CMPM's composite ones):
+
+  ΔF_p = I + Σ_a Δu_a ⊗ ∇N*_a(x_p)       (hoop: 1 + Σ_a N*_a Δu_{r,a} / r_p)
+  b_e^tr = ΔF b_e^n ΔFᵀ,  ε^tr = ½ ln b_e^tr,  b_e^n = exp(2 D_e⁻¹ τ_n)
+  τ_p, state_p, D_p = update(0, ε^tr, state_p^n)   (the small-strain return on τ)
+  f_int = Σ_p G_pᵀ τ_p V0_p,   V0_p = v_p^n / J_p^n
+  K = Σ_p G_pᵀ a_p G*_p V0_p   (a: :func:`cmpm.finite.spatial_tangent`)
+
+G holds the test functions' gradients pushed to x_{n+1} by the point's ΔF, G* the strain
+operator's; with the standard recovery G* = G.  The stored stress is Cauchy's, τ / J.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from .. import finite
+from .._types import FloatArray
+from ..assembly import block_stiffness
+from .newton import IncrementSystem, Trial
+
+#: the state variable of the deformation gradient F (n, 5): (11, 12, 21, 22, 33)
+DEFORMATION = "F"
+
+
+def deformation_gradient(state: dict[str, FloatArray], n: int) -> FloatArray:
+    """F (n, 5) of a point state, the identity where the run has not stored one yet."""
+    F = state.get(DEFORMATION)
+    return np.tile(finite.IDENTITY5, (n, 1)) if F is None else np.asarray(F, float)
+
+
+def elastic_left_cauchy_green(stress: FloatArray, F: FloatArray, De: FloatArray) -> FloatArray:
+    """b_e (n, 4) = exp(2 D_e⁻¹ τ) of Cauchy stresses (n, 4), F (n, 5) and the elastic
+    matrices De (4, 4) or (n, 4, 4): Hencky's τ = D_e ε_e inverted."""
+    tau = stress * finite.det5(F)[:, None]
+    if De.ndim == 2:
+        eps_e = np.linalg.solve(De, tau.T).T
+    else:
+        eps_e = np.linalg.solve(De, tau[:, :, None])[:, :, 0]
+    return finite.exp_strain(np.asarray(eps_e, dtype=float))
+
+
+@dataclass
+class FiniteStrainData:
+    """What the tangent of a trial needs from its evaluation."""
+
+    dF: FloatArray  # (n, 5)
+    b_trial: FloatArray  # (n, 4)
+    tau: FloatArray  # (n, 4)
+
+
+@dataclass
+class FiniteIncrementSystem(IncrementSystem):
+    """:class:`~cmpm.solver.newton.IncrementSystem` of the finite-strain step."""
+
+    F_n: FloatArray = field(default_factory=lambda: np.zeros((0, 5)))
+    be_n: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
+    V0: FloatArray = field(default_factory=lambda: np.zeros(0))
+    log_strain_n: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
+
+    def __post_init__(self) -> None:
+        p = self.points
+        self.F_n = deformation_gradient(p.state, p.n)
+        De = np.asarray(self.method.materials.elastic_tangents(p.material), float)
+        self.be_n = elastic_left_cauchy_green(p.stress, self.F_n, De)
+        self.V0 = p.volume / finite.det5(self.F_n)
+        self.log_strain_n = p.strain
+
+    def evaluate(self, du: FloatArray) -> Trial:
+        """ΔF, the Hencky trial strain, the return on τ, Cauchy stress, f_int, residual."""
+        p, kin, s = self.points, self.kinematics, self.strain
+        nodal = du.reshape(-1, 2)
+        dF = finite.increment_gradient(s.N, s.dN, s.gather(nodal), p.position, kin.axisymmetric)
+        J_inc = finite.det5(dF)
+        bad = ~(J_inc > 0)
+        if np.any(bad):  # a point turned inside out: no stress can be formed
+            return _inverted_trial(self, du, int(np.count_nonzero(bad)))
+        b_tr = finite.push(dF, self.be_n)
+        eps_tr = finite.log_strain(b_tr)
+        tau, state, D = self.method.materials.update(
+            np.zeros_like(eps_tr), eps_tr, p.state, p.material
+        )
+        F_new = finite.compose(dF, self.F_n)
+        J_new = finite.det5(F_new)
+        state = {**state, DEFORMATION: F_new}
+        sigma = tau / J_new[:, None]
+        G = finite.gradient_operator(self.basis.N, self.basis.dN, p.position, dF, kin.axisymmetric)
+        fe = np.einsum("pia,pi->pa", G, finite.pairs_of(tau)) * self.V0[:, None]
+        f_int = np.bincount(
+            self.basis.dofs().ravel(), weights=fe.ravel(), minlength=self.grid.n_dofs
+        ).astype(float)
+        dstrain = finite.log_strain(finite.push(F_new, _identity4(p.n))) - self.log_strain_n
+        trial = Trial(du, dstrain, sigma, state, D, f_int, self.f_ext - f_int)
+        trial.finite = FiniteStrainData(dF, b_tr, tau)
+        return trial
+
+    def tangent(self, trial: Trial) -> sp.csr_matrix:
+        """K = Σ_p G_pᵀ a_p G*_p V0_p (or the fixed kconst matrix)."""
+        if self.fixed_tangent is not None:
+            return self.fixed_tangent
+        data = trial.finite
+        assert isinstance(data, FiniteStrainData)
+        p, kin = self.points, self.kinematics
+        D = (
+            np.asarray(trial.D, float)
+            if self.method.settings.tangent == "consistent"
+            else np.asarray(self.method.materials.elastic_tangents(p.material), float)
+        )
+
+        def blocks(idx: np.ndarray) -> FloatArray:
+            dF = data.dF[idx]
+            Dp = D if D.ndim == 2 else D[idx]
+            M = finite.log_strain_derivative(data.b_trial[idx])
+            a = finite.spatial_tangent(Dp, M, data.tau[idx])
+            G = finite.gradient_operator(
+                self.basis.N[idx], self.basis.dN[idx], p.position[idx], dF, kin.axisymmetric
+            )
+            Gs = (
+                G
+                if not self.petrov_galerkin
+                else finite.gradient_operator(
+                    self.strain.N[idx], self.strain.dN[idx], p.position[idx], dF,
+                    kin.axisymmetric,
+                )
+            )  # fmt: skip
+            Ke = np.einsum("pia,pij,pjb->pab", G, a, Gs, optimize=True)
+            Ke *= self.V0[idx, None, None]
+            return Ke  # type: ignore[no-any-return]
+
+        return block_stiffness(self.basis, self.strain, blocks, self.grid.n_dofs, self.grid)
+
+
+def _identity4(n: int) -> FloatArray:
+    """(n, 4) identity tensors [1, 1, 1, 0]."""
+    out = np.ones((n, 4))
+    out[:, 3] = 0.0
+    return out
+
+
+def _inverted_trial(system: FiniteIncrementSystem, du: FloatArray, count: int) -> Trial:
+    """A trial whose residual is infinite: the line search backs off, Newton reports it."""
+    p = system.points
+    inf = np.full(system.grid.n_dofs, np.inf)
+    trial = Trial(du, np.zeros_like(p.stress), p.stress, p.state, np.zeros((4, 4)), inf, inf)
+    trial.inverted = count
+    return trial
