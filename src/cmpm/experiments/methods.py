@@ -49,7 +49,8 @@ class Method:
 
     ``recovery`` is a registered recovery or :data:`CMPM_Q17`; ``bc`` is the cylinder's
     inner condition (``grid`` nodes or the ``surface``-following markers); ``solution``
-    ``paper`` (one solve per step) or ``newton``; ``locking`` ``none`` or ``bbar``.
+    ``paper`` (one solve per step) or ``newton``; ``locking`` ``none`` or ``bbar``;
+    ``strain`` ``small`` or ``finite`` (Newton only).
     """
 
     element: str
@@ -60,6 +61,7 @@ class Method:
     locking: str = "none"
     solution: str = "paper"
     bc: str = "grid"
+    strain: str = "small"
 
     @property
     def label(self) -> str:
@@ -75,6 +77,8 @@ class Method:
             parts.append(self.locking)
         if self.bc != "grid":
             parts.append(self.bc)
+        if self.strain != "small":
+            parts.append(self.strain)
         return "-".join(parts)
 
     @property
@@ -99,5 +103,5 @@ class Method:
         opts: dict[str, object] = {"q8": q8} if rec in ("cmpm", "dm_cmpm") else {}
         return Settings(
             self.stiffness, self.basis, rec, opts, integration=self.integration,
-            solution=self.solution, locking=self.locking,
+            solution=self.solution, locking=self.locking, strain=self.strain,
         )  # fmt: skip

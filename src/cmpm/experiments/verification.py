@@ -20,7 +20,13 @@ elasto-plastic, under Newton with their own methods (:func:`plastic_methods`):
 * ``plastic_patch``     a Mohr–Coulomb square in plane-strain compression past failure;
 * ``plastic_cylinder``  Hill's Tresca tube at 0.9 of the limit pressure;
 * ``footing``, ``footing_rough``  Prandtl's strip footing on Tresca clay;
-* ``footing_drained``   the strip on weightless Mohr–Coulomb soil (φ = ψ = 20°).
+* ``footing_drained``   the strip on weightless Mohr–Coulomb soil (φ = ψ = 20°);
+
+finite strain, under Newton with their own methods (:func:`finite_methods`):
+
+* ``column_finite``     the Hencky column compacted to about half its height (E = 10 kPa,
+  40 steps) against the Lambert W closed form;
+* ``column_finite_default``  the same with E = 1 MPa in 20 steps.
 """
 
 from __future__ import annotations
@@ -117,6 +123,19 @@ def all_methods() -> list[Method]:
         if not (b == "standard" and rec in ("standard", "cmpm") and integ == "mp")
     ]
     return out
+
+
+def finite_methods() -> list[Method]:
+    """The methods of the finite-strain benchmarks (Newton, knon, Q4): every studied basis,
+    and cpGIMP (whose domains follow the stretch, as large compaction needs), with the
+    standard and the composite strain."""
+    bases = [*studied_bases()]
+    bases.insert(bases.index("gimp") + 1 if "gimp" in bases else len(bases), "cpgimp")
+    return [
+        Method("q4", "knon", rec, basis=b, solution="newton", strain="finite")
+        for b in bases
+        for rec in ("standard", "cmpm")
+    ]
 
 
 def plastic_methods() -> list[Method]:
@@ -280,6 +299,7 @@ def _column(load: str, kind: str = "self_weight") -> Callable[[int, Method], Mea
             cmpm_q8=q8,
             basis=m.basis,
             integration=m.integration,
+            strain=m.strain,
         )
         r = run_column(case)
         s = r.summary
@@ -426,6 +446,24 @@ BENCHMARKS: dict[str, Benchmark] = {
             (16, 32, 64),
             _column("large"),
             "as column, E = 10 kPa, 40 steps",
+        ),
+        Benchmark(
+            "column_finite",
+            (16, 32, 64, 128),
+            (16, 32, 64),
+            _column("large"),
+            "finite strain, Hencky: σ_yy / ρgH after 40 steps, E = 10 kPa (the column ends at "
+            "about half its height); displacement: max |u_y − exact| / max |u_y|, exact by "
+            "the Lambert W",
+            finite_methods,
+        ),
+        Benchmark(
+            "column_finite_default",
+            (16, 32, 64, 128),
+            (16, 32, 64),
+            _column("default"),
+            "as column_finite, E = 1 MPa, 20 steps",
+            finite_methods,
         ),
         Benchmark(
             "surcharge",

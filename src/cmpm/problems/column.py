@@ -9,8 +9,15 @@ surface ramped the same way.  With M = E(1−ν)/((1+ν)(1−2ν)):
 
 with Y the point's *initial* height: the weight above a point of the laterally confined
 column does not change as it compacts, so the stress at a material point is exact at any
-deformation (the displacement formula is small-strain).  Errors are measured after the last
-step and normalised by ρ g H (or q).
+deformation.  The displacement formula above is small-strain; with ``strain = "finite"``
+(Hencky elasticity: τ_yy = M ln λ for the laterally confined column, σ_yy = τ_yy / λ) the
+stretch λ(Y) = ∂y/∂Y solves M ln λ / λ = −ρ g (H − Y), so λ = W0(q)/q with
+q = ρ g (H − Y)/M (W0 the principal Lambert W), and since ∫ W(q)/q dq = W + W²/2
+(substitute q = W e^W),
+
+    u_y(Y) = [W(q_0) + W(q_0)²/2 − W(q_Y) − W(q_Y)²/2] M / (ρ g) − Y,   q_0 = ρ g H / M.
+
+Errors are measured after the last step and normalised by ρ g H (or q).
 
 Defaults are the case other implicit MPM codes publish (H = 50 m, E = 1 MPa, ν = 0,
 ρ = 80 kg/m³, g = 10 m/s², 20 load steps, 2×2 points at the quarter points); ``load``
@@ -23,6 +30,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from scipy.special import lambertw
 
 from .._types import FloatArray
 from ..constraints import PrescribedDisplacement
@@ -61,6 +69,7 @@ class ColumnCase:
     basis: str = "standard"
     integration: str = "mp"
     follow: bool = True  # surcharge markers move with the material (False: fixed at y = H)
+    strain: str = "small"  # "finite": updated-Lagrangian Newton, Hencky elasticity
 
     def __post_init__(self) -> None:
         require_int("cells", self.cells, 1)
@@ -72,6 +81,12 @@ class ColumnCase:
         if self.kind not in KINDS:
             raise CmpmInputError("kind", self.kind, f"must be one of {', '.join(KINDS)}")
         LinearElastic(self.E, self.nu)
+        if self.strain not in ("small", "finite"):
+            raise CmpmInputError("strain", self.strain, "must be small or finite")
+        if self.strain == "finite" and self.kind != "self_weight":
+            raise CmpmInputError(
+                "strain", "finite", "the finite-strain column has its closed form for self-weight"
+            )
         self.settings()
 
     @property
@@ -105,6 +120,15 @@ class ColumnCase:
         opts: dict[str, object] = (
             {"q8": self.cmpm_q8} if self.recovery in ("cmpm", "dm_cmpm") else {}
         )
+        if self.strain == "finite":  # Newton iterations on the Hencky column
+            return Settings(
+                stiffness=self.stiffness,
+                basis=self.basis,
+                recovery=self.recovery,
+                recovery_options=opts,
+                integration=self.integration,
+                strain="finite",
+            )
         return Settings(
             stiffness=self.stiffness,
             basis=self.basis,
@@ -155,8 +179,13 @@ def exact_stress(case: ColumnCase, Y: FloatArray) -> FloatArray:
 
 
 def exact_displacement(case: ColumnCase, Y: FloatArray) -> FloatArray:
-    """(n,) small-strain vertical displacement at initial height Y [m]."""
+    """(n,) vertical displacement at initial height Y [m]: small-strain, or Hencky's with
+    the Lambert W closed form when ``case.strain == "finite"``."""
     Y = np.asarray(Y, float)
+    if case.strain == "finite":
+        a = case.density * case.g / case.M
+        w0, wy = np.real(lambertw(a * case.H)), np.real(lambertw(a * (case.H - Y)))
+        return (w0 + 0.5 * w0**2 - wy - 0.5 * wy**2) / a - Y
     if case.kind == "self_weight":
         return -(case.density * case.g / case.M) * (case.H * Y - 0.5 * Y**2)
     return -case.q * Y / case.M
