@@ -12,7 +12,7 @@ tolerance 1e-10) from the small-deflection line θ = α (s̄ − s̄²/2) as ini
 continued in α for large loads; the quadratures are part of the same system
 (y' = sin θ, x' = cos θ), so one solve gives the tip.  Against the classical tables
 (Bisshopp & Drucker 1945: α = 1 → δ_y/L = 0.3017, α = 10 → 0.8106) to 4 digits
-(tests/unit/test_analytic.py).
+(tests/verification/test_finite_benchmarks.py).
 
 In plane strain the bending stiffness per unit width is EI = E/(1 − ν²) · h³/12; the
 elastica ignores shear and axial strain (of relative order (h/L)²).

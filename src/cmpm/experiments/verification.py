@@ -26,7 +26,9 @@ finite strain, under Newton with their own methods (:func:`finite_methods`):
 
 * ``column_finite``     the Hencky column compacted to about half its height (E = 10 kPa,
   40 steps) against the Lambert W closed form;
-* ``column_finite_default``  the same with E = 1 MPa in 20 steps.
+* ``column_finite_default``  the same with E = 1 MPa in 20 steps;
+* ``cantilever``        AMPLE's elastic beam under a tip load of 100 kN (tip deflection
+  0.81 L) against the elastica.
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ from ..materials.linear_elastic import LinearElastic
 from ..measures import fitted_rate, l2_volume, max_abs, oscillation, rms
 from ..points import MaterialPoints
 from ..problem import Problem
+from ..problems.cantilever import CantileverCase, run_cantilever
 from ..problems.column import ColumnCase, run_column
 from ..problems.cylinder import CylinderCase, run_cylinder
 from ..solver.quasistatic import run
@@ -308,6 +311,24 @@ def _column(load: str, kind: str = "self_weight") -> Callable[[int, Method], Mea
     return runner
 
 
+def _cantilever(level: int, m: Method) -> Measure:
+    """AMPLE's beam, ``level`` cells across the depth, 6×6 points per cell, 50 steps: the
+    tip deflection against the elastica (every error column is that one number)."""
+    rec, _ = m.rec
+    r = run_cantilever(CantileverCase(cells=level, basis=m.basis, recovery=rec))
+    e = r.error
+    return Measure(r.case.h, e, e, e, float("nan"), e)
+
+
+def cantilever_methods() -> list[Method]:
+    """GIMP and cpGIMP (the set-up's basis), standard and composite strain."""
+    return [
+        Method("q4", "knon", rec, basis=b, solution="newton", strain="finite")
+        for b in ("gimp", "cpgimp")
+        for rec in ("standard", "cmpm")
+    ]
+
+
 def _patch_quadratic(level: int, m: Method) -> Measure:
     grid = StructuredGrid.rectangle(0.0, 1.0, 0.0, 0.8, level, level, m.element)
     kin = get_kinematics("plane_strain")
@@ -464,6 +485,16 @@ BENCHMARKS: dict[str, Benchmark] = {
             _column("default"),
             "as column_finite, E = 1 MPa, 20 steps",
             finite_methods,
+        ),
+        Benchmark(
+            "cantilever",
+            (1, 2, 4),
+            (1, 2),
+            _cantilever,
+            "finite strain: |δ_tip − δ_elastica| / δ_elastica of a 10 m × 1 m cantilever, "
+            "E = 12 MPa, ν = 0.2, tip load 100 kN in 50 steps (α = PL²/EI = 9.6, δ = 0.806 L); "
+            "h = 1 m / level",
+            cantilever_methods,
         ),
         Benchmark(
             "surcharge",

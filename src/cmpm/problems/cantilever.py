@@ -77,7 +77,7 @@ class CantileverCase:
 def build_cantilever(case: CantileverCase) -> Problem:
     """The plane-strain cantilever problem."""
     h = case.h
-    n_x = int(round((case.L + h) / h))
+    n_x = round((case.L + h) / h)
     below = int(np.ceil(case.L / h))
     grid = StructuredGrid.rectangle(0.0, n_x * h, -below * h, case.depth + h, n_x,
                                     below + case.cells + 1, "q4")  # fmt: skip
