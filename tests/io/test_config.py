@@ -468,3 +468,20 @@ def test_a_random_strength_needs_a_plastic_material_that_does_not_soften():
                            "softening": {"c": 2.0, "phi": 20.0, "psi": 0.0, "start": 0.0,
                                          "end": 0.1}}  # fmt: skip
     assert "softens" in _error(raw)
+
+
+def test_finite_strain_key_reaches_the_settings_and_its_conflicts_are_named():
+    raw = _raw("column_finite")
+    s = config.settings(config.resolve(raw))
+    assert s.strain == "finite" and s.solution == "newton"
+    assert config.settings(config.resolve(_raw("column"))).strain == "small"
+    raw["analysis"]["strain"] = "large"
+    assert "analysis.strain" in _error(raw) and "finite" in _error(raw)
+    raw = _raw("column_finite")
+    raw["solver"] = {"mode": "paper"}
+    msg = _error(raw)
+    assert "analysis.strain" in msg and "solution = 'newton'" in msg
+    raw = _raw("column_finite")
+    raw["method"]["locking"] = "bbar"
+    raw["method"]["basis"] = "standard"
+    assert "needs locking = 'none'" in _error(raw)

@@ -660,3 +660,44 @@ def test_plot_overlays_the_closed_form_where_the_case_has_one(tmp_path):
     assert np.allclose(exact, -rho * g * (H - y0), rtol=1e-12)  # σ_yy = −ρ g (H − Y)
     assert _exact_profile(out, d, ["x", "y"], "sigma_xx") is None  # no closed form given
     assert main(["plot", str(out), "--field", "sigma_yy"]) == 0
+
+
+def test_a_finite_strain_run_that_inverts_points_fails_and_says_why(tmp_path, capsys):
+    """The top of the finite-strain column pushed down by more than its height in one
+    step: every cut-back still inverts points, so the run fails (exit 1, status failed)
+    naming the inverted points, and writes no NaN."""
+    text = (ROOT / "examples" / "column_finite.toml").read_text()
+    text = text.replace("steps = 40", "steps = 1")
+    text = text.replace(
+        '[[loads]]\ntype = "gravity"',
+        '[[boundary]]\ntype = "displacement"\nside = "top"\ncomponent = "y"\n'
+        'value = -200.0\n\n[[loads]]\ntype = "gravity"',
+    )
+    text += "\n[solver]\nmax_cutbacks = 1\n"
+    p = tmp_path / "crush.toml"
+    p.write_text(text)
+    out = tmp_path / "o"
+    assert main(["run", str(p), "--out", str(out), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "invert" in err and "Traceback" not in err
+    status = json.loads((out / "status.json").read_text())
+    assert status["status"] == "failed" and "invert" in status["message"]
+    assert not (out / "summary.json").exists()
+
+
+def test_a_finite_strain_run_resumes_bit_for_bit(tmp_path):
+    """F is part of the checkpointed point state: a run stopped after 10 of 40 steps and
+    resumed from its checkpoint file ends with the uninterrupted run's stresses and F."""
+    from cmpm.runner import save_checkpoint
+    from cmpm.solver.quasistatic import run as run_all
+    from cmpm.solver.quasistatic import steps
+
+    case = config.load(ROOT / "examples" / "column_finite.toml")
+    problem, settings = config.build_problem(case), config.settings(case)
+    whole = run_all(problem, settings)
+    state = next(st for res, st in steps(problem, settings) if res.step == 10)
+    save_checkpoint(tmp_path / "c.npz", state)
+    resumed = run_all(problem, settings, state=load_checkpoint(tmp_path / "c.npz", problem))
+    for name in ("position", "volume", "stress", "strain"):
+        assert np.array_equal(getattr(whole.points, name), getattr(resumed.points, name)), name
+    assert np.array_equal(whole.points.state["F"], resumed.points.state["F"])
