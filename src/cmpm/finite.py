@@ -169,13 +169,23 @@ def spatial_tangent(D: FloatArray, M: FloatArray, tau: FloatArray) -> FloatArray
     M : (n, 4, 5) from :func:`log_strain_derivative` of b_e^tr.
     tau : (n, 4) Kirchhoff stress [kPa].
     """
+    return material_tangent(D, M) + geometric_tangent(tau)
+
+
+def material_tangent(D: FloatArray, M: FloatArray) -> FloatArray:
+    """½ (D : L : B) (n, 5, 5): the change of τ (as gradient pairs) per δl."""
     DM = np.matmul(D, M)  # (n, 4, 5): δτ (Voigt) per δl
-    a = DM[:, SYM_OF_PAIR, :].copy()
+    return DM[:, SYM_OF_PAIR, :]  # type: ignore[no-any-return]
+
+
+def geometric_tangent(tau: FloatArray) -> FloatArray:
+    """−τ_il δ_jk (n, 5, 5): the change of the test gradients g = ∇_n N ΔF⁻¹ at fixed τ."""
     full = tensor3(tau)
+    a = np.zeros((tau.shape[0], 5, 5))
     for r, (i, j) in enumerate(GRAD_PAIRS):
         for c, (k, l) in enumerate(GRAD_PAIRS):
             if j == k:
-                a[:, r, c] -= full[:, i, l]
+                a[:, r, c] = -full[:, i, l]
     return a
 
 
@@ -230,3 +240,25 @@ def gradient_operator(
     if axisymmetric:
         G[:, 4, 0::2] = N / (x[:, 0:1] * dF[:, 4:5])
     return G
+
+
+def trace_rows(
+    N: FloatArray, dN: FloatArray, x: FloatArray, dF: FloatArray, axisymmetric: bool
+) -> FloatArray:
+    """(n, 2k): tr δl = δ ln J per nodal DOF (the in-plane divergence at x_{n+1}, plus the
+    hoop term δu_r / r_{n+1} in axisymmetry): the row sum of :func:`gradient_operator`'s
+    diagonal rows, without forming it."""
+    n, k = N.shape
+    g = np.matmul(dN, in_plane_inverse(dF))
+    rows = np.empty((n, 2 * k))
+    rows[:, 0::2] = g[:, :, 0]
+    rows[:, 1::2] = g[:, :, 1]
+    if axisymmetric:
+        rows[:, 0::2] += N / (x[:, 0:1] * dF[:, 4:5])
+    return rows
+
+
+def scaled_diagonal_slots(axisymmetric: bool) -> FloatArray:
+    """(5,) the gradient slots F-bar scales: the in-plane block (plane strain, where the
+    out-of-plane stretch stays 1) or the in-plane block and the hoop stretch."""
+    return np.array([1.0, 0.0, 0.0, 1.0, 1.0 if axisymmetric else 0.0])

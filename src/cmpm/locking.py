@@ -79,13 +79,15 @@ class CellAverage:
         return out
 
 
-def check_cell_node_sets(inter: Interactions, avg: CellAverage, what: str) -> None:
+def check_cell_node_sets(
+    inter: Interactions, avg: CellAverage, what: str, locking: str = "bbar"
+) -> None:
     """Refuse interactions whose node sets differ between points of one cell."""
     same = np.all(inter.node == inter.node[avg.first][avg.group], axis=1)
     if not same.all():
         raise CmpmInputError(
             "locking",
-            "bbar",
+            locking,
             f"needs one node set per cell, but the {what} gives points of one cell different "
             "supports (GIMP, CPDI, B-spline); use the standard basis",
         )

@@ -20,7 +20,7 @@ VOLUME_UPDATES = ("det_f", "linear")
 SOLUTIONS = ("newton", "paper")
 TANGENTS = ("consistent", "elastic")
 REFRESH = ("iteration", "step")
-LOCKING = ("none", "bbar")
+LOCKING = ("none", "bbar", "fbar")
 STRAINS = ("small", "finite")
 #: recoveries that can be the strain operator of a Newton step (interaction recoveries)
 STRAIN_OPERATORS = ("standard", "cmpm")
@@ -245,8 +245,9 @@ class Settings:
         second iteration on
     line_search : backtracking line search on the residual norm
     max_cutbacks : times a step's increment may be halved before the run fails
-    locking : ``none`` or ``bbar`` (Newton, standard basis: the volumetric strain averaged
-        over each cell, against the locking of Q4 under isochoric flow; ``cmpm.locking``)
+    locking : ``none``, ``bbar`` or ``fbar`` (Newton, standard basis: the volumetric strain
+        averaged over each cell, against the locking of Q4 under isochoric flow; B-bar in
+        small strain, ``cmpm.locking``; F-bar, its finite-strain form, ``cmpm.solver.finite``)
     strain : ``small`` (incremental small strain, the default) or ``finite`` (updated
         Lagrangian with the deformation gradient, Hencky elasticity and the
         exponential-map return; Newton only, docs/finite-strain.md)
@@ -290,17 +291,27 @@ class Settings:
             raise CmpmInputError("line_search", self.line_search, "must be true or false")
         if self.locking not in LOCKING:
             raise CmpmInputError("locking", self.locking, f"one of {LOCKING}")
-        if self.locking == "bbar":
+        if self.locking != "none":
+            name = "B-bar" if self.locking == "bbar" else "F-bar"
             if self.solution != "newton":
                 raise CmpmInputError(
-                    "locking", "bbar", "needs solution = 'newton' (the paper mode has no B-bar)"
-                )
+                    "locking", self.locking,
+                    f"needs solution = 'newton' (the paper mode has no {name})",
+                )  # fmt: skip
             if self.basis != "standard":
                 raise CmpmInputError(
                     "locking",
-                    "bbar",
+                    self.locking,
                     f"needs the standard basis (one node set per cell), not {self.basis!r}",
                 )
+            wanted = "small" if self.locking == "bbar" else "finite"
+            if self.strain != wanted:
+                other = "fbar" if self.locking == "bbar" else "bbar"
+                raise CmpmInputError(
+                    "locking", self.locking,
+                    f"is the {wanted}-strain operator; with strain = {self.strain!r} use "
+                    f"locking = {other!r}",
+                )  # fmt: skip
         if self.solution == "newton":
             if self.rhs != "incremental":
                 raise CmpmInputError(
@@ -329,7 +340,6 @@ class Settings:
         if self.strain == "finite":
             for key, value, ok, why in (
                 ("solution", self.solution, "newton", "the paper's one-solve step is linear"),
-                ("locking", self.locking, "none", "B-bar is small-strain (no F-bar yet)"),
                 ("volume_update", self.volume_update, "det_f", "volumes follow V = det F V0"),
             ):
                 if value != ok:

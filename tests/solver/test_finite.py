@@ -85,26 +85,34 @@ def _system(problem, settings):
 
 
 @pytest.mark.parametrize(
-    ("kin", "basis", "recovery", "material"),
+    ("kin", "basis", "recovery", "material", "locking"),
     [
-        ("axisymmetric", "standard", "standard", LinearElastic(E, 0.35)),
-        ("axisymmetric", "standard", "cmpm", VonMises(E, 0.35, 5.0)),
-        ("plane_strain", "standard", "standard", MohrCoulomb(E, 0.3, 2.0, 30.0, 10.0)),
-        ("plane_strain", "gimp", "standard", VonMises(E, 0.3, 5.0)),
-        ("plane_strain", "cpdi", "cmpm", LinearElastic(E, 0.2)),
+        ("axisymmetric", "standard", "standard", LinearElastic(E, 0.35), "none"),
+        ("axisymmetric", "standard", "cmpm", VonMises(E, 0.35, 5.0), "none"),
+        ("plane_strain", "standard", "standard", MohrCoulomb(E, 0.3, 2.0, 30.0, 10.0), "none"),
+        ("plane_strain", "gimp", "standard", VonMises(E, 0.3, 5.0), "none"),
+        ("plane_strain", "cpdi", "cmpm", LinearElastic(E, 0.2), "none"),
+        ("plane_strain", "standard", "standard", VonMises(E, 0.49, 5.0), "fbar"),
+        ("axisymmetric", "standard", "standard", LinearElastic(E, 0.45), "fbar"),
+        ("plane_strain", "standard", "cmpm", MohrCoulomb(E, 0.45, 2.0, 25.0, 5.0), "fbar"),
     ],
 )
 def test_tangent_is_the_derivative_of_the_finite_strain_internal_force(
-    kin, basis, recovery, material, rng
+    kin, basis, recovery, material, locking, rng
 ):
     """K v = d f_int / d(Δu) · v by central differences at a trial state with 10-30 %
-    strains, a prestress and (for the plastic models) plastic points."""
+    strains, a prestress and (for the plastic models) plastic points; with F-bar too."""
+    from cmpm.locking import CellAverage
+
     k = get_kinematics(kin)
     grid = StructuredGrid.rectangle(1.0, 3.0, 0.0, 2.0, 4, 4, "q4")
     pts = MaterialPoints.fill(grid, k, density=1.0)
     pts.stress[:] = [-3.0, -5.0, -4.0, 1.0]
     prob = Problem(grid, pts, k, material, [PrescribedDisplacement(grid.nodes_on("bottom"), 1)])
-    system = _system(prob, Settings("knon", basis=basis, recovery=recovery, strain="finite"))
+    settings = Settings("knon", basis=basis, recovery=recovery, strain="finite", locking=locking)
+    system = _system(prob, settings)
+    if locking == "fbar":
+        system.average = CellAverage.of(grid.locate(pts.position).cell, pts.volume)
     u0 = rng.normal(size=grid.n_dofs) * 0.04
     trial = system.evaluate(u0)
     assert trial.inverted == 0
@@ -115,7 +123,7 @@ def test_tangent_is_the_derivative_of_the_finite_strain_internal_force(
     h = 1e-7
     fd = (system.evaluate(u0 + h * v).f_int - system.evaluate(u0 - h * v).f_int) / (2 * h)
     assert np.linalg.norm(K @ v - fd) < 1e-6 * np.linalg.norm(fd)
-    if recovery == "standard" and material.symmetric_tangent:  # hyperelastic: symmetric
+    if recovery == "standard" and material.symmetric_tangent and locking == "none":
         assert abs(spla.norm(K - K.T)) < 1e-10 * spla.norm(K) and system.symmetric
 
 
@@ -155,15 +163,21 @@ def _power(C, steps):
     return np.array([F[0, 0], F[0, 1], F[1, 0], F[1, 1], 1.0])
 
 
-@pytest.mark.parametrize("basis", ["standard", "gimp", "cpgimp", "cpdi", "cpdi2", "bspline"])
+@pytest.mark.parametrize(
+    ("basis", "locking"),
+    [(b, "none") for b in ("standard", "gimp", "cpgimp", "cpdi", "cpdi2", "bspline")]
+    + [("standard", "fbar")],
+)
 @pytest.mark.parametrize("recovery", ["standard", "cmpm"])
-def test_a_homogeneous_deformation_is_reproduced_exactly(basis, recovery):
+def test_a_homogeneous_deformation_is_reproduced_exactly(basis, locking, recovery):
     """Finite-strain patch test: stretch with simple shear, ~25 % strains in 8 steps; the
-    stress and the volumes are exact at every point for every basis and recovery."""
+    stress and the volumes are exact at every point for every basis and recovery (and
+    with F-bar, whose cell average of a uniform ΔJ is ΔJ)."""
     C = [[-0.03, 0.04], [0.01, 0.02]]
     steps = 8
     prob = _affine_problem(C, steps, basis=basis, pad=2)
-    res = run(prob, Settings("knon", basis=basis, recovery=recovery, strain="finite"))
+    settings = Settings("knon", basis=basis, recovery=recovery, strain="finite", locking=locking)
+    res = run(prob, settings)
     F = _power(C, steps)
     exact = _hencky(F)
     scale = np.abs(exact).max()
@@ -220,7 +234,7 @@ def test_small_strain_is_the_default_and_finite_strain_agrees_at_small_strains()
     ("key", "kwargs"),
     [
         ("solution", {"solution": "paper"}),
-        ("locking", {"locking": "bbar"}),
+        ("use locking = 'fbar'", {"locking": "bbar"}),
         ("volume_update", {"volume_update": "linear"}),
         ("strain", {"strain": "large"}),  # the key itself
     ],
@@ -229,6 +243,13 @@ def test_what_finite_strain_cannot_do_is_refused(key, kwargs):
     strain = kwargs.pop("strain", "finite")
     with pytest.raises(CmpmInputError, match=key):
         Settings("knon", strain=strain, **kwargs)
+
+
+def test_fbar_is_refused_in_small_strain_and_with_wide_bases():
+    with pytest.raises(CmpmInputError, match="use locking = 'bbar'"):
+        Settings("knon", locking="fbar")
+    with pytest.raises(CmpmInputError, match="standard basis"):
+        Settings("knon", locking="fbar", strain="finite", basis="gimp")
 
 
 def test_an_inverting_step_fails_and_says_so():

@@ -151,7 +151,7 @@ METHOD = table(
         "integration": (choice("mp", "gauss"), "mp"),
         "rhs": (choice("incremental", "equilibrium"), "incremental"),
         "volume_update": (choice("det_f", "linear"), "det_f"),
-        "locking": (choice("none", "bbar"), "none"),
+        "locking": (choice("none", "bbar", "fbar"), "none"),
         "cmpm": (CMPM, {"layers": 1, "variant": "lagrange", "q8": "serendipity8"}),
     }
 )

@@ -140,6 +140,8 @@ def run_footing(
     fine: tuple[float, float] | None = None,
     base: str = "nodes",
     solver: str = "superlu",
+    strain: str = "small",
+    headroom: float | None = None,
 ) -> FootingRun:
     """One footing run (defaults: Tresca, E/su = 5000, ν = 0.49, Q4 + B-bar, h = B/16).
 
@@ -148,12 +150,15 @@ def run_footing(
     strength the pressure is divided by (c for Mohr–Coulomb).  ``base``: where the
     footing's settlement is imposed, ``nodes`` (the ground nodes, default) or ``points``
     (the top layer of material points under the footing), see :func:`footing_base`.
-    ``solver``: the linear solver (``superlu``, ``auto``, ``pardiso``, ...).
+    ``solver``: the linear solver (``superlu``, ``auto``, ``pardiso``, ...); ``strain``:
+    ``small`` or ``finite`` (docs/finite-strain.md); ``headroom``: the height of the
+    empty cells above the ground that take the heave (default two cells, 2 h).
     """
     fx, fy = fine or (B, B)
     xs = graded(fx, h, width, growth)
     ys_down = graded(fy, h, depth, growth)
-    ys = np.concatenate([-ys_down[::-1], [h, 2 * h]])
+    above = 2 if headroom is None else max(2, int(np.ceil(headroom / h)))
+    ys = np.concatenate([-ys_down[::-1], h * np.arange(1, above + 1)])
     grid = StructuredGrid.from_coordinates(xs, ys, element)
     kin = get_kinematics("plane_strain")
     pts = MaterialPoints.fill(grid, kin, region=(0.0, width, -depth, 0.0))
@@ -172,8 +177,9 @@ def run_footing(
     prob = Problem(grid, pts, kin, mat, bcs, surfaces, n_steps=steps)
     opts: dict[str, object] = {"q8": "quartic17"} if element == "q8" and recovery == "cmpm" else {}
     settings = Settings(
-        "knon", recovery=recovery, recovery_options=opts, locking=locking, solver=solver
-    )
+        "knon", recovery=recovery, recovery_options=opts, locking=locking, solver=solver,
+        strain=strain,
+    )  # fmt: skip
     res = run(prob, settings)
     assert all(s.surface_reactions is not None for s in res.steps)
     force = np.array([-float(np.sum(s.surface_reactions[0])) for s in res.steps])  # type: ignore[index]

@@ -12,6 +12,15 @@ N* (the basis's, or CMPM's composite ones):
 
 G holds the test functions' gradients pushed to x_{n+1} by the point's ΔF, G* the strain
 operator's; with the standard recovery G* = G.  The stored stress is Cauchy's, τ / J.
+
+F-bar (``locking = "fbar"``; de Souza Neto, Perić, Dunne & Owen 1996, with the cell's
+points in place of the element centroid): the stress is formed from
+ΔF̄ = (ΔJ̄_c / ΔJ)^{1/d} ΔF, ΔJ̄_c = Σ_q v_q ΔJ_q / Σ_q v_q over the points of the cell,
+scaling the in-plane block (d = 2, plane strain: the out-of-plane stretch stays 1) or the
+whole diagonal block (d = 3, axisymmetry); F and the volumes follow ΔF̄.  The modified
+velocity gradient δl̄ = δl + (δ ln ΔJ̄ − δ ln ΔJ) I_d / d, with
+δ ln ΔJ̄ = Σ_q w_q tr δl_q (w_q = v_q ΔJ_q / Σ v ΔJ), couples the points of a cell in
+K = Σ_p Gᵀ (a_mat L̄ + a_geo G*) V0 (L̄ the operator of δl̄).
 """
 
 from __future__ import annotations
@@ -51,14 +60,16 @@ def elastic_left_cauchy_green(stress: FloatArray, F: FloatArray, De: FloatArray)
 class FiniteStrainData:
     """What the tangent of a trial needs from its evaluation."""
 
-    dF: FloatArray  # (n, 5)
-    b_trial: FloatArray  # (n, 4)
+    dF: FloatArray  # (n, 5) the strain operator's ΔF
+    b_trial: FloatArray  # (n, 4) b_e^tr (of ΔF̄ under F-bar)
     tau: FloatArray  # (n, 4)
+    J_inc: FloatArray  # (n,) det ΔF
 
 
 @dataclass
 class FiniteIncrementSystem(IncrementSystem):
-    """:class:`~cmpm.solver.newton.IncrementSystem` of the finite-strain step."""
+    """:class:`~cmpm.solver.newton.IncrementSystem` of the finite-strain step (F-bar when
+    :attr:`average` is set)."""
 
     F_n: FloatArray = field(default_factory=lambda: np.zeros((0, 5)))
     be_n: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
@@ -73,6 +84,11 @@ class FiniteIncrementSystem(IncrementSystem):
         self.V0 = p.volume / finite.det5(self.F_n)
         self.log_strain_n = p.strain
 
+    @property
+    def _d(self) -> int:
+        """Dimension of the F-bar scaling."""
+        return 3 if self.kinematics.axisymmetric else 2
+
     def evaluate(self, du: FloatArray) -> Trial:
         """ΔF, the Hencky trial strain, the return on τ, Cauchy stress, f_int, residual."""
         p, kin, s = self.points, self.kinematics, self.strain
@@ -82,55 +98,77 @@ class FiniteIncrementSystem(IncrementSystem):
         bad = ~(J_inc > 0)
         if np.any(bad):  # a point turned inside out: no stress can be formed
             return _inverted_trial(self, du, int(np.count_nonzero(bad)))
-        b_tr = finite.push(dF, self.be_n)
+        dF_stress = dF
+        if self.average is not None:  # F-bar: the cell's volume change at every point
+            alpha = (self.average.mean(J_inc) / J_inc) ** (1.0 / self._d)
+            dF_stress = dF.copy()
+            dF_stress[:, :4] *= alpha[:, None]  # the whole in-plane block
+            if kin.axisymmetric:
+                dF_stress[:, 4] *= alpha
+        b_tr = finite.push(dF_stress, self.be_n)
         eps_tr = finite.log_strain(b_tr)
         tau, state, D = self.method.materials.update(
             np.zeros_like(eps_tr), eps_tr, p.state, p.material
         )
-        F_new = finite.compose(dF, self.F_n)
+        F_new = finite.compose(dF_stress, self.F_n)
         J_new = finite.det5(F_new)
         state = {**state, DEFORMATION: F_new}
         sigma = tau / J_new[:, None]
-        G = finite.gradient_operator(self.basis.N, self.basis.dN, p.position, dF, kin.axisymmetric)
+        G = finite.gradient_operator(
+            self.basis.N, self.basis.dN, p.position, dF, kin.axisymmetric
+        )
         fe = np.einsum("pia,pi->pa", G, finite.pairs_of(tau)) * self.V0[:, None]
         f_int = np.bincount(
             self.basis.dofs().ravel(), weights=fe.ravel(), minlength=self.grid.n_dofs
         ).astype(float)
         dstrain = finite.log_strain(finite.push(F_new, _identity4(p.n))) - self.log_strain_n
         trial = Trial(du, dstrain, sigma, state, D, f_int, self.f_ext - f_int)
-        trial.finite = FiniteStrainData(dF, b_tr, tau)
+        trial.finite = FiniteStrainData(dF, b_tr, tau, J_inc)
         return trial
 
     def tangent(self, trial: Trial) -> sp.csr_matrix:
-        """K = Σ_p G_pᵀ a_p G*_p V0_p (or the fixed kconst matrix)."""
+        """K = Σ_p G_pᵀ (a_mat L̄_p + a_geo G*_p) V0_p (L̄ = G* without F-bar), or the
+        fixed kconst matrix."""
         if self.fixed_tangent is not None:
             return self.fixed_tangent
         data = trial.finite
         assert isinstance(data, FiniteStrainData)
-        p, kin = self.points, self.kinematics
+        p, kin, s = self.points, self.kinematics, self.strain
+        ax = kin.axisymmetric
         D = (
             np.asarray(trial.D, float)
             if self.method.settings.tangent == "consistent"
             else np.asarray(self.method.materials.elastic_tangents(p.material), float)
         )
+        avg = self.average
+        if avg is not None:  # the cell's Σ_q w_q tr δl_q per strain DOF
+            rows = finite.trace_rows(s.N, s.dN, p.position, data.dF, ax)
+            w = p.volume * data.J_inc
+            w = w / np.bincount(avg.group, weights=w, minlength=avg.n_groups)[avg.group]
+            cell_rows = avg.sum_rows(rows * w[:, None])
+            slots = finite.scaled_diagonal_slots(ax) / self._d
 
         def blocks(idx: np.ndarray) -> FloatArray:
             dF = data.dF[idx]
             Dp = D if D.ndim == 2 else D[idx]
             M = finite.log_strain_derivative(data.b_trial[idx])
-            a = finite.spatial_tangent(Dp, M, data.tau[idx])
             G = finite.gradient_operator(
-                self.basis.N[idx], self.basis.dN[idx], p.position[idx], dF, kin.axisymmetric
+                self.basis.N[idx], self.basis.dN[idx], p.position[idx], dF, ax
             )
             Gs = (
                 G
                 if not self.petrov_galerkin
-                else finite.gradient_operator(
-                    self.strain.N[idx], self.strain.dN[idx], p.position[idx], dF,
-                    kin.axisymmetric,
-                )
-            )  # fmt: skip
-            Ke = np.einsum("pia,pij,pjb->pab", G, a, Gs, optimize=True)
+                else finite.gradient_operator(s.N[idx], s.dN[idx], p.position[idx], dF, ax)
+            )
+            a_geo = finite.geometric_tangent(data.tau[idx])
+            a_mat = finite.material_tangent(Dp, M)
+            if avg is None:
+                Ke = np.einsum("pia,pij,pjb->pab", G, a_mat + a_geo, Gs, optimize=True)
+            else:
+                change = cell_rows[avg.group[idx]] - rows[idx]  # (m, 2k*)
+                Lbar = Gs + slots[None, :, None] * change[:, None, :]
+                Ke = np.einsum("pia,pij,pjb->pab", G, a_mat, Lbar, optimize=True)
+                Ke += np.einsum("pia,pij,pjb->pab", G, a_geo, Gs, optimize=True)
             Ke *= self.V0[idx, None, None]
             return Ke  # type: ignore[no-any-return]
 

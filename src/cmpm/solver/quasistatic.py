@@ -292,9 +292,11 @@ def newton_increment(
     _check_strain_operator(method, strain, con, n)
     clock.lap("loads")
     average = None
-    if method.settings.locking == "bbar":
+    if method.settings.locking != "none":  # B-bar, F-bar: averages over the cells' points
         average = CellAverage.of(loc.cell, points.volume)
-        check_cell_node_sets(strain, average, f"recovery {method.settings.recovery!r}")
+        check_cell_node_sets(
+            strain, average, f"recovery {method.settings.recovery!r}", method.settings.locking
+        )
     kind = FiniteIncrementSystem if method.settings.strain == "finite" else IncrementSystem
     system = kind(grid, kin, method, points, inter, strain, f_ext, fixed_K, average)
     eq = solve_increment(system, con, f"step {n}, load factor {lam:.6g}")
