@@ -114,9 +114,7 @@ class FiniteIncrementSystem(IncrementSystem):
         J_new = finite.det5(F_new)
         state = {**state, DEFORMATION: F_new}
         sigma = tau / J_new[:, None]
-        G = finite.gradient_operator(
-            self.basis.N, self.basis.dN, p.position, dF, kin.axisymmetric
-        )
+        G = finite.gradient_operator(self.basis.N, self.basis.dN, p.position, dF, kin.axisymmetric)
         fe = np.einsum("pia,pi->pa", G, finite.pairs_of(tau)) * self.V0[:, None]
         f_int = np.bincount(
             self.basis.dofs().ravel(), weights=fe.ravel(), minlength=self.grid.n_dofs
