@@ -54,7 +54,10 @@ def test_paper_mode_reproduces_the_pre_newton_tables(reproduced):
     sha256 first, so the reference cannot drift).  Text fields must be identical and
     numbers equal to 1e-9 of the largest magnitude in their column (a column of small
     differences amplifies round-off): only a reordered sum may differ, never a number of
-    the paper."""
+    the paper.  Exempt: the B-spline rows of the method comparison (not a method of the
+    paper), which changed on purpose when the ghost spline beyond a grid edge became a
+    linear extrapolation (linear reproduction up to the edge; its own tests in
+    tests/unit/test_bases.py)."""
     data = Path(__file__).parents[1] / "data"
     ref = json.loads((data / "reproduce_before_newton.json").read_text())
     out, _ = reproduced
@@ -71,6 +74,9 @@ def test_paper_mode_reproduces_the_pre_newton_tables(reproduced):
         scale = [max((_num(r[c]) for r in rows_a), default=0.0) for c in range(len(rows_a[0]))]
         for ra, rb in zip(rows_a, rows_b, strict=True):
             assert len(ra) == len(rb), (name, ra, rb)
+            if name == "compare.csv" and ra[1] == "bspline":
+                assert ra[:5] == rb[:5] and np.isfinite(float(rb[5])), (ra, rb)
+                continue
             for c, (x, y) in enumerate(zip(ra, rb, strict=True)):
                 if x != y:  # a differing field must be a number, equal to 1e-9 of its column
                     assert abs(float(x) - float(y)) <= 1e-9 * scale[c], (name, ra, rb)

@@ -484,4 +484,4 @@ def test_finite_strain_key_reaches_the_settings_and_its_conflicts_are_named():
     raw = _raw("column_finite")
     raw["method"]["locking"] = "bbar"
     raw["method"]["basis"] = "standard"
-    assert "needs locking = 'none'" in _error(raw)
+    assert "method.locking" in _error(raw) and "use locking = 'fbar'" in _error(raw)

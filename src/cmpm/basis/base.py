@@ -21,6 +21,10 @@ if TYPE_CHECKING:
     from ..points import MaterialPoints
 
 
+#: relative size below which a point's function or gradient does not make a node active
+TOUCH = 1e-10
+
+
 @dataclass(frozen=True)
 class Interactions:
     """Functions of each point over its (padded) node set.
@@ -79,8 +83,19 @@ class Interactions:
         return out
 
     def touched_nodes(self, n_nodes: int) -> np.ndarray:
-        """(n_node,) bool: nodes with a non-zero function value or gradient at some point."""
-        nonzero = (self.N != 0.0) | np.any(self.dN != 0.0, axis=2)
+        """(n_node,) bool: nodes with a function value or gradient at some point above
+        :data:`TOUCH` of that point's largest.
+
+        The relative floor drops nodes a point reaches only by round-off (a GIMP support
+        ending exactly at a node, h + l − |d| ≈ 1e-16 h): such a node would carry a
+        stiffness ~1e-30 of its neighbours' and leave the system singular in practice.
+        A node dropped this way keeps Δu = 0, an error of at most that fraction.
+        """
+        a = np.abs(self.N)
+        g = np.abs(self.dN).max(axis=2) if self.dN.size else np.zeros_like(a)
+        nonzero = (a > TOUCH * a.max(axis=1, keepdims=True, initial=0.0)) | (
+            g > TOUCH * g.max(axis=1, keepdims=True, initial=0.0)
+        )
         mask = np.zeros(n_nodes, dtype=bool)
         mask[self.node[nonzero]] = True
         return mask

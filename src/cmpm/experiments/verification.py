@@ -488,8 +488,8 @@ BENCHMARKS: dict[str, Benchmark] = {
         ),
         Benchmark(
             "cantilever",
-            (1, 2, 4),
-            (1, 2),
+            (1, 2, 3, 4),
+            (1, 2, 3),
             _cantilever,
             "finite strain: |δ_tip − δ_elastica| / δ_elastica of a 10 m × 1 m cantilever, "
             "E = 12 MPa, ν = 0.2, tip load 100 kN in 50 steps (α = PL²/EI = 9.6, δ = 0.806 L); "
