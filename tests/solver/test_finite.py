@@ -261,3 +261,18 @@ def test_an_inverting_step_fails_and_says_so():
     prob = _affine_problem(C, 1)
     with pytest.raises(SolverError, match="invert"):
         run(prob, Settings("knon", strain="finite", max_cutbacks=1))
+
+
+def test_kconst_at_finite_strain_is_a_modified_newton_to_the_same_equilibrium():
+    """The fixed initial stiffness is only a tangent: the residual is the finite-strain
+    one, so kconst converges (more slowly) to knon's state."""
+    from cmpm.problems.column import ColumnCase, run_column
+
+    runs = {
+        st: run_column(ColumnCase(cells=8, load="default", basis="cpdi", stiffness=st,
+                                  strain="finite"))
+        for st in ("kconst", "knon")
+    }  # fmt: skip
+    a, b = runs["kconst"].result, runs["knon"].result
+    assert np.allclose(a.points.stress, b.points.stress, rtol=0, atol=1e-6 * 40.0)
+    assert sum(s.iterations for s in a.steps) > sum(s.iterations for s in b.steps)
