@@ -384,29 +384,15 @@ def petrov_galerkin_stiffness(
     -------
     (n_dofs, n_dofs) CSR matrix.
     """
-    n = test.n_points
-    m, ms = 2 * test.node.shape[1], 2 * trial.node.shape[1]
-    chunk = max(1, (1 << 22) // (m * ms))  # bounds the (chunk, m, m*) temporaries
-    data, rows, cols = [], [], []
-    for a in range(0, n, chunk):
-        p = slice(a, min(a + chunk, n))
+    spec = "pik,ij,pjl->pkl" if D.ndim == 2 else "pik,pij,pjl->pkl"
+
+    def blocks(p: IntArray) -> FloatArray:
         B = kinematics.b_matrix(test.N[p], test.dN[p], position[p])
         Bs = kinematics.b_matrix(trial.N[p], trial.dN[p], position[p])
         Dp = D if D.ndim == 2 else D[p]
-        spec = "pik,ij,pjl->pkl" if D.ndim == 2 else "pik,pij,pjl->pkl"
-        Ke = np.einsum(spec, B, Dp, Bs, optimize=True) * weight[p, None, None]
-        rd = (2 * test.node[p, :, None] + np.array([0, 1])).reshape(-1, m)
-        cd = (2 * trial.node[p, :, None] + np.array([0, 1])).reshape(-1, ms)
-        nz = Ke != 0.0  # padded slots of the composite table carry zeros
-        data.append(Ke[nz])
-        rows.append(np.broadcast_to(rd[:, :, None], Ke.shape)[nz])
-        cols.append(np.broadcast_to(cd[:, None, :], Ke.shape)[nz])
-    K = sp.coo_matrix(
-        (np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
-        shape=(n_dofs, n_dofs),
-    ).tocsr()
-    K.sum_duplicates()
-    return K
+        return np.einsum(spec, B, Dp, Bs, optimize=True) * weight[p, None, None]  # type: ignore[no-any-return]
+
+    return block_stiffness(test, trial, blocks, n_dofs)
 
 
 def block_stiffness(
