@@ -276,3 +276,15 @@ def test_kconst_at_finite_strain_is_a_modified_newton_to_the_same_equilibrium():
     a, b = runs["kconst"].result, runs["knon"].result
     assert np.allclose(a.points.stress, b.points.stress, rtol=0, atol=1e-6 * 40.0)
     assert sum(s.iterations for s in a.steps) > sum(s.iterations for s in b.steps)
+
+
+def test_stages_cannot_mix_small_and_finite_strain():
+    from dataclasses import replace
+
+    from cmpm.problem import Stage
+
+    prob = _affine_problem([[-0.01, 0.0], [0.0, -0.01]], 1)
+    later = Stage(1, prob.displacements, settings=Settings("knon", strain="small"))
+    prob = replace(prob, stages=[later])
+    with pytest.raises(CmpmInputError, match="same strain"):
+        run(prob, Settings("knon", strain="finite"))

@@ -202,6 +202,11 @@ def steps(
     for k, stage in enumerate(stages):  # every stage's method is checked before step 1
         chosen = stage.settings or settings
         methods[k] = Method.prepare(problem, chosen)
+    kinds = sorted({m.settings.strain for m in methods.values()})
+    if len(kinds) > 1:  # F and the Hencky strain mean nothing to a small-strain stage
+        raise CmpmInputError(
+            "strain", " and ".join(kinds), "every stage of a run needs the same strain setting"
+        )
     state = state or RunState.initial(problem)
     while state.stage < len(stages):
         k = state.stage
