@@ -11,6 +11,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange  # type: ignore[import-not-found]
 
+from ._compiled_finite import (  # noqa: F401  (re-exported kernels)
+    finite_cell_stiffness,
+    finite_internal_force,
+)
 from ._compiled_plastic import principal_update  # noqa: F401  (re-exported kernel)
 from ._types import FloatArray, IntArray
 

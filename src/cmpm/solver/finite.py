@@ -30,9 +30,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .. import finite
+from .. import finite, kernels
 from .._types import FloatArray
-from ..assembly import block_stiffness
+from ..assembly import block_stiffness, cell_pattern
 from .newton import IncrementSystem, Trial
 
 #: the state variable of the deformation gradient F (n, 5): (11, 12, 21, 22, 33)
@@ -114,15 +114,26 @@ class FiniteIncrementSystem(IncrementSystem):
         J_new = finite.det5(F_new)
         state = {**state, DEFORMATION: F_new}
         sigma = tau / J_new[:, None]
-        G = finite.gradient_operator(self.basis.N, self.basis.dN, p.position, dF, kin.axisymmetric)
-        fe = np.einsum("pia,pi->pa", G, finite.pairs_of(tau)) * self.V0[:, None]
-        f_int = np.bincount(
-            self.basis.dofs().ravel(), weights=fe.ravel(), minlength=self.grid.n_dofs
-        ).astype(float)
+        f_int = self._internal_force(dF, tau)
         dstrain = finite.log_strain(finite.push(F_new, _identity4(p.n))) - self.log_strain_n
         trial = Trial(du, dstrain, sigma, state, D, f_int, self.f_ext - f_int)
         trial.finite = FiniteStrainData(dF, b_tr, tau, J_inc)
         return trial
+
+    def _internal_force(self, dF: FloatArray, tau: FloatArray) -> FloatArray:
+        """f_int = Σ_p G_pᵀ τ_p V0_p (n_dof,) (compiled when numba is in use)."""
+        b, p, ax = self.basis, self.points, self.kinematics.axisymmetric
+        nb = kernels.compiled()
+        if nb is not None:
+            f = nb.finite_internal_force(
+                b.node, b.N, b.dN, np.ascontiguousarray(p.position, dtype=float), dF,
+                np.ascontiguousarray(tau, dtype=float), self.V0, self.grid.n_nodes, ax,
+            )  # fmt: skip
+            return f.ravel()  # type: ignore[no-any-return]
+        G = finite.gradient_operator(b.N, b.dN, p.position, dF, ax)
+        fe = np.einsum("pia,pi->pa", G, finite.pairs_of(tau)) * self.V0[:, None]
+        f_int = np.bincount(b.dofs().ravel(), weights=fe.ravel(), minlength=self.grid.n_dofs)
+        return f_int.astype(float)
 
     def tangent(self, trial: Trial) -> sp.csr_matrix:
         """K = Σ_p G_pᵀ (a_mat L̄_p + a_geo G*_p) V0_p (L̄ = G* without F-bar), or the
@@ -139,6 +150,15 @@ class FiniteIncrementSystem(IncrementSystem):
             else np.asarray(self.method.materials.elastic_tangents(p.material), float)
         )
         avg = self.average
+        nb = kernels.compiled()
+        if nb is not None and avg is None and not self.petrov_galerkin and s.cell_nodes:
+            pat = cell_pattern(self.grid)
+            data_ = nb.finite_cell_stiffness(
+                s.cell, s.N, s.dN, np.ascontiguousarray(p.position, dtype=float), data.dF,
+                data.b_trial, data.tau, np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
+                self.V0, pat.slot, pat.indices.size, ax,
+            )  # fmt: skip
+            return sp.csr_matrix((data_, pat.indices, pat.indptr), shape=(pat.n_dofs, pat.n_dofs))
         if avg is not None:  # the cell's Σ_q w_q tr δl_q per strain DOF
             rows = finite.trace_rows(s.N, s.dN, p.position, data.dF, ax)
             w = p.volume * data.J_inc
