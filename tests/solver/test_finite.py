@@ -288,3 +288,22 @@ def test_stages_cannot_mix_small_and_finite_strain():
     prob = replace(prob, stages=[later])
     with pytest.raises(CmpmInputError, match="same strain"):
         run(prob, Settings("knon", strain="finite"))
+
+
+@pytest.mark.parametrize("recovery", ["standard", "cmpm"])
+def test_an_axisymmetric_homogeneous_stretch_is_reproduced_exactly(recovery):
+    """u_r = a r, u_z = b z per step: F = diag(1 + a, 1 + b) with the hoop stretch
+    r/R = 1 + a, homogeneous; Hencky's stress at every point after 6 steps."""
+    k = get_kinematics("axisymmetric")
+    grid = StructuredGrid.rectangle(0.5, 3.5, -0.5, 2.5, 6, 6, "q4")  # one empty cell round
+    pts = MaterialPoints.fill(grid, k, region=(1.0, 3.0, 0.0, 2.0), density=1.0)
+    a, b, steps = 0.02, -0.04, 6
+    du = grid.nodes * [a, b]
+    nodes = np.arange(grid.n_nodes)
+    bcs = [PrescribedDisplacement(nodes, c, du[:, c]) for c in (0, 1)]
+    prob = Problem(grid, pts, k, LinearElastic(E, NU), bcs, n_steps=steps)
+    res = run(prob, Settings("knon", recovery=recovery, strain="finite"))
+    F = np.array([(1 + a) ** steps, 0.0, 0.0, (1 + b) ** steps, (1 + a) ** steps])
+    exact = _hencky(F)
+    assert np.allclose(res.points.stress, exact, rtol=0, atol=1e-10 * np.abs(exact).max())
+    assert np.allclose(res.points.state["F"], F, rtol=0, atol=1e-12)
