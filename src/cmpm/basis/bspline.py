@@ -63,7 +63,8 @@ def fold_ghosts(
 @BASES.register("bspline")
 @dataclass(frozen=True)
 class BSpline(DomainMixin):
-    """Quadratic B-splines on uniform Q4 grids, renormalised at the grid boundary."""
+    """Quadratic B-splines on uniform Q4 grids; ``boundary``: how the splines of the ghost
+    nodes beyond a grid edge are treated (``extrapolate``, default, or ``renormalise``)."""
 
     boundary: str = "extrapolate"
     name: str = "bspline"

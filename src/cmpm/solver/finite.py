@@ -178,11 +178,12 @@ class FiniteIncrementSystem(IncrementSystem):
                 if not self.petrov_galerkin
                 else finite.gradient_operator(s.N[idx], s.dN[idx], p.position[idx], dF, ax)
             )
-            a_geo = finite.geometric_tangent(data.tau[idx])
-            a_mat = finite.material_tangent(Dp, M)
             if avg is None:
-                Ke = np.einsum("pia,pij,pjb->pab", G, a_mat + a_geo, Gs, optimize=True)
+                a = finite.spatial_tangent(Dp, M, data.tau[idx])
+                Ke = np.einsum("pia,pij,pjb->pab", G, a, Gs, optimize=True)
             else:
+                a_geo = finite.geometric_tangent(data.tau[idx])
+                a_mat = finite.material_tangent(Dp, M)
                 change = cell_rows[avg.group[idx]] - rows[idx]  # (m, 2k*)
                 Lbar = Gs + slots[None, :, None] * change[:, None, :]
                 Ke = np.einsum("pia,pij,pjb->pab", G, a_mat, Lbar, optimize=True)

@@ -222,11 +222,14 @@ def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -
 
 def _elastic_tangent(system: IncrementSystem) -> bool:
     """Whether the tangent is an elastic stiffness (linear materials, the elastic tangent
-    kind or the fixed kconst tangent), whose singularity no smaller increment can cure."""
+    kind or the fixed kconst tangent), whose singularity no smaller increment can cure; at
+    finite strain only the fixed one is (the tangent depends on the deformed state)."""
     m = system.method
-    return bool(
-        m.materials.linear or m.settings.tangent == "elastic" or system.fixed_tangent is not None
-    )
+    if system.fixed_tangent is not None:
+        return True
+    if m.settings.strain == "finite":  # the geometric stiffness changes with the increment
+        return False
+    return bool(m.materials.linear or m.settings.tangent == "elastic")
 
 
 def _factor(system: IncrementSystem, con: StepConstraints, K: sp.csr_matrix) -> Factorization:
