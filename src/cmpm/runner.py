@@ -444,6 +444,8 @@ def analytic_errors(
 
 #: the analytic solutions whose stress field :func:`exact_stress` gives at the points
 FIELD_SOLUTIONS = ("column", "surcharge", "tresca_cylinder", "lame_pressure")
+#: the share of the external load on left-out nodes above which a finite-strain run warns
+WEAK_LOAD_WARNING = 1e-6
 
 
 def exact_stress(
@@ -718,10 +720,19 @@ def _run_locked(
                 "follows the material"
             )
             log.warning("warning: %s", warnings[-1])
+        if s.weak_load > WEAK_LOAD_WARNING and not any("tails" in w for w in warnings):
+            warnings.append(
+                f"step {s.step}: {s.weak_nodes} free node(s) reached only by the tails of the "
+                f"point functions were left out of the step (retried after a failure); the "
+                f"force left unbalanced on them is {s.weak_load:.2e} of the external load "
+                "(docs/finite-strain.md)"
+            )
+            log.warning("warning: %s", warnings[-1])
         run_log.append(
             {"step": s.step, "load_factor": s.load_factor, "iterations": s.iterations,
              "substeps": s.substeps, "residuals": s.history, "timings": s.timings,
-             "linear_solver": s.linear, "analytic": step_record(case, problem, s)}
+             "linear_solver": s.linear, "weak_nodes": s.weak_nodes, "weak_load": s.weak_load,
+             "analytic": step_record(case, problem, s)}
         )  # fmt: skip
         log_file.write(json.dumps(run_log[-1], default=_jsonable) + "\n")
         reaction_rows.extend(reaction_table(groups[s.stage], s))

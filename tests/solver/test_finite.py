@@ -307,3 +307,47 @@ def test_an_axisymmetric_homogeneous_stretch_is_reproduced_exactly(recovery):
     exact = _hencky(F)
     assert np.allclose(res.points.stress, exact, rtol=0, atol=1e-10 * np.abs(exact).max())
     assert np.allclose(res.points.state["F"], F, rtol=0, atol=1e-12)
+
+
+def test_weak_free_nodes_are_the_tail_touched_ones_and_never_prescribed():
+    """Lumped volume below 1 % of a point's: a GIMP point whose domain barely reaches a
+    node row; prescribed and surface-condition nodes are always kept."""
+    import scipy.sparse as sparse
+
+    from cmpm.solver.quasistatic import weak_free_nodes
+
+    k = get_kinematics("plane_strain")
+    grid = StructuredGrid.rectangle(0.0, 4.0, 0.0, 4.0, 4, 4, "q4")
+    h, l = 1.0, 0.25
+    x = np.array([[1.5, 1.5], [2.5, 1.5], [1.5, 2.0 - l + 1e-4 * h]])  # the last one: a tail
+    dom = np.zeros((3, 2, 2))
+    dom[:, 0, 0] = dom[:, 1, 1] = l
+    pts = MaterialPoints(x, np.full(3, 0.25), domain=dom)
+    loc = grid.locate(pts.position)
+    from cmpm.basis import get_basis
+
+    inter = get_basis("gimp").interactions(grid, pts.position, loc.cell, loc.local, pts.domain)
+    active = inter.touched_nodes(grid.n_nodes)
+    weak = weak_free_nodes(inter, pts.volume, active, np.zeros(0, dtype=np.intp), None)
+    row3 = np.flatnonzero(np.isclose(grid.nodes[:, 1], 3.0))
+    assert weak.any() and set(np.flatnonzero(weak)) <= set(row3)
+    assert not np.any(weak & ~active)
+    held = weak_free_nodes(inter, pts.volume, active, 2 * np.flatnonzero(weak), None)
+    assert not held.any()
+    C = sparse.csr_matrix((np.ones(1), ([0], [2 * np.flatnonzero(weak)[0] + 1])),
+                          shape=(1, grid.n_dofs))  # fmt: skip
+    assert weak_free_nodes(inter, pts.volume, active, np.zeros(0, dtype=np.intp), C).sum() == (
+        weak.sum() - 1
+    )
+
+
+@pytest.mark.slow
+def test_the_deep_cantilever_converges_with_the_weak_node_retry_and_reports_it():
+    """4 cells deep: one increment needs the retry without the tail-touched surface nodes;
+    the run reaches the elastica within 3 % and says how much force it left out."""
+    from cmpm.problems.cantilever import CantileverCase, run_cantilever
+
+    r = run_cantilever(CantileverCase(cells=4))
+    assert r.error < 0.03
+    retried = [s for s in r.result.steps if s.weak_nodes]
+    assert retried and all(0.0 < s.weak_load < 0.05 for s in retried)

@@ -78,6 +78,9 @@ class StepResult:
         (m,) marker forces.  None in paper mode (no equilibrium is formed).
     timings : seconds per phase.
     stage : index of the stage the step belongs to.
+    weak_nodes, weak_load : finite strain, a retried increment: free nodes left out for
+        their tiny support (:func:`weak_free_nodes`) and the force left unbalanced on them,
+        Σ|r| there over Σ|f_ext|.
     linear : what the linear solver did this step: ``analyses`` (orderings),
         ``factorizations`` (numerical), ``reuses`` (a kept factor used again) and the
         seconds of each (``analyse_s``, ``factorize_s``, ``substitute_s``).
@@ -106,6 +109,8 @@ class StepResult:
     stage: int = 0
     dropped_motion: int = 0
     linear: dict[str, float] = field(default_factory=dict)
+    weak_nodes: int = 0
+    weak_load: float = 0.0
 
 
 @dataclass
@@ -254,25 +259,41 @@ def run(
 def newton_step(
     problem: Problem, stage: Stage, method: Method, state: RunState, n: int, s: float, cuts: int
 ) -> tuple[StepResult, RunState]:
-    """One step by Newton iterations; halves the increment up to ``cuts`` times."""
+    """One step by Newton iterations; halves the increment up to ``cuts`` times.
+
+    At finite strain an increment that fails is first retried without the free nodes that
+    the point functions reach only with their tails (:func:`weak_free_nodes`)."""
     try:
         return newton_increment(problem, stage, method, state, n, s)
     except (NotConverged, PointsInvertedError) as exc:
-        if cuts == 0:
-            lam = state.load_factor + (s if stage.ramped else 0.0)
-            raise SolverError(
-                f"step {n}: no equilibrium at load factor {lam:.6g} (increment {s:.3g} after "
-                f"{method.settings.max_cutbacks} cut-backs): {exc}"
-            ) from None
+        failure: SolverError = exc
+    if method.settings.strain == "finite":
+        try:
+            return newton_increment(problem, stage, method, state, n, s, drop_weak=True)
+        except (NotConverged, PointsInvertedError) as exc:
+            failure = exc
+    if cuts == 0:
+        lam = state.load_factor + (s if stage.ramped else 0.0)
+        raise SolverError(
+            f"step {n}: no equilibrium at load factor {lam:.6g} (increment {s:.3g} after "
+            f"{method.settings.max_cutbacks} cut-backs): {failure}"
+        ) from None
     first, mid = newton_step(problem, stage, method, state, n, 0.5 * s, cuts - 1)
     second, end = newton_step(problem, stage, method, mid, n, 0.5 * s, cuts - 1)
     return _join(first, second), end
 
 
 def newton_increment(
-    problem: Problem, stage: Stage, method: Method, state: RunState, n: int, s: float
+    problem: Problem,
+    stage: Stage,
+    method: Method,
+    state: RunState,
+    n: int,
+    s: float,
+    drop_weak: bool = False,
 ) -> tuple[StepResult, RunState]:
-    """One increment of factor ``s`` to equilibrium, committed (raises NotConverged)."""
+    """One increment of factor ``s`` to equilibrium, committed (raises NotConverged);
+    ``drop_weak``: without the weakly supported free nodes (finite strain)."""
     grid, kin, points = problem.grid, problem.kinematics, state.points
     clock = Clock()
     setup = _begin(problem, stage, method, state, n)
@@ -285,16 +306,20 @@ def newton_increment(
     else:
         active_nodes = inter.touched_nodes(grid.n_nodes)
     active_cells = np.all(active_nodes[grid.cells], axis=1)
-    strain = method.strain_operator.interactions(grid, inter, points.position, loc, active_nodes)
-    clock.lap("basis")
     trac = [(t, marker_interactions(grid, t.markers, active_cells)) for t in setup.tractions]
     lam = state.load_factor + s if stage.ramped else state.load_factor
     f_held, held_pairs = held_force(setup, kin, grid, points, active_cells)
     f_ext = lam * external_force(stage, kin, grid.n_nodes, inter, points, trac) + f_held
     dofs, values = prescribed(stage, s)
     C, g, rows = surface_constraints(grid, setup.surfaces, active_cells, s)
+    weak = np.zeros(grid.n_nodes, dtype=bool)
+    if drop_weak and fixed_K is None:
+        weak = weak_free_nodes(inter, points.volume, active_nodes, dofs, C)
+        active_nodes = active_nodes & ~weak
+    strain = method.strain_operator.interactions(grid, inter, points.position, loc, active_nodes)
+    clock.lap("basis")
     con = StepConstraints(grid.n_dofs, dofs, values, active_nodes, C, g)
-    _check_strain_operator(method, strain, con, n)
+    _check_strain_operator(method, strain, con, n, grid.element.name)
     clock.lap("loads")
     average = None
     if method.settings.locking != "none":  # B-bar, F-bar: averages over the cells' points
@@ -319,8 +344,53 @@ def newton_increment(
         active_nodes.copy(), con.n_unknowns, eq.history[-1], con.ignored_prescribed, start,
         incr, clock.laps, lam, eq.iterations, eq.history, 1, eq.reactions,
         np.split(eq.multipliers, split) if start else [], dropped_motion=con.dropped_motion,
+        weak_nodes=int(np.count_nonzero(weak)),
+        weak_load=_left_out_force(t.residual, weak, f_ext) if weak.any() else 0.0,
     )  # fmt: skip
     return res, _end_state(state, new, start, incr, trac, held_pairs, du, lam)
+
+
+#: a free node takes part in a finite-strain retry when its lumped volume Σ_p |N_a| V_p
+#: reaches this fraction of the median point volume
+SUPPORT_FLOOR = 1e-2
+
+
+def _left_out_force(residual: FloatArray, weak: BoolArray, f_ext: FloatArray) -> float:
+    """Σ |r| at the left-out nodes over Σ |f_ext|: the load and the out-of-balance
+    internal force the step could not equilibrate there."""
+    total = float(np.abs(f_ext).sum())
+    left = float(np.abs(residual.reshape(-1, 2)[weak]).sum())
+    return left / total if total > 0 else left
+
+
+def weak_free_nodes(
+    inter: Interactions,
+    volume: FloatArray,
+    active_nodes: BoolArray,
+    dofs: IntArray,
+    C: object,
+) -> BoolArray:
+    """(n_node,) bool: active nodes without a prescribed DOF or a surface condition whose
+    lumped volume Σ_p |N_ap| V_p is below :data:`SUPPORT_FLOOR` of the median point volume.
+
+    Wide functions (GIMP, CPDI, B-spline) reach such a node only with their tails — the
+    surface of a bending beam.  It carries almost no stiffness, and at finite strain its
+    Newton correction can grow to many metres (159 m on the cantilever of
+    docs/finite-strain.md) so that the line search crawls.  An increment that fails is
+    retried without these nodes (Δu = 0, their equations unsolved); the out-of-balance
+    force left on them is reported (``StepResult.weak_load``) and the run warns when it is
+    not negligible.
+    """
+    n = active_nodes.size
+    lumped = np.bincount(
+        inter.node.ravel(), weights=(np.abs(inter.N) * volume[:, None]).ravel(), minlength=n
+    )
+    floor = SUPPORT_FLOOR * float(np.median(volume)) if volume.size else 0.0
+    held = np.zeros(n, dtype=bool)
+    held[np.asarray(dofs, dtype=np.intp) // 2] = True
+    if C is not None:
+        held[np.unique(C.nonzero()[1]) // 2] = True  # type: ignore[attr-defined]
+    return np.asarray(active_nodes & (lumped < floor) & ~held, dtype=bool)
 
 
 def _begin(problem: Problem, stage: Stage, method: Method, state: RunState, n: int) -> StepSetup:
@@ -355,7 +425,7 @@ def _end_state(
 
 
 def _check_strain_operator(
-    method: Method, strain: Interactions, con: StepConstraints, step: int
+    method: Method, strain: Interactions, con: StepConstraints, step: int, element: str
 ) -> None:
     """Refuse a strain operator that leaves free DOFs out of every strain (singular K)."""
     used = strain.touched_nodes(con.active_nodes.size)
@@ -367,7 +437,9 @@ def _check_strain_operator(
     hint = (
         "; the 8-node sub-region form never uses mid-side nodes: set the cmpm q8 option to "
         "'quartic17'"
-        if st.recovery == "cmpm" and st.recovery_options.get("q8", "serendipity8") == "serendipity8"
+        if element == "q8"
+        and st.recovery == "cmpm"
+        and st.recovery_options.get("q8", "serendipity8") == "serendipity8"
         else ""
     )
     msg = (
@@ -397,6 +469,8 @@ def _join(a: StepResult, b: StepResult) -> StepResult:
         history=a.history + b.history,
         substeps=a.substeps + b.substeps,
         dropped_motion=max(a.dropped_motion, b.dropped_motion),
+        weak_nodes=max(a.weak_nodes, b.weak_nodes),
+        weak_load=max(a.weak_load, b.weak_load),
     )
 
 
