@@ -316,7 +316,6 @@ def test_weak_free_nodes_are_the_tail_touched_ones_and_never_prescribed():
 
     from cmpm.solver.quasistatic import weak_free_nodes
 
-    k = get_kinematics("plane_strain")
     grid = StructuredGrid.rectangle(0.0, 4.0, 0.0, 4.0, 4, 4, "q4")
     h, l = 1.0, 0.25
     x = np.array([[1.5, 1.5], [2.5, 1.5], [1.5, 2.0 - l + 1e-4 * h]])  # the last one: a tail
