@@ -108,6 +108,17 @@ stress field whose principal directions rotate across the cells.
 * **footing**, **footing_rough**: the limit pressure error against 2 + π, approached from
   above (rate about 1 on the graded grids); **footing_drained**: against Prandtl–Reissner
   N_c, the peak of the load–settlement curve (associated flow keeps rising slowly).
+
+## Finite-strain benchmarks (Newton, knon, Hencky; docs/finite-strain.md)
+* **column_finite**, **column_finite_default**: the compaction column against the Lambert W
+  closed form.  CPDI and cpGIMP converge (stress rate ≈ 1.4–1.5, displacement ≈ 2); CMPM
+  on CPDI lowers the stress error further (100–1000× at E = 1 MPa).  Standard MPM stops
+  converging once points cross cells; uGIMP's fixed domains overlap as the column halves;
+  B-splines stall at ~1 % (point quadrature of the wide splines).
+* **cantilever**: the tip deflection against the elastica; within 1–2.5 % from 2 cells
+  across the depth (the elastica leaves out the beam's ~0.7 % shear flexibility).  CMPM on
+  a beam one or two cells deep diverges (its composite functions reach the barely touched
+  nodes above and below the beam).
 """
 
 
