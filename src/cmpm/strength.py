@@ -8,7 +8,9 @@ find no equilibrium within the iteration limit after the allowed cut-backs (a me
 has formed), or when its largest point displacement exceeds ``max_displacement`` (a
 jump of the monitored displacement).  F is bracketed between a stable ``lo`` and a
 failing ``hi`` and bisected until hi − lo <= ``tolerance``; the factor of safety is the
-largest stable F (a lower estimate, within the tolerance).
+largest stable F (a lower estimate, within the tolerance).  At finite strain the
+displacement limit is required: a slope can slump into a new equilibrium, which
+non-convergence alone would count as stable.
 
 **After other stages.**  When the problem's last stage is a strength-reduction stage
 (``[[stages]] type = "strength_reduction"``), the earlier stages (an initial stress, a
@@ -103,6 +105,17 @@ def factor_of_safety(
             "strength reduction bracket", (lo, hi, tolerance), "need 0 < lo < hi, tolerance > 0"
         )
     settings = settings or Settings()
+    strains = {(st.settings or settings).strain for st in problem.all_stages}
+    if "finite" in strains and not math.isfinite(max_displacement):
+        # a finite-strain body can slump into a new equilibrium: no equilibrium is lost, so
+        # without a displacement limit the bisection would call a collapsed slope stable
+        raise CmpmInputError(
+            "max_displacement",
+            max_displacement,
+            "strength reduction at finite strain needs a displacement limit (case files: "
+            "[strength_reduction] max_displacement = ... m): the slope can slump into a new "
+            "equilibrium, so non-convergence alone overestimates the factor of safety",
+        )
     base = as_material_set(problem.materials)
     trials: list[Trial] = []
     results: dict[float, Any] = {}

@@ -350,3 +350,13 @@ def test_the_deep_cantilever_converges_with_the_weak_node_retry_and_reports_it()
     assert r.error < 0.03
     retried = [s for s in r.result.steps if s.weak_nodes]
     assert retried and all(0.0 < s.weak_load < 0.05 for s in retried)
+
+
+def test_strength_reduction_at_finite_strain_needs_a_displacement_limit():
+    """A slope can slump into a new equilibrium at finite strain, so the bisection on
+    non-convergence alone would call a collapsed slope stable: refused up front."""
+    from cmpm.strength import factor_of_safety
+
+    prob = _affine_problem([[-0.01, 0.0], [0.0, -0.01]], 1)
+    with pytest.raises(CmpmInputError, match="displacement limit"):
+        factor_of_safety(prob, Settings("knon", strain="finite"))
