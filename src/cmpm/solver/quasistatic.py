@@ -270,6 +270,8 @@ def newton_step(
     if method.settings.strain == "finite":
         try:
             return newton_increment(problem, stage, method, state, n, s, drop_weak=True)
+        except _NothingToLeaveOut:
+            pass  # the first failure stands
         except (NotConverged, PointsInvertedError) as exc:
             failure = exc
     if cuts == 0:
@@ -313,8 +315,11 @@ def newton_increment(
     dofs, values = prescribed(stage, s)
     C, g, rows = surface_constraints(grid, setup.surfaces, active_cells, s)
     weak = np.zeros(grid.n_nodes, dtype=bool)
-    if drop_weak and fixed_K is None:
-        weak = weak_free_nodes(inter, points.volume, active_nodes, dofs, C)
+    if drop_weak:
+        if fixed_K is None:
+            weak = weak_free_nodes(inter, points.volume, active_nodes, dofs, C)
+        if not weak.any():
+            raise _NothingToLeaveOut("no weakly supported free node", [])
         active_nodes = active_nodes & ~weak
     strain = method.strain_operator.interactions(grid, inter, points.position, loc, active_nodes)
     clock.lap("basis")
@@ -348,6 +353,10 @@ def newton_increment(
         weak_load=_left_out_force(t.residual, weak, f_ext) if weak.any() else 0.0,
     )  # fmt: skip
     return res, _end_state(state, new, start, incr, trac, held_pairs, du, lam)
+
+
+class _NothingToLeaveOut(NotConverged):
+    """A retry without the weak nodes is pointless: there are none."""
 
 
 #: a free node takes part in a finite-strain retry when its lumped volume Σ_p |N_a| V_p
