@@ -4,8 +4,9 @@ set-up of AMPLE (Coombs & Augarde 2020): docs/finite-strain.md.
 An 8 m × 8 m block modelled by its right half (x ∈ [0, 4] m, y ∈ [0, 8] m; the symmetry
 plane x = 0 on rollers, the base y = 0 on rollers: smooth), von Mises E = 1 MPa, ν = 0.3,
 σ_y = 20 kPa, ρ = 1 t/m³, g = 10 m/s² applied in 40 equal steps, a 16 × 8 grid of 1 m
-cells, 6 × 6 points per cell, GIMP.  ρ g H = 80 kPa is twice what the block can carry
-(about 2 σ_y/√3 … 4 σ_y/√3 for an unconfined column), so it slumps and spreads.  No closed
+cells, 6 × 6 points per cell, GIMP with domains that follow the stretch (cpGIMP).
+ρ g H = 80 kPa is twice what the block can carry (about 2 σ_y/√3 … 4 σ_y/√3 for an
+unconfined column), so it slumps and spreads.  No closed
 form: the outputs are the final shape, the displacement of the top corner (x, y) = (4, 8)
 and the total base reaction per step (which must equal the weight times the load
 factor: mass is conserved and the motion is quasi-static), tabulated so that other codes
@@ -35,7 +36,7 @@ class CollapseCase:
     per_cell: int = 6
     steps: int = 40
     cell: float = 1.0
-    basis: str = "gimp"
+    basis: str = "cpgimp"
     recovery: str = "standard"
     E: float = 1.0e3
     nu: float = 0.3
