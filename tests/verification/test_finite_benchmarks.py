@@ -37,10 +37,18 @@ def test_the_cantilever_approaches_the_elastica_with_refinement():
     assert np.all(np.isfinite(two.result.points.stress))
 
 
+def test_a_cpgimp_domain_stretched_past_half_a_cell_fails_the_run_not_the_input():
+    """3×3 points per cell (half-width h/6) stretch past h/2 as the block spreads."""
+    from cmpm import SolverError
+
+    with pytest.raises(SolverError, match="cannot represent the deformed points"):
+        run_collapse(CollapseCase(per_cell=3))
+
+
 def test_the_collapsing_block_is_in_equilibrium_with_its_weight_at_every_step():
     """The base reaction equals the weight times the load factor (mass is conserved and
     the slump is quasi-static), while the top corner falls by metres."""
-    r = run_collapse(CollapseCase(per_cell=3))
+    r = run_collapse(CollapseCase())
     weight = r.load_factor * r.case.weight / r.case.steps
     assert np.allclose(r.reaction, weight, rtol=1e-6)
     assert r.corner[-1, 1] < -1.5

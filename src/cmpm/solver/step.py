@@ -133,9 +133,19 @@ def begin_step(
             f"{exc.indices[0]}); enlarge the grid, or check the supports (a body without "
             "enough supports has a singular stiffness)"
         ) from None
-    inter = method.basis.interactions(
-        grid, points.position, loc.cell, loc.local, method.basis.geometry(points)
-    )
+    try:
+        inter = method.basis.interactions(
+            grid, points.position, loc.cell, loc.local, method.basis.geometry(points)
+        )
+    except CmpmInputError as exc:
+        if step == 1:
+            raise  # the user's initial points
+        # the points' own evolution (a cpGIMP domain stretched past half a cell): the run
+        # fails, it is not an input error
+        raise SolverError(
+            f"step {step}: the {method.settings.basis!r} basis cannot represent the deformed "
+            f"points: {exc.field} {exc.value}: {exc.allowed}"
+        ) from None
     surfaces = [
         SurfaceDisplacement(m.copy(), s.component, s.increment, s.slides)
         for s, m in zip(stage.surfaces, surface_markers, strict=True)
