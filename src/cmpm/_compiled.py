@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange  # type: ignore[import-not-found]
 
+from ._compiled_blocks import add_block
 from ._compiled_finite import (  # noqa: F401  (re-exported kernels)
     finite_cell_stiffness,
     finite_internal_force,
@@ -156,20 +157,8 @@ def cell_stiffness(
     shared = D.shape[0] == 1
     for p in range(n):
         _b_and_db(B, DB, N, dN, x, D, p, 0 if shared else p, axisym)
-        _add_block(data, slot[cell[p]], B, DB, weight[p])
+        add_block(data, slot[cell[p]], B, DB, weight[p])
     return data
-
-
-@njit(cache=True)
-def _add_block(data: FloatArray, row: IntArray, B: FloatArray, DB: FloatArray, w: float) -> None:
-    """data[row] += Bᵀ (D B) w for one point, B (4, m), row the (m²,) CSR slots."""
-    m = B.shape[1]
-    for r in range(m):
-        for c in range(m):
-            s = 0.0
-            for i in range(4):
-                s += B[i, r] * DB[i, c]
-            data[row[r * m + c]] += s * w
 
 
 @njit(cache=True)
@@ -224,7 +213,7 @@ def bbar_cell_stiffness(
                 for j in range(4):
                     s += D[q, i, j] * B[j, c]
                 DB[i, c] = s
-        _add_block(data, slot[cell[p]], B, DB, volume[p])
+        add_block(data, slot[cell[p]], B, DB, volume[p])
     return data
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit  # type: ignore[import-not-found]
 
+from ._compiled_blocks import add_block
 from ._types import FloatArray, IntArray
 
 # the gradient pairs (i, j) of the 5 slots and the Voigt slot of each
@@ -132,14 +133,7 @@ def finite_cell_stiffness(
                 for v in range(5):
                     s += a[r, v] * G[v, c]
                 aG[r, c] = s
-        row = slot[cell[p]]
-        w = V0[p]
-        for r in range(m):
-            for c in range(m):
-                s = 0.0
-                for v in range(5):
-                    s += G[v, r] * aG[v, c]
-                data[row[r * m + c]] += s * w
+        add_block(data, slot[cell[p]], G, aG, V0[p])
     return data
 
 

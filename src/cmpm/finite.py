@@ -36,6 +36,14 @@ GRAD_PAIRS = ((0, 0), (0, 1), (1, 0), (1, 1), (2, 2))
 #: the symmetric-tensor slot of each gradient pair (11→0, 12→3, 21→3, 22→1, 33→2)
 SYM_OF_PAIR = np.array([0, 3, 3, 1, 2])
 IDENTITY5 = np.array([1.0, 0.0, 0.0, 1.0, 1.0])
+#: the point-state variable of the deformation gradient F (n, 5)
+DEFORMATION = "F"
+
+
+def deformation_gradient(state: dict[str, FloatArray], n: int) -> FloatArray:
+    """F (n, 5) of a point state, the identity where the run has not stored one yet."""
+    F = state.get(DEFORMATION)
+    return np.tile(IDENTITY5, (n, 1)) if F is None else np.asarray(F, float)
 
 
 # -- small per-point tensor algebra ----------------------------------------------------------
@@ -231,15 +239,24 @@ def gradient_operator(
     nodal values Δu at x_{n+1}, and Gᵀ τ the nodal forces of a stress τ.
     """
     n, k = N.shape
-    g = np.matmul(dN, in_plane_inverse(dF))  # (n, k, 2)
+    g, hoop = pushed_gradients(N, dN, x, dF, axisymmetric)
     G = np.zeros((n, 5, 2 * k))
     G[:, 0, 0::2] = g[:, :, 0]
     G[:, 1, 0::2] = g[:, :, 1]
     G[:, 2, 1::2] = g[:, :, 0]
     G[:, 3, 1::2] = g[:, :, 1]
-    if axisymmetric:
-        G[:, 4, 0::2] = N / (x[:, 0:1] * dF[:, 4:5])
+    if hoop is not None:
+        G[:, 4, 0::2] = hoop
     return G
+
+
+def pushed_gradients(
+    N: FloatArray, dN: FloatArray, x: FloatArray, dF: FloatArray, axisymmetric: bool
+) -> tuple[FloatArray, FloatArray | None]:
+    """The functions' gradients at x_{n+1}, ∇_n N ΔF⁻¹ (n, k, 2), and their hoop term
+    N / (r_n ΔF_33) (n, k) in axisymmetry (None in plane strain)."""
+    g = np.matmul(dN, in_plane_inverse(dF))
+    return g, (N / (x[:, 0:1] * dF[:, 4:5]) if axisymmetric else None)
 
 
 def trace_rows(
@@ -249,12 +266,12 @@ def trace_rows(
     hoop term δu_r / r_{n+1} in axisymmetry): the row sum of :func:`gradient_operator`'s
     diagonal rows, without forming it."""
     n, k = N.shape
-    g = np.matmul(dN, in_plane_inverse(dF))
+    g, hoop = pushed_gradients(N, dN, x, dF, axisymmetric)
     rows = np.empty((n, 2 * k))
     rows[:, 0::2] = g[:, :, 0]
     rows[:, 1::2] = g[:, :, 1]
-    if axisymmetric:
-        rows[:, 0::2] += N / (x[:, 0:1] * dF[:, 4:5])
+    if hoop is not None:
+        rows[:, 0::2] += hoop
     return rows
 
 

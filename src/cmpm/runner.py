@@ -702,7 +702,7 @@ def _run_locked(
     write_atomic(out / RUN_LOG, "".join(json.dumps(r, default=_jsonable) + "\n" for r in run_log))
     log_file = open(out / RUN_LOG, "a", encoding="utf-8")  # noqa: SIM115 - closed below
     warnings: list[str] = []
-    if getattr(settings, "strain", "small") == "finite" and settings.basis == "gimp":
+    if settings.strain == "finite" and settings.basis == "gimp":
         warnings.append(
             "uGIMP keeps its point domains fixed: at finite strain they overlap or part as "
             'the body compacts or stretches; basis = "cpgimp" lets them follow the stretch '

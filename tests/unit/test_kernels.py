@@ -332,29 +332,38 @@ def test_gimp_functions_kernel_equals_the_numpy_reference(renormalise):
     assert np.allclose(got.dN, ref.dN, rtol=1e-12, atol=1e-12)
 
 
+def _finite_system(element, kin_name, basis, material, prestress=None):
+    """A finite-strain increment system on the points of :func:`_setup` (and its rng)."""
+    from cmpm import PrescribedDisplacement, Problem, Settings
+    from cmpm.solver.finite import FiniteIncrementSystem
+    from cmpm.solver.quasistatic import RunState
+    from cmpm.solver.step import Method, begin_step
+
+    g, kin, pts, _, _, _, rng = _setup(element, kin_name, basis)
+    if prestress is not None:
+        pts.stress[:] = prestress
+    prob = Problem(g, pts, kin, material, [PrescribedDisplacement(g.nodes_on("bottom"), 1)])
+    method = Method.prepare(prob, Settings("knon", basis=basis, strain="finite"))
+    st = RunState.initial(prob)
+    setup = begin_step(prob, prob.all_stages[0], method, st.points, [], [], 1)
+    system = FiniteIncrementSystem(
+        g, kin, method, st.points, setup.basis, setup.basis, np.zeros(g.n_dofs)
+    )
+    return system, rng
+
+
 @needs_numba
 @pytest.mark.parametrize("kin_name", ["plane_strain", "axisymmetric"])
 @pytest.mark.parametrize("element", ["q4", "q8"])
 def test_finite_strain_tangent_kernel_equals_numpy(element, kin_name):
     """The compiled Gᵀ a G V0 scatter of the finite-strain tangent against the numpy
     blocks, at a plastic trial state with 5-10 % strains and a prestress."""
-    from cmpm import PrescribedDisplacement, Problem, Settings
     from cmpm.materials import VonMises
-    from cmpm.solver.finite import FiniteIncrementSystem
-    from cmpm.solver.quasistatic import RunState
-    from cmpm.solver.step import Method, begin_step
 
-    g, kin, pts, _, _, _, rng = _setup(element, kin_name)
-    pts.stress[:] = [-3.0, -5.0, -4.0, 1.0]
-    prob = Problem(g, pts, kin, VonMises(2500.0, 0.3, 5.0),
-                   [PrescribedDisplacement(g.nodes_on("bottom"), 1)])  # fmt: skip
-    method = Method.prepare(prob, Settings("knon", strain="finite"))
-    st = RunState.initial(prob)
-    setup = begin_step(prob, prob.all_stages[0], method, st.points, [], [], 1)
-    system = FiniteIncrementSystem(
-        g, kin, method, st.points, setup.basis, setup.basis, np.zeros(g.n_dofs)
+    system, rng = _finite_system(
+        element, kin_name, "standard", VonMises(2500.0, 0.3, 5.0), [-3.0, -5.0, -4.0, 1.0]
     )
-    trial = system.evaluate(rng.normal(size=g.n_dofs) * 0.02)
+    trial = system.evaluate(rng.normal(size=system.grid.n_dofs) * 0.02)
     assert np.any(trial.state["eps_q"] > 0)
     ref, got = _both(lambda: system.tangent(trial).toarray())
     assert np.allclose(got, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
@@ -364,20 +373,9 @@ def test_finite_strain_tangent_kernel_equals_numpy(element, kin_name):
 @pytest.mark.parametrize("kin_name", ["plane_strain", "axisymmetric"])
 @pytest.mark.parametrize("basis", ["standard", "gimp"])
 def test_finite_strain_internal_force_kernel_equals_numpy(basis, kin_name):
-    from cmpm import LinearElastic, PrescribedDisplacement, Problem, Settings
-    from cmpm.solver.finite import FiniteIncrementSystem
-    from cmpm.solver.quasistatic import RunState
-    from cmpm.solver.step import Method, begin_step
+    from cmpm import LinearElastic
 
-    g, kin, pts, _, _, _, rng = _setup("q4", kin_name, basis)
-    prob = Problem(g, pts, kin, LinearElastic(2500.0, 0.3),
-                   [PrescribedDisplacement(g.nodes_on("bottom"), 1)])  # fmt: skip
-    method = Method.prepare(prob, Settings("knon", basis=basis, strain="finite"))
-    st = RunState.initial(prob)
-    setup = begin_step(prob, prob.all_stages[0], method, st.points, [], [], 1)
-    system = FiniteIncrementSystem(
-        g, kin, method, st.points, setup.basis, setup.basis, np.zeros(g.n_dofs)
-    )
-    u = rng.normal(size=g.n_dofs) * 0.02
+    system, rng = _finite_system("q4", kin_name, basis, LinearElastic(2500.0, 0.3))
+    u = rng.normal(size=system.grid.n_dofs) * 0.02
     ref, got = _both(lambda: system.evaluate(u).f_int)
     assert np.allclose(got, ref, rtol=0, atol=1e-11 * np.abs(ref).max())

@@ -120,23 +120,16 @@ class ColumnCase:
         opts: dict[str, object] = (
             {"q8": self.cmpm_q8} if self.recovery in ("cmpm", "dm_cmpm") else {}
         )
-        if self.strain == "finite":  # Newton iterations on the Hencky column
-            return Settings(
-                stiffness=self.stiffness,
-                basis=self.basis,
-                recovery=self.recovery,
-                recovery_options=opts,
-                integration=self.integration,
-                strain="finite",
-            )
+        paper = self.strain == "small"  # the paper's one-solve step; finite: Newton
         return Settings(
             stiffness=self.stiffness,
             basis=self.basis,
             recovery=self.recovery,
             recovery_options=opts,
-            rhs=self.rhs,
+            rhs=self.rhs if paper else "incremental",
             integration=self.integration,
-            solution="paper",
+            solution="paper" if paper else "newton",
+            strain=self.strain,
         )
 
 

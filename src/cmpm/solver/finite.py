@@ -35,15 +35,6 @@ from .._types import FloatArray
 from ..assembly import block_stiffness, cell_pattern
 from .newton import IncrementSystem, Trial
 
-#: the state variable of the deformation gradient F (n, 5): (11, 12, 21, 22, 33)
-DEFORMATION = "F"
-
-
-def deformation_gradient(state: dict[str, FloatArray], n: int) -> FloatArray:
-    """F (n, 5) of a point state, the identity where the run has not stored one yet."""
-    F = state.get(DEFORMATION)
-    return np.tile(finite.IDENTITY5, (n, 1)) if F is None else np.asarray(F, float)
-
 
 def elastic_left_cauchy_green(stress: FloatArray, F: FloatArray, De: FloatArray) -> FloatArray:
     """b_e (n, 4) = exp(2 D_e⁻¹ τ) of Cauchy stresses (n, 4), F (n, 5) and the elastic
@@ -78,7 +69,7 @@ class FiniteIncrementSystem(IncrementSystem):
 
     def __post_init__(self) -> None:
         p = self.points
-        self.F_n = deformation_gradient(p.state, p.n)
+        self.F_n = finite.deformation_gradient(p.state, p.n)
         De = np.asarray(self.method.materials.elastic_tangents(p.material), float)
         self.be_n = elastic_left_cauchy_green(p.stress, self.F_n, De)
         self.V0 = p.volume / finite.det5(self.F_n)
@@ -112,7 +103,7 @@ class FiniteIncrementSystem(IncrementSystem):
         )
         F_new = finite.compose(dF_stress, self.F_n)
         J_new = finite.det5(F_new)
-        state = {**state, DEFORMATION: F_new}
+        state = {**state, finite.DEFORMATION: F_new}
         sigma = tau / J_new[:, None]
         f_int = self._internal_force(dF, tau)
         dstrain = finite.log_strain(finite.push(F_new, _identity4(p.n))) - self.log_strain_n

@@ -21,6 +21,7 @@ from collections.abc import Callable, Generator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import scipy.sparse as sp
 
 from .._types import BoolArray, FloatArray, IntArray
 from ..assembly import gauss_internal_force, internal_force
@@ -377,7 +378,7 @@ def weak_free_nodes(
     volume: FloatArray,
     active_nodes: BoolArray,
     dofs: IntArray,
-    C: object,
+    C: sp.csr_matrix | None,
 ) -> BoolArray:
     """(n_node,) bool: active nodes without a prescribed DOF or a surface condition whose
     lumped volume Σ_p |N_ap| V_p is below :data:`SUPPORT_FLOOR` of the median point volume.
@@ -398,7 +399,7 @@ def weak_free_nodes(
     held = np.zeros(n, dtype=bool)
     held[np.asarray(dofs, dtype=np.intp) // 2] = True
     if C is not None:
-        held[np.unique(C.nonzero()[1]) // 2] = True  # type: ignore[attr-defined]
+        held[np.unique(C.nonzero()[1]) // 2] = True
     return np.asarray(active_nodes & (lumped < floor) & ~held, dtype=bool)
 
 

@@ -173,7 +173,8 @@ def new_points(
     """
     disp, grad, det = point_motion(inter, kinematics, du, points.position)
     if method.settings.strain == "finite":  # V = det F V0 with the stress's own F
-        det = finite.det5(state["F"]) / finite.det5(points.state.get("F", _F0(points.n)))
+        F_n = finite.deformation_gradient(points.state, points.n)
+        det = finite.det5(state[finite.DEFORMATION]) / finite.det5(F_n)
     ratio = volume_ratio(method.settings, dstrain, step, det)
     new = points.evolve(
         position=points.position + disp,
@@ -240,11 +241,6 @@ def volume_ratio(settings: Settings, dstrain: FloatArray, step: int, det: FloatA
             "large for the discretisation or the stiffness is near-singular"
         )
     return ratio
-
-
-def _F0(n: int) -> FloatArray:
-    """(n, 5) identity deformation gradients."""
-    return np.tile(finite.IDENTITY5, (n, 1))
 
 
 class PointsInvertedError(SolverError):
