@@ -241,7 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
                     choices=["triaxial_compression", "triaxial_extension", "biaxial",
                              "simple_shear", "oedometer"])  # fmt: skip
     lb.add_argument("--confining", type=_float("--confining"), default=100.0,
-                    help="initial isotropic pressure p0 [kPa], compression positive")  # fmt: skip
+                    help="initial isotropic pressure p0 [kPa] >= 0 (compression)")  # fmt: skip
     lb.add_argument("--strain", type=_float("--strain"), default=0.1,
                     help="total driven strain (magnitude)")  # fmt: skip
     lb.add_argument("--steps", type=_int("--steps"), default=200)

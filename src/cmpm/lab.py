@@ -3,7 +3,8 @@
 Each path controls, per Voigt slot [xx, yy, zz, xy], either the strain increment or the
 stress (held at its initial value); the unknown strain increments are found by Newton with
 the material's consistent tangent, so the controlled stresses hold to round-off.  y is the
-axial direction.  Initial stress: isotropic −p0 (p0 > 0 is compression).
+axial direction.  Initial stress: isotropic −p0 (p0 >= 0 is compression; 0 for an
+unconfined test).
 
 =======================  ====================================================  ===========
 path                     controlled                                            driven
@@ -39,6 +40,35 @@ PATHS: dict[str, tuple[int, float, tuple[int, ...]]] = {
     "oedometer": (1, -1.0, ()),
 }
 MAX_ITERATIONS = 50
+MAX_CUTS = 12
+
+
+def _held_step(
+    material: Material,
+    sig: FloatArray,
+    state: dict[str, FloatArray],
+    driven: int,
+    d_driven: float,
+    free: np.ndarray,
+    target: FloatArray,
+    p0: float,
+) -> tuple[FloatArray, dict[str, FloatArray], FloatArray] | None:
+    """One strain increment with the held stresses solved for the free strains (Newton on
+    the material's tangent); None when they do not converge."""
+    de = np.zeros((1, 4))
+    de[0, driven] = d_driven
+    for _ in range(MAX_ITERATIONS):
+        new, st, D = material.update(sig, de, state)
+        if not np.all(np.isfinite(new)):
+            return None
+        r = new[0, free] - target
+        if free.size == 0 or np.all(np.abs(r) <= 1e-11 * max(p0, np.abs(new).max(), 1e-300)):
+            return new, st, de
+        Dn = np.broadcast_to(D, (1, 4, 4))[0]
+        # least squares: on a corner of a perfectly plastic surface the held block of
+        # the tangent is singular (the split of the free strains is then the symmetric one)
+        de[0, free] -= np.linalg.lstsq(Dn[np.ix_(free, free)], r, rcond=1e-12)[0]
+    return None
 
 
 @dataclass(frozen=True)
@@ -64,7 +94,13 @@ def run_path(material: Material, path: str, p0: float, strain: float, steps: int
     """Drive one point from σ = −p0 1 along ``path`` to |driven strain| = ``strain``."""
     if path not in PATHS:
         raise CmpmInputError("path", path, f"must be one of {', '.join(PATHS)}")
-    p0 = require_positive("confining pressure", p0)
+    try:
+        ok = not isinstance(p0, bool) and bool(np.isfinite(float(p0)) and float(p0) >= 0.0)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise CmpmInputError("confining pressure", p0, "must be a finite number >= 0 [kPa]")
+    p0 = float(p0)
     strain = require_positive("strain", strain)
     steps = require_int("steps", steps, 1)
     driven, sign, held = PATHS[path]
@@ -76,22 +112,24 @@ def run_path(material: Material, path: str, p0: float, strain: float, steps: int
     out_eps, out_sig = [eps[0].copy()], [sig[0].copy()]
     hist: dict[str, list[FloatArray]] = {k: [np.asarray(v[0]).copy()] for k, v in state.items()}
     for n in range(steps):
-        de = np.zeros((1, 4))
-        de[0, driven] = sign * strain / steps
-        for _ in range(MAX_ITERATIONS):  # solve the held stresses for the free strains
-            new, st, D = material.update(sig, de, state)
-            r = new[0, free] - target
-            if free.size == 0 or np.all(np.abs(r) <= 1e-11 * max(p0, np.abs(new).max())):
-                break
-            Dn = np.broadcast_to(D, (1, 4, 4))[0]
-            # least squares: on a corner of a perfectly plastic surface the held block of
-            # the tangent is singular (the split of the free strains is then the symmetric one)
-            de[0, free] -= np.linalg.lstsq(Dn[np.ix_(free, free)], r, rcond=1e-12)[0]
-        else:
-            raise SolverError(f"lab step {n + 1}: the held stresses did not converge ({r})")
-        if not np.all(np.isfinite(new)):
-            raise SolverError(f"lab step {n + 1}: the material returned non-finite stresses")
-        sig, state, eps = new, st, eps + de
+        # a step whose held stresses do not converge (a trial in the apex region, where the
+        # tangent vanishes) is done in halves, up to MAX_CUTS times
+        done, size, cuts = 0.0, 1.0, 0
+        while done < 1.0:
+            size = min(size, 1.0 - done)
+            got = _held_step(material, sig, state, driven, sign * strain / steps * size,
+                             free, target, p0)  # fmt: skip
+            if got is None:
+                cuts += 1
+                if cuts > MAX_CUTS:
+                    raise SolverError(
+                        f"lab step {n + 1}: the held stresses did not converge after "
+                        f"{MAX_CUTS} cut-backs of the step"
+                    )
+                size *= 0.5
+                continue
+            sig, state, de = got
+            eps, done = eps + de, done + size
         out_eps.append(eps[0].copy())
         out_sig.append(sig[0].copy())
         for k, v in state.items():

@@ -403,6 +403,17 @@ def analytic_errors(
         measure = "per-step dsigma_r / |dsigma_r(r_b)|"
         return {"solution": kind, "measure": measure, "steps": records}
     exact, scale = exact_stress(case, problem, final.position, problem.points.position)
+    if kind == "element_test":
+        ex = np.column_stack([exact["sigma_xx"], exact["sigma_yy"], exact["sigma_xy"]])
+        err = (final.stress[:, [0, 1, 3]] - ex) / scale
+        return {
+            "solution": kind,
+            "measure": "sigma_xx, sigma_yy, sigma_xy after the last step vs the plane-strain "
+            "failure state, / |sigma_yy at failure|",
+            "failure_sigma_yy": -scale,
+            "rms": rms(err),
+            "max": float(np.max(np.abs(err))),
+        }
     if kind in ("column", "surcharge"):
         err = (final.stress[:, 1] - exact["sigma_yy"]) / scale
         return {
@@ -443,7 +454,7 @@ def analytic_errors(
 
 
 #: the analytic solutions whose stress field :func:`exact_stress` gives at the points
-FIELD_SOLUTIONS = ("column", "surcharge", "tresca_cylinder", "lame_pressure")
+FIELD_SOLUTIONS = ("column", "surcharge", "tresca_cylinder", "lame_pressure", "element_test")
 #: the share of the external load on left-out nodes above which a finite-strain run warns
 WEAK_LOAD_WARNING = 1e-6
 
@@ -461,6 +472,12 @@ def exact_stress(
         return {}, float("nan")
     mat = case["materials"][0]
     total = float(np.sum(np.asarray(problem.scale, float)))
+    if kind == "element_test":  # unconfined plane-strain compression of the first material
+        from .analytic.element_tests import failure_stress
+
+        sf = failure_stress(problem.materials.materials[0], "biaxial", 0.0)
+        zero = np.zeros(position.shape[0])
+        return {"sigma_xx": zero, "sigma_yy": zero + sf, "sigma_xy": zero}, abs(sf)
     if kind in ("column", "surcharge"):
         H = case["grid"]["y"][1]
         if kind == "column":

@@ -485,3 +485,17 @@ def test_finite_strain_key_reaches_the_settings_and_its_conflicts_are_named():
     raw["method"]["locking"] = "bbar"
     raw["method"]["basis"] = "standard"
     assert "method.locking" in _error(raw) and "use locking = 'fbar'" in _error(raw)
+
+
+def test_an_element_test_needs_plane_strain_and_a_material_with_a_failure_state():
+    raw = _raw("element_test")
+    config.resolve(raw)
+    axi = copy.deepcopy(raw)
+    axi["analysis"]["kinematics"] = "axisymmetric"
+    assert "plane_strain" in _error(axi)
+    elastic = copy.deepcopy(raw)
+    elastic["materials"][0] = {"name": "mc", "type": "linear_elastic", "E": 1e5, "nu": 0.3}
+    assert "no closed-form failure state" in _error(elastic)
+    frictional = copy.deepcopy(raw)
+    frictional["materials"][0]["c"] = 0.0
+    assert "no unconfined strength" in _error(frictional)

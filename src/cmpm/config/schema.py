@@ -197,6 +197,7 @@ ANALYTIC = table(
                 "surcharge",
                 "tresca_cylinder",
                 "prandtl_footing",
+                "element_test",
             ),
             _MISSING,
         ),

@@ -21,6 +21,7 @@ from .checks import _MISSING, ConfigError, table_array
 from .schema import (
     _ARRAYS,
     FIELD_STRENGTH,
+    MATERIAL_BASE,
     OPTIONAL_SECTIONS,
     TOP,
     _nonzero_sum,
@@ -310,6 +311,8 @@ def _consistency(case: dict[str, Any]) -> None:
                 "prandtl_footing",
                 "compares with c N_c: needs c > 0 and no softening",
             )
+    if case.get("analytic") and case["analytic"]["solution"] == "element_test":
+        _check_element_test(case)
     if case.get("analytic") and case["analytic"]["solution"] == "tresca_cylinder":
         if a["kinematics"] != "axisymmetric" or case["materials"][0]["type"] != "tresca":
             raise ConfigError(
@@ -408,3 +411,29 @@ def loads(source: str, name: str = "<case>") -> dict[str, Any]:
 
 
 # -- building the problem ----------------------------------------------------------------------
+
+
+def _check_element_test(case: dict[str, Any]) -> None:
+    """An element test compares with the unconfined plane-strain failure state of the first
+    material: plane strain, and a material with a closed form and a strength."""
+    from ..analytic.element_tests import failure_stress
+    from ..materials.base import MATERIALS
+
+    if case["analysis"]["kinematics"] != "plane_strain":
+        raise ConfigError(
+            "analytic.solution", "element_test", "is a plane-strain compression: needs "
+            "kinematics = \"plane_strain\"",
+        )  # fmt: skip
+    m = case["materials"][0]
+    mat = MATERIALS.get(m["type"], **{k: v for k, v in m.items() if k not in MATERIAL_BASE})
+    try:
+        sf = failure_stress(mat, "biaxial", 0.0)
+    except CmpmInputError as exc:
+        raise ConfigError(
+            "analytic.solution", "element_test", f"the first material {m['name']!r}: {exc}"
+        ) from None
+    if not sf < 0.0:
+        raise ConfigError(
+            "analytic.solution", "element_test", f"the first material {m['name']!r} has no "
+            "unconfined strength (c = 0)",
+        )  # fmt: skip

@@ -22,6 +22,15 @@ elasto-plastic, under Newton with their own methods (:func:`plastic_methods`):
 * ``footing``, ``footing_rough``  Prandtl's strip footing on Tresca clay;
 * ``footing_drained``   the strip on weightless Mohr–Coulomb soil (φ = ψ = 20°);
 
+element tests, one point through the laboratory paths (:mod:`cmpm.lab`) and one cell in
+plane-strain compression under Newton:
+
+* ``element_von_mises``, ``element_tresca``, ``element_mohr_coulomb``,
+  ``element_drucker_prager`` (every match), ``element_softening``: the failure stress in
+  triaxial compression, extension and plane-strain compression against the closed forms
+  of :mod:`cmpm.analytic.element_tests`, the dilatancy of steady triaxial flow, the cell
+  against the point and the Newton iterations of a cell step;
+
 finite strain, under Newton with their own methods (:func:`finite_methods`):
 
 * ``column_finite``     the Hencky column compacted to about half its height (E = 10 kPa,
@@ -47,6 +56,7 @@ from ..grid.structured import PointsOutsideGridError, StructuredGrid
 from ..io import write_atomic, write_csv
 from ..kinematics import get_kinematics
 from ..loads import SurfaceTraction
+from ..materials.base import Material
 from ..materials.linear_elastic import LinearElastic
 from ..measures import fitted_rate, l2_volume, max_abs, oscillation, rms
 from ..points import MaterialPoints
@@ -109,6 +119,13 @@ stress field whose principal directions rotate across the cells.
   above (rate about 1 on the graded grids); **footing_drained**: against Prandtl–Reissner
   N_c, the peak of the load–settlement curve (associated flow keeps rising slowly).
 
+## Element tests (one point and one cell; docs/plasticity.md, "Element tests")
+* **element_***: levels are the number of steps to 20 % strain.  Perfect plasticity returns
+  to the closed-form failure state exactly at any step size (the rows read "exact", or
+  ~1e-8 for the smooth Drucker–Prager cones whose plane-strain flow settles
+  asymptotically); the softening peak is caught only by steps shorter than its 1 % plateau.
+  The cell follows the single point to round-off, in 2–6 Newton iterations a step.
+
 ## Finite-strain benchmarks (Newton, knon, Hencky; docs/finite-strain.md)
 * **column_finite**, **column_finite_default**: the compaction column against the Lambert W
   closed form.  CPDI and cpGIMP converge (stress rate ≈ 1.4–1.5, displacement ≈ 2); CMPM
@@ -152,6 +169,11 @@ def finite_methods() -> list[Method]:
     ]
 
 
+def _element_methods() -> list[Method]:
+    """The one-cell part of the element tests: Newton, knon, the standard strain."""
+    return [Method("q4", "knon", "standard", solution="newton")]
+
+
 def plastic_methods() -> list[Method]:
     """The methods of the elasto-plastic benchmarks (Newton, knon): Q4 with the standard
     and the CMPM strain, each with and without B-bar, and Q8 at the reduced points."""
@@ -184,6 +206,8 @@ class Benchmark:
     run: Callable[[int, Method], Measure]
     measures: str
     methods: Callable[[], list[Method]] | None = None  # None: every elastic method
+    #: headers of the last three table columns (the Measure's max, oscillation, displacement)
+    columns: tuple[str, str, str] = ("max", "oscillation", "displacement")
 
 
 # -- benchmark runners --------------------------------------------------------------------
@@ -434,6 +458,77 @@ def _footing(rough: bool, phi: float = 0.0, psi: float = 0.0) -> Callable[[int, 
     return runner
 
 
+# -- element tests (one point through the lab paths, one cell through the MPM step) ------
+#: the element tests' soil: stiff enough that the asymptotic plane-strain flow of the smooth
+#: surfaces (von Mises, Drucker–Prager) settles to round-off within the driven strain
+ELEMENT_E, ELEMENT_NU, ELEMENT_P0 = 1.0e5, 0.3, 100.0
+#: driven strain of the lab paths and of the cell (whose points must stay inside it)
+ELEMENT_STRAIN, CELL_STRAIN = 0.2, 0.1
+
+
+def element_materials(model: str) -> list[Material]:
+    """The materials of one element-test benchmark (Drucker–Prager: every match)."""
+    from ..materials.mohr_coulomb import MATCHES, DruckerPrager, MohrCoulomb, Softening, Tresca
+    from ..materials.von_mises import VonMises
+
+    E, nu = ELEMENT_E, ELEMENT_NU
+    if model == "von_mises":
+        return [VonMises(E, nu, 50.0)]
+    if model == "tresca":
+        return [Tresca(E, nu, 25.0)]
+    if model == "mohr_coulomb":
+        return [MohrCoulomb(E, nu, 10.0, 30.0, 10.0)]
+    if model == "drucker_prager":
+        return [DruckerPrager(E, nu, 10.0, 30.0, 10.0, m) for m in MATCHES]
+    if model == "softening":  # to c = 2 kPa, φ = 20°, ψ = 0 over κ = 0.01–0.03
+        return [
+            MohrCoulomb(E, nu, 10.0, 30.0, 10.0, softening=Softening(2.0, 20.0, 0.0, 0.01, 0.03))
+        ]
+    raise CmpmInputError("model", model, "must be one of " + ", ".join(ELEMENT_MODELS))
+
+
+#: the models of the element-test benchmarks
+ELEMENT_MODELS = ("von_mises", "tresca", "mohr_coulomb", "drucker_prager", "softening")
+
+
+def _element(model: str) -> Callable[[int, Method], Measure]:
+    """Element tests of one model, ``level`` = steps.  ``rms`` (``l2``: the largest) of the
+    axial failure stress errors of triaxial compression, extension and plane-strain
+    compression (softening: and the peak in compression) against the closed forms of
+    :mod:`cmpm.analytic.element_tests`, / the deviator at failure; ``max``: the one-cell
+    run against the single-point path, / the failure deviator; ``oscillation``: the
+    dilatancy ratio error of steady triaxial flow; ``displacement``: the most Newton
+    iterations of a cell step."""
+
+    def runner(level: int, m: Method) -> Measure:
+        from ..analytic.element_tests import PATHS, dilatancy_ratio, failure_stress
+        from ..lab import run_path
+        from ..problems.element import run_cell_compression
+
+        errors, dil, cell, its = [], 0.0, 0.0, 0
+        for mat in element_materials(model):
+            for path in PATHS:
+                r = run_path(mat, path, ELEMENT_P0, ELEMENT_STRAIN, level)
+                ex = failure_stress(mat, path, ELEMENT_P0)
+                errors.append(abs(r.stress[-1, 1] - ex) / abs(ex + ELEMENT_P0))
+                if path == "triaxial_compression":
+                    d = r.strain[-1] - r.strain[-2]
+                    dil = max(dil, abs(d[:3].sum() / d[1] - dilatancy_ratio(mat)))
+                    if model == "softening":  # the peak, caught or not by the steps
+                        pk = failure_stress(mat, path, ELEMENT_P0, "peak")
+                        errors.append(abs(r.stress[:, 1].min() - pk) / abs(pk + ELEMENT_P0))
+            c = run_cell_compression(mat, CELL_STRAIN, level, m.settings())
+            ref = run_path(mat, "biaxial", 0.0, CELL_STRAIN, level).stress[-1]
+            sig = c.result.points.stress
+            scale = abs(failure_stress(mat, "biaxial", 0.0))
+            cell = max(cell, float(np.abs(sig[:, [0, 1, 3]] - ref[[0, 1, 3]]).max()) / scale)
+            its = max(its, max(s.iterations for s in c.result.steps))
+        e = np.array(errors)
+        return Measure(1.0 / level, rms(e), cell, float(e.max()), dil, float(its))
+
+    return runner
+
+
 BENCHMARKS: dict[str, Benchmark] = {
     b.name: b
     for b in [
@@ -555,6 +650,32 @@ BENCHMARKS: dict[str, Benchmark] = {
             "as footing, rough",
             plastic_methods,
         ),
+        *(
+            Benchmark(
+                f"element_{model}",
+                (10, 40, 160),
+                (10, 40),
+                _element(model),
+                f"{what}: axial failure stress in triaxial compression, extension and "
+                "plane-strain compression against the closed forms, / the failure deviator "
+                "(n = steps to 20 % strain from p0 = 100 kPa); one cell: a Q4 cell in "
+                "unconfined plane-strain compression (10 %) against the single-point path; "
+                "dilatancy: |dε_v/dε_a − exact| of steady triaxial flow",
+                _element_methods,
+                ("one cell", "dilatancy", "Newton its"),
+            )
+            for model, what in (
+                ("von_mises", "von Mises, σ_y = 50 kPa"),
+                ("tresca", "Tresca, su = 25 kPa"),
+                ("mohr_coulomb", "Mohr–Coulomb, c = 10 kPa, φ = 30°, ψ = 10°"),
+                ("drucker_prager", "Drucker–Prager (c, φ, ψ as Mohr–Coulomb), every match"),
+                (
+                    "softening",
+                    "softening Mohr–Coulomb to c = 2 kPa, φ = 20°, ψ = 0 over "
+                    "κ = 0.01–0.03 (and the peak in compression)",
+                ),
+            )
+        ),
         Benchmark(
             "footing_drained",
             (8, 16, 32),
@@ -594,6 +715,11 @@ class Row:
         return fitted_rate(h, e)
 
     @property
+    def exact(self) -> bool:
+        """Whether every level's error is at round-off (:data:`ROUND_OFF`)."""
+        return all(m.rms <= ROUND_OFF for m in self.measures)
+
+    @property
     def diverged(self) -> bool:
         """Whether some level failed or gave a non-finite error."""
         return any(not np.isfinite(m.rms) for m in self.measures)
@@ -622,7 +748,8 @@ def run_benchmark(
         rows.append(Row(name, m, [_guarded(b, lv, m) for lv in levels]))
         if progress:
             progress(
-                f"{name:<18} {m.label:<22} rate {rows[-1].rate:6.2f} "
+                f"{name:<18} {m.label:<22} rate "
+                f"{'exact' if rows[-1].exact else f'{rows[-1].rate:6.2f}'} "
                 f"({time.perf_counter() - t:.1f} s)"
             )
     return rows
@@ -630,6 +757,10 @@ def run_benchmark(
 
 def _fmt(x: float) -> str:
     return "—" if not np.isfinite(x) else f"{x:.2e}"  # NaN: diverged or not measured
+
+
+#: a row whose every error is below this is exact (its fitted rate would fit round-off)
+ROUND_OFF = 1e-12
 
 
 def markdown(rows: list[Row]) -> str:
@@ -640,21 +771,22 @@ def markdown(rows: list[Row]) -> str:
         b = BENCHMARKS[name]
         b_levels = b.quick_levels if len(rs[0].measures) == len(b.quick_levels) else b.levels
         levels = [f"n={lv}" for lv in b_levels]
+        c1, c2, c3 = b.columns
         out.append(
             f"### {name}\n\nMeasure: {b.measures}.  RMS error per level, fitted rate, and at the "
-            "finest level the max error, the oscillation measure and the displacement error.\n"
+            f'finest level the {c1}, {c2} and {c3} columns ("exact": every level at '
+            "round-off).\n"
         )
-        out.append(
-            "| method | " + " | ".join(levels) + " | rate | max | oscillation | displacement |"
-        )
+        out.append("| method | " + " | ".join(levels) + f" | rate | {c1} | {c2} | {c3} |")
         out.append("|---" * (len(levels) + 5) + "|")
         for r in rs:
             f = r.measures[-1]
+            rate = "diverged" if r.diverged else "exact" if r.exact else f"{r.rate:.2f}"
+            last = _fmt(f.displacement) if c3 != "Newton its" else f"{f.displacement:.0f}"
             out.append(
                 f"| {r.method.label} | "
                 + " | ".join(_fmt(m.rms) for m in r.measures)
-                + f" | {'diverged' if r.diverged else f'{r.rate:.2f}'} | {_fmt(f.max)} "
-                f"| {_fmt(f.oscillation)} | {_fmt(f.displacement)} |"
+                + f" | {rate} | {_fmt(f.max)} | {_fmt(f.oscillation)} | {last} |"
             )
         out.append("")
     return "\n".join(out)
