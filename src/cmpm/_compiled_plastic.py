@@ -408,6 +408,16 @@ def _dp_return(W: FloatArray, V: FloatArray, K: float, G: float, prm: FloatArray
     return True
 
 
+@njit(cache=True)
+def _load_parameters(prm: FloatArray, rows: FloatArray, p: int) -> None:
+    """Row ``p`` of the parameters into ``prm`` (18,) with the trigonometry of constant
+    strength in slots 14-17."""
+    for i in range(14):
+        prm[i] = rows[p, i]
+    prm[14], prm[15] = np.sin(rows[p, 1]), np.cos(rows[p, 1])
+    prm[16], prm[17] = np.sin(rows[p, 2]), np.cos(rows[p, 2])
+
+
 #: points per chunk of the parallel loop (scratch arrays are allocated once per chunk)
 CHUNK = 512
 
@@ -422,14 +432,15 @@ def principal_update(
     K: float,
     G: float,
     model: int,
-    prm: FloatArray,
+    prm_rows: FloatArray,
     iterations: int,
     tol_rel: float,
     equal_tol: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """``_PrincipalReturn.update`` per point: (stress (n, 4), eps_p (n, 4), eps_q (n,),
     D_alg (n, 4, 4)); ``model`` is :data:`MOHR_COULOMB` (Tresca included) or
-    :data:`DRUCKER_PRAGER`."""
+    :data:`DRUCKER_PRAGER`; ``prm_rows`` (1, 14) the material's :data:`PARAMETERS` or
+    (n, 14) each point's (its own friction)."""
     n = stress.shape[0]
     out = np.empty((n, 4))
     ep = np.empty((n, 4))
@@ -440,16 +451,16 @@ def principal_update(
     for a in range(3):
         Dp[a, a] += 2.0 * G
     Dinv = np.linalg.inv(Dp)
-    prm_ = prm
-    prm = np.zeros(18)  # the parameters and the trigonometry of constant strength
-    prm[:14] = prm_[:14]
-    prm[14], prm[15] = np.sin(prm_[1]), np.cos(prm_[1])
-    prm[16], prm[17] = np.sin(prm_[2]), np.cos(prm_[2])
+    rows = prm_rows.shape[0]  # 1: one material's parameters; n: each point's own
     for ch in prange((n + CHUNK - 1) // CHUNK):
         W = np.zeros((14, 4, 4))
         V = np.zeros((13, 4))
         idx = np.zeros((2, 3), dtype=np.int64)
+        prm = np.zeros(18)  # the parameters and the trigonometry of constant strength
+        _load_parameters(prm, prm_rows, 0)
         for p in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
+            if rows > 1:
+                _load_parameters(prm, prm_rows, p)
             for i in range(4):
                 s_ = stress[p, i]
                 for j in range(4):

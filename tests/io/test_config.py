@@ -499,3 +499,63 @@ def test_an_element_test_needs_plane_strain_and_a_material_with_a_failure_state(
     frictional = copy.deepcopy(raw)
     frictional["materials"][0]["c"] = 0.0
     assert "no unconfined strength" in _error(frictional)
+
+
+def test_cross_correlated_c_and_tan_phi_fields_reach_the_points():
+    """A material with a strength and a tan_phi field: state "strength" = c_p / c and
+    "friction" = tan φ_p / tan φ, log-normal with the given means; their underlying
+    Gaussians correlated by the given ρ (sample correlation over one realisation's points,
+    within 4.5 standard errors for ~(area / θ²) independent samples); the c field is the
+    same with or without the tan φ field (one seed, the c field first)."""
+    pytest.importorskip("gstools")
+    from cmpm.materials.base import FRICTION, STRENGTH
+
+    raw = _raw("slope_random_cphi")
+    for rf in raw["random_fields"]:
+        rf["scale"], rf["averaging"] = [1.0, 1.0], "point"  # many independent samples
+    pts = config.build_problem(config.resolve(copy.deepcopy(raw))).points
+    c, tf = pts.state[STRENGTH] * 10.0, pts.state[FRICTION] * np.tan(np.radians(20.0))
+    g = []
+    for v, (mean, cov) in ((c, (10.0, 0.3)), (tf, (0.364, 0.2))):
+        s2 = np.log(1 + cov**2)
+        g.append((np.log(v) - (np.log(mean) - s2 / 2)) / np.sqrt(s2))
+    rho = np.corrcoef(g[0], g[1])[0, 1]
+    n_eff = 30.0 * 10.0 / 1.0**2  # the slope's area over θ²
+    assert abs(rho + 0.5) < 4.5 * 0.75 / np.sqrt(n_eff) + 0.02, rho
+    assert abs(np.mean(c) / 10.0 - 1.0) < 4.5 * 0.3 / np.sqrt(n_eff)
+    assert abs(np.mean(tf) / 0.364 - 1.0) < 4.5 * 0.2 / np.sqrt(n_eff)
+    alone = copy.deepcopy(raw)
+    alone["random_fields"] = alone["random_fields"][:1]
+    only_c = config.build_problem(config.resolve(alone)).points
+    assert np.array_equal(only_c.state[STRENGTH], pts.state[STRENGTH])
+    assert FRICTION not in only_c.state
+
+
+@pytest.mark.parametrize(("change", "index", "what"), [
+    ({"scale": [10.0, 2.0]}, 1, "must equal random_fields[0].scale"),
+    ({"seed": 5}, 1, "must equal random_fields[0].seed"),
+    ({"correlation": 0.3}, 0, "differs from random_fields[0].correlation"),
+    ({"property": "strength"}, 1, "has a random strength field already"),
+])  # fmt: skip
+def test_the_two_fields_of_one_material_must_be_generated_together(change, index, what):
+    raw = _raw("slope_random_cphi")
+    raw["random_fields"][index].update(change)
+    if index == 0 and "correlation" in change:  # give it on both, differently
+        raw["random_fields"][1]["correlation"] = -0.5
+    assert what in _error(raw)
+
+
+def test_a_random_tan_phi_needs_a_frictional_material_without_a_cut_off():
+    raw = _raw("slope_random_cphi")
+    lone = copy.deepcopy(raw)
+    lone["random_fields"] = lone["random_fields"][1:]
+    assert "needs the other field" in _error(lone)  # its correlation has no partner
+    lone["random_fields"][0]["correlation"] = 0.0
+    config.resolve(copy.deepcopy(lone))  # a tan φ field alone is fine
+    cut = copy.deepcopy(lone)
+    cut["materials"][0]["tension_cutoff"] = 1.0
+    assert "tension cut-off" in _error(cut)
+    clay = copy.deepcopy(lone)
+    clay["materials"][0] = {"name": "soil", "type": "tresca", "E": 2e4, "nu": 0.3, "su": 10.0,
+                            "density": 2.0}  # fmt: skip
+    assert "a random tan_phi needs one of" in _error(clay)

@@ -169,3 +169,56 @@ def test_a_softening_material_refuses_a_strength_field():
     st = {"eps_p": np.zeros((2, 4)), "eps_q": np.zeros(2), "strength": np.array([1.0, 1.5])}
     with pytest.raises(CmpmInputError, match="softening"):
         m.update(np.zeros((2, 4)), np.zeros((2, 4)), st)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+@pytest.mark.parametrize("k", range(2))
+def test_a_points_own_friction_equals_a_material_of_that_friction(k, backend):
+    """state["friction"] = r_p makes each point behave as its material with tan φ and
+    tan ψ times r_p (c kept): stress, tangent and plastic strain to round-off, on both
+    kernel backends; with a point strength as well; the numpy and compiled paths agree."""
+    from cmpm import kernels
+    from cmpm.materials import DruckerPrager, MohrCoulomb
+
+    if backend == "numba" and not kernels.numba_available():
+        pytest.skip("numba not installed")
+    make = [lambda phi, psi, c=10.0: MohrCoulomb(1e4, 0.3, c=c, phi=phi, psi=psi),
+            lambda phi, psi, c=10.0: DruckerPrager(1e4, 0.3, c=c, phi=phi, psi=psi,
+                                                   match="outer")][k]  # fmt: skip
+    mat = make(30.0, 10.0)
+    rng = np.random.default_rng(10 + k)
+    n = 300
+    stress = rng.normal(size=(n, 4)) * 20 - np.array([30.0, 30.0, 30.0, 0.0])
+    dstrain = rng.normal(size=(n, 4)) * 3e-3
+    r, s = rng.uniform(0.5, 1.6, n), rng.uniform(0.6, 1.5, n)
+    state = {"eps_p": np.zeros((n, 4)), "eps_q": np.zeros(n), "friction": r, "strength": s}
+    with kernels.use(backend):
+        new, st, D = mat.update(stress, dstrain, state)
+    with kernels.use("numpy" if backend == "numba" else "numba"):
+        other = mat.update(stress, dstrain, state)
+    assert np.allclose(other[0], new, rtol=0, atol=1e-11)
+    assert np.allclose(other[2], D, rtol=0, atol=1e-7)
+    plastic = np.any(st["eps_p"] != 0, axis=1)
+    assert 0.2 < plastic.mean() < 0.95
+    for i in range(0, n, 11):
+        phi = np.degrees(np.arctan(r[i] * np.tan(np.radians(30.0))))
+        psi = np.degrees(np.arctan(r[i] * np.tan(np.radians(10.0))))
+        one = {"eps_p": np.zeros((1, 4)), "eps_q": np.zeros(1)}
+        with kernels.use(backend):
+            o = make(phi, psi, 10.0 * s[i]).update(stress[i : i + 1], dstrain[i : i + 1], one)
+        assert np.allclose(o[0][0], new[i], rtol=0, atol=1e-11)
+        assert np.allclose(np.broadcast_to(o[2], (1, 4, 4))[0], D[i], rtol=0, atol=1e-7)
+        assert np.allclose(o[1]["eps_p"][0], st["eps_p"][i], rtol=0, atol=1e-15)
+
+
+def test_a_point_friction_is_refused_where_it_cannot_act():
+    from cmpm.materials import MohrCoulomb
+
+    st = {"eps_p": np.zeros((2, 4)), "eps_q": np.zeros(2), "friction": np.array([1.0, 1.2])}
+    cut = MohrCoulomb(1e4, 0.3, c=10.0, phi=30.0, psi=0.0, tension_cutoff=2.0)
+    with pytest.raises(CmpmInputError, match="tension cut-off"):
+        cut.update(np.zeros((2, 4)), np.full((2, 4), 1e-3), st)
+    soft = {"c": 2.0, "phi": 20.0, "psi": 0.0, "start": 0.0, "end": 0.1}
+    m = MohrCoulomb(1e4, 0.3, c=10.0, phi=30.0, psi=0.0, softening=soft)
+    with pytest.raises(CmpmInputError, match="softening"):
+        m.update(np.zeros((2, 4)), np.full((2, 4), 1e-3), st)

@@ -256,24 +256,42 @@ def _refuse_overlapping_bodies(grid: StructuredGrid, bodies: list[dict[str, Any]
 
 
 def _random_strength(case: dict[str, Any], points: MaterialPoints, materials: list[Any]) -> None:
-    """``state["strength"]``: each [[random_fields]] material's points get their own
-    strength (the field's value / the material's su, c or σ_y); 1 elsewhere."""
+    """``state["strength"]`` and ``state["friction"]``: each [[random_fields]] material's
+    points get their own strength (the field's value / the material's su, c or σ_y) or
+    tan φ (/ the material's tan φ; tan ψ follows in proportion); 1 elsewhere.  The strength
+    and tan φ fields of one material are generated together, cross-correlated by their
+    ``correlation``, from the strength field's seed."""
     if not case["random_fields"]:
         return
-    from ..materials.base import STRENGTH
+    from ..materials.base import FRICTION, STRENGTH
     from ..randomfield import FieldSpec, PointField
 
     ids = {m["name"]: i for i, m in enumerate(case["materials"])}
-    s = np.ones(points.n)
+    out = {"strength": np.ones(points.n), "tan_phi": np.ones(points.n)}
+    by_material: dict[str, list[dict[str, Any]]] = {}
     for rf in case["random_fields"]:
-        i = ids[rf["material"]]
+        by_material.setdefault(rf["material"], []).append(rf)
+    for name, fields in by_material.items():
+        fields = sorted(fields, key=lambda f: f["property"] != "strength")  # strength first
+        i = ids[name]
+        mat = case["materials"][i]
         sel = np.flatnonzero(points.material == i)
-        spec = FieldSpec(rf["mean"], rf["cov"], tuple(rf["scale"]), rf["covariance"], rf["nu"])
-        pf = PointField([spec], averaging=rf["averaging"], k=rf["sub_points"])
-        value = pf.values(points.position[sel], points.domain[sel], rf["seed"])[0]
-        nominal = case["materials"][i][FIELD_STRENGTH[case["materials"][i]["type"]]]
-        s[sel] = value / nominal
-    points.state[STRENGTH] = s
+        specs = [FieldSpec(f["mean"], f["cov"], tuple(f["scale"]), f["covariance"], f["nu"])
+                 for f in fields]  # fmt: skip
+        rho = max((f["correlation"] for f in fields), key=abs)
+        corr = np.array([[1.0, rho], [rho, 1.0]]) if len(fields) == 2 else None
+        first = fields[0]
+        pf = PointField(specs, corr, averaging=first["averaging"], k=first["sub_points"])
+        values = pf.values(points.position[sel], points.domain[sel], first["seed"])
+        for f, v in zip(fields, values, strict=True):
+            if f["property"] == "strength":
+                out["strength"][sel] = v / mat[FIELD_STRENGTH[mat["type"]]]
+            else:
+                out["tan_phi"][sel] = v / np.tan(np.radians(mat["phi"]))
+    if any(f["property"] == "strength" for f in case["random_fields"]):
+        points.state[STRENGTH] = out["strength"]
+    if any(f["property"] == "tan_phi" for f in case["random_fields"]):
+        points.state[FRICTION] = out["tan_phi"]
 
 
 def build_problem(case: dict[str, Any]) -> Problem:

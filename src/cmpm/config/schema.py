@@ -203,10 +203,12 @@ ANALYTIC = table(
         ),
     }
 )
-#: a log-normal random field of one material's strength (cmpm.randomfield)
+#: a log-normal random field of one material's strength or tan φ (cmpm.randomfield)
 RANDOM_FIELD = table(
     {
         "material": (text, _MISSING),
+        "property": (choice("strength", "tan_phi"), "strength"),
+        "correlation": (number(-1.0, 1.0, lo_open=True, hi_open=True), 0.0),
         "mean": (number(0.0, lo_open=True), _MISSING),
         "cov": (number(0.0, lo_open=True), _MISSING),
         "scale": (array(number(0.0, lo_open=True), 2), _MISSING),
@@ -217,6 +219,8 @@ RANDOM_FIELD = table(
         "seed": (integer(0), 0),
     }
 )
+#: the material types whose tan φ a random field may replace
+FIELD_FRICTION = ("mohr_coulomb", "drucker_prager")
 #: the strength parameter a random field replaces, by material type
 FIELD_STRENGTH = {"tresca": "su", "mohr_coulomb": "c", "drucker_prager": "c",
                   "von_mises": "sigma_y"}  # fmt: skip

@@ -20,6 +20,7 @@ from .build import body_box, boundary_nodes, build_grid, settings
 from .checks import _MISSING, ConfigError, table_array
 from .schema import (
     _ARRAYS,
+    FIELD_FRICTION,
     FIELD_STRENGTH,
     MATERIAL_BASE,
     OPTIONAL_SECTIONS,
@@ -129,33 +130,45 @@ def _size_limits(case: dict[str, Any]) -> None:
 
 
 def _random_fields(case: dict[str, Any]) -> None:
-    """Each [[random_fields]] names a material of a type with a scalable strength, once;
-    the strength it replaces is positive; the material does not soften; gstools is
-    installed."""
+    """Each [[random_fields]] names a material and a property it may replace, once: the
+    strength (su, c, σ_y > 0) or tan φ (Mohr–Coulomb, Drucker–Prager, φ > 0); the
+    material neither softens nor (tan φ) has a cut-off; the two fields of one material share
+    their correlation structure, averaging and seed (they are generated together), and a
+    correlation needs both; gstools is installed."""
     by_name = {m["name"]: m for m in case["materials"]}
-    seen: set[str] = set()
+    seen: dict[tuple[str, str], int] = {}
     for i, rf in enumerate(case["random_fields"]):
         path = f"random_fields[{i}]"
-        name = rf["material"]
+        name, prop = rf["material"], rf["property"]
         if name not in by_name:
             raise ConfigError(f"{path}.material", name,
                               f"is not a material{did_you_mean(name, by_name)}")  # fmt: skip
-        if name in seen:
-            raise ConfigError(f"{path}.material", name, "has a random field already")
-        seen.add(name)
+        if (name, prop) in seen:
+            raise ConfigError(f"{path}.material", name, f"has a random {prop} field already")
+        seen[(name, prop)] = i
         m = by_name[name]
-        key = FIELD_STRENGTH.get(m["type"])
-        if key is None:
-            raise ConfigError(
-                f"{path}.material", name, f"is {m['type']}: a random strength needs one of "
-                f"{', '.join(FIELD_STRENGTH)}",
-            )  # fmt: skip
-        if not m.get(key, 0.0) > 0:
-            what = f"has {key} = {m.get(key)}: the field scales it, give it > 0"
-            raise ConfigError(f"{path}.material", name, what)
+        if prop == "strength":
+            key = FIELD_STRENGTH.get(m["type"])
+            if key is None:
+                raise ConfigError(
+                    f"{path}.material", name, f"is {m['type']}: a random strength needs one "
+                    f"of {', '.join(FIELD_STRENGTH)}",
+                )  # fmt: skip
+            if not m.get(key, 0.0) > 0:
+                what = f"has {key} = {m.get(key)}: the field scales it, give it > 0"
+                raise ConfigError(f"{path}.material", name, what)
+        else:
+            if m["type"] not in FIELD_FRICTION:
+                raise ConfigError(
+                    f"{path}.material", name, f"is {m['type']}: a random tan_phi needs one of "
+                    f"{', '.join(FIELD_FRICTION)}",
+                )  # fmt: skip
+            if m.get("tension_cutoff") is not None:
+                raise ConfigError(f"{path}.material", name, "has a tension cut-off: its "
+                                  "apex would move past it with a random tan_phi")  # fmt: skip
         if m.get("softening") is not None:
-            raise ConfigError(f"{path}.material", name, "softens: its softening strains do "
-                              "not scale with a random strength")  # fmt: skip
+            raise ConfigError(f"{path}.material", name, f"softens: its softening strains do "
+                              f"not scale with a random {prop}")  # fmt: skip
         if rf["sub_points"] > 16:
             raise ConfigError(f"{path}.sub_points", rf["sub_points"], "must be 1..16")
         try:
@@ -164,6 +177,32 @@ def _random_fields(case: dict[str, Any]) -> None:
             raise ConfigError(
                 path, "gstools", "needs gstools: pip install 'cmpm[random]'"
             ) from None
+    shared = ("covariance", "scale", "nu", "averaging", "sub_points", "seed")
+    for (name, prop), i in seen.items():
+        rf = case["random_fields"][i]
+        other = seen.get((name, "tan_phi" if prop == "strength" else "strength"))
+        if other is None:
+            if rf["correlation"] != 0.0:
+                raise ConfigError(
+                    f"random_fields[{i}].correlation", rf["correlation"], f"needs the other "
+                    f"field (strength and tan_phi) of material {name!r}",
+                )  # fmt: skip
+            continue
+        lo, hi = sorted((i, other))
+        first, second = case["random_fields"][lo], case["random_fields"][hi]
+        for key in shared:
+            if first[key] != second[key]:
+                raise ConfigError(
+                    f"random_fields[{hi}].{key}", second[key],
+                    f"must equal random_fields[{lo}].{key} = {first[key]!r}: the strength and "
+                    "tan_phi fields of one material are generated together",
+                )  # fmt: skip
+        rhos = (first["correlation"], second["correlation"])
+        if rhos[0] != rhos[1] and 0.0 not in rhos:
+            raise ConfigError(
+                f"random_fields[{hi}].correlation", rhos[1],
+                f"differs from random_fields[{lo}].correlation = {rhos[0]}: give it once",
+            )  # fmt: skip
 
 
 def _reduction_stage(case: dict[str, Any]) -> None:

@@ -169,6 +169,8 @@ class MaterialSet:
             own = set(m.initial_state(0))
             if getattr(m, "point_strength", False):
                 own.add(STRENGTH)
+            if getattr(m, "point_friction", False):
+                own.add(FRICTION)
             mine = {k: v[sel] for k, v in state.items() if k in own}
             s_i, st_i, D_i = m.update(stress[sel], dstrain[sel], mine)
             sig[sel] = s_i
@@ -181,6 +183,9 @@ class MaterialSet:
 #: the state variable of a point's own strength: the ratio of its strength (su, c, σ_y)
 #: to its material's (a random field; 1 where absent)
 STRENGTH = "strength"
+#: the state variable of a point's own friction: the ratio of its tan φ (and tan ψ) to its
+#: material's (a random field of tan φ; 1 where absent)
+FRICTION = "friction"
 
 
 def with_point_strength(

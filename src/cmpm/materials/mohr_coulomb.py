@@ -27,7 +27,7 @@ from .. import kernels
 from .._types import BoolArray, FloatArray
 from ..errors import CmpmInputError, require_positive
 from . import principal
-from .base import MATERIALS, STRENGTH, with_point_strength
+from .base import FRICTION, MATERIALS, STRENGTH, with_point_strength
 from .linear_elastic import LinearElastic
 
 #: yield and ordering tolerance, relative to the stress scale of the point
@@ -41,23 +41,41 @@ class Strength:
     Constant (perfect plasticity) unless ``residual`` is given: then linear from the peak
     values at κ = ``start`` to the residual ones at κ = ``end``, constant outside.
     Angles in radians.  ``tension``: the tension cut-off σ_t (principal stresses <= σ_t,
-    constant; None: no cut-off).
+    constant; None: no cut-off).  Perfect plasticity may give φ and ψ per point, (n,)
+    arrays (a point's own friction); :meth:`take` then selects the points of a subset.
     """
 
     c: float
-    phi: float
-    psi: float
+    phi: float | FloatArray
+    psi: float | FloatArray
     residual: tuple[float, float, float] | None = None
     start: float = 0.0
     end: float = 1.0
     tension: float | None = None
 
+    def with_friction(self, ratio: FloatArray) -> Strength:
+        """Per-point angles (n,) with tan φ and tan ψ times ``ratio`` (n,) (a point's own
+        friction; perfect plasticity without a cut-off only)."""
+        r = np.asarray(ratio, dtype=float)
+        phi, psi = np.arctan(r * np.tan(self.phi)), np.arctan(r * np.tan(self.psi))
+        return Strength(self.c, phi, psi)
+
+    def take(self, idx: np.ndarray) -> Strength:
+        """The strength of the points ``idx`` of the ones this strength is for."""
+        if np.ndim(self.phi) == 0 and np.ndim(self.psi) == 0:
+            return self
+        phi, psi = np.asarray(self.phi)[idx], np.asarray(self.psi)[idx]
+        return Strength(self.c, phi, psi, self.residual, self.start, self.end, self.tension)
+
     def at(self, kappa: FloatArray) -> tuple[FloatArray, ...]:
         """(c, φ, ψ, dc/dκ, dφ/dκ, dψ/dκ), each (n,)."""
-        peak = np.array([self.c, self.phi, self.psi])
         if self.residual is None:
-            vals = np.broadcast_to(peak, (kappa.size, 3))
-            return (*vals.T, *np.zeros((3, kappa.size)))
+            n = kappa.size
+            vals = [
+                np.broadcast_to(np.asarray(v, float), (n,)) for v in (self.c, self.phi, self.psi)
+            ]
+            return (*vals, *np.zeros((3, n)))
+        peak = np.array([self.c, self.phi, self.psi])
         res = np.asarray(self.residual)
         t = np.clip((kappa - self.start) / (self.end - self.start), 0.0, 1.0)
         vals = peak + t[:, None] * (res - peak)
@@ -264,7 +282,7 @@ def mohr_coulomb_return(
 
     # 1. the main plane
     todo = np.flatnonzero(plastic)
-    out = _plane_return(trial[todo], kappa_n[todo], Dp, strength, (0,))
+    out = _plane_return(trial[todo], kappa_n[todo], Dp, strength.take(todo), (0,))
     failed[todo[~out[5]]] = True
     s = out[0]
     good = (s[:, 0] - s[:, 1] >= -tol[todo]) & (s[:, 1] - s[:, 2] >= -tol[todo]) & out[5]
@@ -278,9 +296,9 @@ def mohr_coulomb_return(
         idx = rest[sel]
         if idx.size == 0:
             continue
-        out = _plane_return(trial[idx], kappa_n[idx], Dp, strength, (0, other))
+        out = _plane_return(trial[idx], kappa_n[idx], Dp, strength.take(idx), (0, other))
         failed[idx[~out[5]]] = True
-        c_e, phi_e, _, _, _, _ = strength.at(out[3])
+        c_e, phi_e, _, _, _, _ = strength.take(idx).at(out[3])
         p_apex = np.where(phi_e > 0, c_e / np.tan(np.where(phi_e > 0, phi_e, 1.0)), np.inf)
         good = np.all(out[4] >= -tol[idx, None] / max(G, 1e-300), axis=1) & out[5]
         good &= out[0].mean(axis=1) <= p_apex + tol[idx]
@@ -293,7 +311,7 @@ def mohr_coulomb_return(
         s_dev = trial[apex] - trial[apex].mean(axis=1, keepdims=True)
         norm = np.linalg.norm(s_dev, axis=1)
         ka = kappa_n[apex] + _SQ23 * norm / (2.0 * G)
-        c_a, phi_a, _, dc_a, dphi_a, _ = strength.at(ka)
+        c_a, phi_a, _, dc_a, dphi_a, _ = strength.take(apex).at(ka)
         if np.any(phi_a <= 0):  # Tresca has no apex: its edges always hold
             failed[apex[phi_a <= 0]] = True
         tan = np.tan(np.where(phi_a > 0, phi_a, 1.0))
@@ -331,15 +349,18 @@ class _PrincipalReturn:
         raise NotImplementedError  # pragma: no cover
 
     def principal_return(
-        self, vals: FloatArray, kappa_n: FloatArray, K: float, G: float
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:
+        self, vals: FloatArray, kappa_n: FloatArray, K: float, G: float,
+        friction: FloatArray | None = None,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:  # fmt: skip
         """The return of trial principal stresses in slot order (n, 3): returned values,
-        Jacobian (n, 3, 3), principal plastic strains, κ after the step, plastic mask."""
+        Jacobian (n, 3, 3), principal plastic strains, κ after the step, plastic mask.
+        ``friction``: the points' tan φ (and tan ψ) / the material's, (n,) or None."""
         order = np.argsort(-vals, axis=1, kind="stable")
         ranked = np.take_along_axis(vals, order, axis=1)
-        sig_r, J_r, dep_r, kappa, plastic = mohr_coulomb_return(
-            ranked, kappa_n, K, G, self.strength()
-        )
+        strength = self.strength()
+        if friction is not None:
+            strength = strength.with_friction(friction)
+        sig_r, J_r, dep_r, kappa, plastic = mohr_coulomb_return(ranked, kappa_n, K, G, strength)
         inv = np.argsort(order, axis=1)
         rows = np.arange(vals.shape[0])[:, None, None]
         J = np.empty_like(J_r)
@@ -357,8 +378,35 @@ class _PrincipalReturn:
                np.inf if t is None else t, float(t is not None), 0.0, 0.0, 0.0]  # fmt: skip
         return 0, np.array(prm, dtype=float)
 
+    def point_parameters(self, prm: FloatArray, friction: FloatArray) -> FloatArray:
+        """The compiled update's parameters per point (n, 14) for the points' own friction:
+        φ and ψ (peak and residual slots) with tan φ, tan ψ times ``friction`` (n,)."""
+        out = np.tile(prm, (friction.size, 1))
+        r = np.asarray(friction, dtype=float)
+        out[:, 1] = out[:, 4] = np.arctan(r * np.tan(prm[1]))
+        out[:, 2] = out[:, 5] = np.arctan(r * np.tan(prm[2]))
+        return out
+
     #: a point's own strength (``state["strength"]``, a random field) scales c or su
     point_strength: ClassVar[bool] = True
+    #: a point's own friction (``state["friction"]``, a random field of tan φ) scales tan φ
+    #: and tan ψ (Mohr–Coulomb and Drucker–Prager)
+    point_friction: ClassVar[bool] = False
+
+    def _friction(self, state: dict[str, FloatArray]) -> FloatArray | None:
+        """The points' friction ratios, None when the model has none or all are 1;
+        refused with softening or a tension cut-off (their strains and σ_t do not scale)."""
+        fr = state.get(FRICTION)
+        if not self.point_friction or fr is None or np.all(fr == 1.0):
+            return None
+        if getattr(self, "softening", None) is not None:
+            raise CmpmInputError("friction", "random field", "cannot scale a softening material")
+        if getattr(self, "tension_cutoff", None) is not None:
+            raise CmpmInputError(
+                "friction", "random field", "cannot vary the friction of a material with a "
+                "tension cut-off (its apex would move past the cut-off)",
+            )  # fmt: skip
+        return np.asarray(fr, dtype=float)
 
     def update(
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
@@ -382,11 +430,13 @@ class _PrincipalReturn:
         n = stress.shape[0]
         eps_p = state.get("eps_p", np.zeros((n, 4)))
         eps_q = state.get("eps_q", np.zeros(n))
+        friction = self._friction(state)
         nb = kernels.compiled()
         if nb is not None:
             el = LinearElastic(self.E, self.nu)
             lam, G = el.lame
-            model, prm = self.kernel_parameters()
+            model, prm1 = self.kernel_parameters()
+            prm = prm1[None, :] if friction is None else self.point_parameters(prm1, friction)
             new, ep, eq, D = nb.principal_update(
                 np.ascontiguousarray(stress, dtype=float),
                 np.ascontiguousarray(dstrain, dtype=float),
@@ -397,7 +447,7 @@ class _PrincipalReturn:
             return new, {"eps_p": ep, "eps_q": eq}, D
         K, G, De, trial = LinearElastic(self.E, self.nu).predictor(stress, dstrain)
         vals, cos, sin = principal.decompose(trial)
-        sig_p, J, dep_p, kappa, plastic = self.principal_return(vals, eps_q, K, G)
+        sig_p, J, dep_p, kappa, plastic = self.principal_return(vals, eps_q, K, G, friction)
         new = principal.recompose(sig_p, cos, sin)
         D = np.broadcast_to(De, (n, 4, 4)).copy()
         if plastic.any():
@@ -497,6 +547,7 @@ class MohrCoulomb(_PrincipalReturn):
     tension_cutoff: float | None = None
     name: str = "mohr_coulomb"
     linear: ClassVar[bool] = False
+    point_friction: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         LinearElastic(self.E, self.nu)
@@ -616,6 +667,7 @@ class DruckerPrager(_PrincipalReturn):
     match: str = "plane_strain"
     name: str = "drucker_prager"
     linear: ClassVar[bool] = False
+    point_friction: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         MohrCoulomb(self.E, self.nu, self.c, self.phi, self.psi)  # the same parameter rules
@@ -635,13 +687,29 @@ class DruckerPrager(_PrincipalReturn):
         prm[0], prm[11], prm[12], prm[13] = float(self.c), eta, xi, eta_b
         return 1, prm
 
+    def cone(self, friction: FloatArray | None, n: int) -> tuple[FloatArray, ...]:
+        """η, ξ, η̄ per point (n,) for the points' friction ratios (None: the material's)."""
+        phi, psi = np.radians(float(self.phi)), np.radians(float(self.psi))
+        if friction is not None:
+            phi, psi = np.arctan(friction * np.tan(phi)), np.arctan(friction * np.tan(psi))
+        eta, xi = dp_constants(phi, self.match)
+        eta_b, _ = dp_constants(psi, self.match)
+        return tuple(np.broadcast_to(np.asarray(v, float), (n,)) for v in (eta, xi, eta_b))
+
+    def point_parameters(self, prm: FloatArray, friction: FloatArray) -> FloatArray:
+        """The compiled update's parameters per point (n, 14): η, ξ, η̄ of each point's
+        friction."""
+        out = np.tile(prm, (friction.size, 1))
+        out[:, 11], out[:, 12], out[:, 13] = self.cone(friction, friction.size)
+        return out
+
     def principal_return(
-        self, vals: FloatArray, kappa_n: FloatArray, K: float, G: float
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:
+        self, vals: FloatArray, kappa_n: FloatArray, K: float, G: float,
+        friction: FloatArray | None = None,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:  # fmt: skip
         """Cone or apex return of trial principal stresses (n, 3) in slot order."""
         n = vals.shape[0]
-        eta, xi = dp_constants(np.radians(float(self.phi)), self.match)
-        eta_b, _ = dp_constants(np.radians(float(self.psi)), self.match)
+        eta, xi, eta_b = self.cone(friction, n)
         c = float(self.c)
         p = vals.mean(axis=1)
         s = vals - p[:, None]
@@ -656,19 +724,19 @@ class DruckerPrager(_PrincipalReturn):
         apex = plastic & ~cone
         i = np.flatnonzero(cone)
         if i.size:
-            qi, si, dg = q[i], s[i], dgam[i]
+            qi, si, dg, eb = q[i], s[i], dgam[i], eta_b[i, None]
             beta = 1.0 - G * dg / qi
-            sig[i] = (p[i] - K * eta_b * dg)[:, None] + beta[:, None] * si
+            sig[i] = (p[i] - K * eta_b[i] * dg)[:, None] + beta[:, None] * si
             dq = si / (2.0 * qi[:, None])  # ∂√J2/∂σ_b
-            ddg = (dq + eta / 3.0) / h
-            dp = 1.0 / 3.0 - K * eta_b * ddg
+            ddg = (dq + eta[i, None] / 3.0) / h[i, None]
+            dp = 1.0 / 3.0 - K * eb * ddg
             dbeta = -G * (ddg * qi[:, None] - dg[:, None] * dq) / (qi * qi)[:, None]
             dev = np.eye(3) - 1.0 / 3.0
             J[i] = dp[:, None, :] + beta[:, None, None] * dev + si[:, :, None] * dbeta[:, None, :]
-            dep[i] = dg[:, None] * (si / (2.0 * qi[:, None]) + eta_b / 3.0)
+            dep[i] = dg[:, None] * (si / (2.0 * qi[:, None]) + eb / 3.0)
         j = np.flatnonzero(apex)
         if j.size:
-            p_apex = xi * c / eta
+            p_apex = (xi[j] * c / eta[j])[:, None]
             sig[j] = p_apex
             J[j] = 0.0
             lam = K - 2.0 * G / 3.0

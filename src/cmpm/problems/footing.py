@@ -142,6 +142,7 @@ def run_footing(
     solver: str = "superlu",
     strain: str = "small",
     headroom: float | None = None,
+    residual_tolerance: float = 1e-9,
 ) -> FootingRun:
     """One footing run (defaults: Tresca, E/su = 5000, ν = 0.49, Q4 + B-bar, h = B/16).
 
@@ -152,7 +153,8 @@ def run_footing(
     (the top layer of material points under the footing), see :func:`footing_base`.
     ``solver``: the linear solver (``superlu``, ``auto``, ``pardiso``, ...); ``strain``:
     ``small`` or ``finite`` (docs/finite-strain.md); ``headroom``: the height of the
-    empty cells above the ground that take the heave (default two cells, 2 h).
+    empty cells above the ground that take the heave (default two cells, 2 h);
+    ``residual_tolerance``: Newton's (docs/plasticity.md: non-associated flow).
     """
     fx, fy = fine or (B, B)
     xs = graded(fx, h, width, growth)
@@ -178,7 +180,7 @@ def run_footing(
     opts: dict[str, object] = {"q8": "quartic17"} if element == "q8" and recovery == "cmpm" else {}
     settings = Settings(
         "knon", recovery=recovery, recovery_options=opts, locking=locking, solver=solver,
-        strain=strain,
+        strain=strain, residual_tolerance=residual_tolerance,
     )  # fmt: skip
     res = run(prob, settings)
     assert all(s.surface_reactions is not None for s in res.steps)
@@ -202,6 +204,7 @@ def drained_footing(
     settlement: float = 0.012,
     steps: int = 24,
     base: str = "nodes",
+    residual_tolerance: float = 1e-9,
 ) -> FootingRun:
     """The strip footing on weightless Mohr–Coulomb soil (c, φ, ψ in degrees): the grid is
     refined over Prandtl's mechanism (:func:`prandtl_extent`, with a margin) and the domain
@@ -217,6 +220,7 @@ def drained_footing(
         h, element, recovery, locking, rough, su=c, width=max(5.0, 1.6 * x),
         depth=max(5.0, 3.0 * d), settlement=settlement, steps=steps,
         material=MohrCoulomb(E, nu, c, phi, psi), fine=(1.15 * x, 1.25 * d), base=base,
+        residual_tolerance=residual_tolerance,
     )  # fmt: skip
 
 
