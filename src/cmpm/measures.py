@@ -94,3 +94,16 @@ def fitted_rate(h: FloatArray, error: FloatArray) -> float:
     if h.size < 2 or not (np.all(np.isfinite(e)) and np.all(np.isfinite(h))) or np.any(e <= 0):
         return float("nan")
     return float(np.polyfit(np.log(h), np.log(e), 1)[0])
+
+
+def failed_mass(displacement: FloatArray, volume: FloatArray, moved: float) -> tuple[float, float]:
+    """(run-out, failed volume) of the points that moved more than ``moved`` [m]: the
+    largest horizontal travel |u_x| among them [m] and their total (initial) volume
+    [m³ per unit thickness in plane strain, per radian in axisymmetry]; (0, 0) when no
+    point moved that far.  ``displacement`` (n, 2) from the start of the run, ``volume``
+    (n,)."""
+    u = np.asarray(displacement, float)
+    failed = np.linalg.norm(u, axis=1) > moved
+    if not failed.any():
+        return 0.0, 0.0
+    return float(np.abs(u[failed, 0]).max()), float(np.sum(np.asarray(volume, float)[failed]))

@@ -37,6 +37,7 @@ RUN = '[sweep]\ncase = "small.toml"\nanalysis = "run"\nrealisations = 4\nseed = 
     ('[sweep]\ncase = "nope.toml"\nrealisations = 3\n', "sweep.case"),
     ('[sweep]\ncase = "small.toml"\nanalysis = "dance"\nrealisations = 3\n', "sweep.analysis"),
     ('[sweep]\ncase = "small.toml"\n', "sweep"),
+    ('[sweep]\ncase = "small.toml"\nrealisations = 3\nmoved = 0\n', "sweep.moved"),
     ('[sweep]\ncase = "small.toml"\n[[sweep.parameters]]\nkey = "materials[0].sv"\n'
      'values = [1.0]\n', "sweep.parameters.key"),
     ('[sweep]\ncase = "small.toml"\n[[sweep.parameters]]\nkey = "materials[0].su"\n'
@@ -77,6 +78,8 @@ def test_a_sweep_skips_finished_realisations_and_one_reruns_alone_bit_for_bit(tm
     rows = sw.run_sweep(s, out, workers=2, progress=lambda d, t, r: seen.append(r["index"]))
     assert sorted(seen) == [0, 1, 2, 3] and [r["index"] for r in rows] == [0, 1, 2, 3]
     assert all(r["status"] == "complete" and r["max_displacement"] > 0 for r in rows)
+    # a slope under its weight moves millimetres: no point reaches the 0.1 m of the failed mass
+    assert all(r["runout"] == 0.0 and r["failed_volume"] == 0.0 for r in rows)
     assert len({r["seed"] for r in rows}) == 4
     # a stopped sweep: two rows lost; the restart runs exactly those
     for i in (1, 3):
@@ -155,3 +158,12 @@ def test_local_workers_keep_single_threaded_blas_but_not_dasks_malloc_trim():
         client.close()
         cluster.close()
     assert env == [(None, "1")]
+
+
+def test_the_failed_mass_is_the_points_that_moved_more_than_the_threshold():
+    from cmpm.measures import failed_mass
+
+    u = np.array([[0.05, 0.0], [-0.3, -0.4], [0.2, -0.05], [0.0, -0.09]])
+    vol = np.array([1.0, 2.0, 3.0, 4.0])
+    assert failed_mass(u, vol, 0.1) == (0.3, 5.0)  # |u| = 0.5 and 0.206: run-out |u_x| 0.3
+    assert failed_mass(u, vol, 1.0) == (0.0, 0.0)

@@ -17,7 +17,8 @@ A sweep file::
 
 Realisation i runs in ``r#####`` of the output folder, as a normal run of its resolved
 case (``case.toml`` beside its results); its row (inputs, factor of safety or the run's
-largest displacement, status, message, seconds) is written last, atomically, as
+largest displacement, the run-out and failed volume of the points that moved more than
+``moved`` [m] (default 0.1), status, message, seconds) is written last, atomically, as
 ``row.json``: a sweep that is stopped and started again skips the realisations that have
 one, and ``--only I`` re-runs realisation i alone, bit for bit (its seed is spawned from
 the sweep seed by ``numpy.random.SeedSequence``, independent of the count).  A failing
@@ -53,7 +54,8 @@ from ..grid.structured import PointsOutsideGridError
 from ..io import write_atomic, write_csv, write_json
 
 ANALYSES = ("fos", "run")
-_SWEEP_KEYS = ("case", "analysis", "realisations", "seed", "parameters", "max_displacement")
+_SWEEP_KEYS = ("case", "analysis", "realisations", "seed", "parameters", "max_displacement",
+               "moved")  # fmt: skip
 _PARAM_KEYS = ("key", "values", "range", "samples")
 #: realisations a sweep may hold (a row and a folder each)
 MAX_REALISATIONS = 1_000_000
@@ -83,6 +85,7 @@ class Sweep:
     analysis: str
     realisations: list[Realisation]
     max_displacement: float = math.inf
+    moved: float = 0.1  # [m] a point that moved more belongs to the failed mass
 
 
 def _err(key: str, value: Any, what: str) -> CmpmInputError:
@@ -164,6 +167,9 @@ def load(path: str | Path) -> Sweep:
     dmax = sw.get("max_displacement", math.inf)
     if isinstance(dmax, bool) or not isinstance(dmax, int | float) or not dmax > 0:
         raise _err("max_displacement", dmax, "must be a number > 0 [m]")
+    moved = sw.get("moved", 0.1)
+    if isinstance(moved, bool) or not isinstance(moved, int | float) or not 0 < moved < math.inf:
+        raise _err("moved", moved, "must be a number > 0 [m]")
     grid = _parameters(sw.get("parameters", []), base, seed)
     if not n and not grid:
         raise _err("sweep", "(empty)", "give realisations = N or [[sweep.parameters]]")
@@ -173,7 +179,7 @@ def load(path: str | Path) -> Sweep:
              for i, (s, v) in enumerate(itertools.product(seeds, points))]  # fmt: skip
     if len(reals) > MAX_REALISATIONS:
         raise _err("sweep", len(reals), f"holds more than {MAX_REALISATIONS} realisations")
-    sweep = Sweep(path, base, analysis, reals, float(dmax))
+    sweep = Sweep(path, base, analysis, reals, float(dmax), float(moved))
     case_of(sweep, reals[0])  # every key resolves: refuse a bad sweep before any worker
     if grid:
         case_of(sweep, reals[-1])
@@ -304,29 +310,43 @@ def _analyse(sweep: Sweep, case: dict[str, Any], folder: Path) -> dict[str, Any]
                 return {"factor": 0.0, "failed": True, "note": "F below the bracket"}
             raise
         res = fos.result
-        d = (float(np.max(np.linalg.norm(res.points.position - problem.points.position,
-                                         axis=1))) if res is not None else math.nan)  # fmt: skip
+        out = {"factor": fos.factor, "failed": fos.factor < 1.0, **_motion(sweep, problem, res),
+               "trials": len(fos.trials), "note": ""}  # fmt: skip
         if res is not None:
             _write_points(folder, res.points, problem)
-        return {"factor": fos.factor, "failed": fos.factor < 1.0, "max_displacement": d,
-                "trials": len(fos.trials), "note": ""}  # fmt: skip
+        return out
     from ..solver.quasistatic import run
 
     try:
         res = run(problem, settings)
     except (SolverError, PointsOutsideGridError) as exc:  # no equilibrium, or run out
         return {"factor": math.nan, "failed": True, "note": str(exc)[:300]}
-    d = float(np.max(np.linalg.norm(res.points.position - problem.points.position, axis=1)))
+    motion = _motion(sweep, problem, res)
     _write_points(folder, res.points, problem)
-    return {"failed": d > sweep.max_displacement, "max_displacement": d, "note": ""}
+    return {"failed": motion["max_displacement"] > sweep.max_displacement, **motion, "note": ""}
+
+
+def _motion(sweep: Sweep, problem: Any, res: Any) -> dict[str, float]:
+    """The largest point displacement, the run-out and the failed volume of the points that
+    moved more than ``sweep.moved`` (:func:`cmpm.measures.failed_mass`); NaN without a
+    result."""
+    if res is None:
+        return {"max_displacement": math.nan, "runout": math.nan, "failed_volume": math.nan}
+    from ..measures import failed_mass
+
+    u = res.points.position - problem.points.position
+    runout, volume = failed_mass(u, problem.points.volume, sweep.moved)
+    d = float(np.max(np.linalg.norm(u, axis=1)))
+    return {"max_displacement": d, "runout": runout, "failed_volume": volume}
 
 
 def _write_points(folder: Path, points: Any, problem: Any) -> None:
-    """The points at the result (position, strength, equivalent plastic strain)."""
+    """The points at the result (position, strength and friction ratios, equivalent plastic
+    strain)."""
     st = points.state
-    cols = [points.position[:, 0], points.position[:, 1],
-            st.get("strength", np.ones(points.n)), st.get("eps_q", np.zeros(points.n))]  # fmt: skip
-    write_csv(folder / "points.csv", ["x", "y", "strength", "eps_q"], cols)
+    cols = [points.position[:, 0], points.position[:, 1], st.get("strength", np.ones(points.n)),
+            st.get("friction", np.ones(points.n)), st.get("eps_q", np.zeros(points.n))]  # fmt: skip
+    write_csv(folder / "points.csv", ["x", "y", "strength", "friction", "eps_q"], cols)
 
 
 def finished(out: Path, r: Realisation) -> dict[str, Any] | None:
