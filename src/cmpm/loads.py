@@ -67,6 +67,47 @@ class SurfaceTraction:
             )
 
     @classmethod
+    def on_segment(
+        cls,
+        grid: StructuredGrid,
+        a: FloatArray,
+        b: FloatArray,
+        traction: FloatArray | None = None,
+        pressure: float | None = None,
+        n_gauss: int = 3,
+        follow: bool = True,
+    ) -> SurfaceTraction:
+        """Markers at the Gauss points of a straight segment a → b (2,) inside the grid: a
+        material surface that is not a grid side (the free end of a beam, a loaded strip on
+        a body that does not fill the grid).
+
+        The segment is split into pieces no longer than the smallest cell size, each with
+        ``n_gauss`` markers.  ``pressure`` pushes towards the left of a → b (the body's side
+        when its boundary is walked counter-clockwise): t = −p n with the outward normal
+        n = (b_y − a_y, a_x − b_x) / |b − a|.  Markers on a material surface get the
+        function values of the cells they fall in; markers just inside the material (by a
+        fraction of a point spacing) always sit in cells that carry stiffness.
+        """
+        a, b = np.asarray(a, dtype=float).reshape(2), np.asarray(b, dtype=float).reshape(2)
+        d = b - a
+        length = float(np.hypot(*d))
+        if not (np.all(np.isfinite(d)) and length > 0):
+            raise CmpmInputError(
+                "segment", [a.tolist(), b.tolist()], "must join two distinct points"
+            )
+        if (traction is None) == (pressure is None):
+            raise CmpmInputError("traction", traction, "give exactly one of traction or pressure")
+        normal = np.array([d[1], -d[0]]) / length
+        t = -float(pressure) * normal if pressure is not None else np.asarray(traction, float)
+        h = min(float(np.min(np.diff(grid.xs))), float(np.min(np.diff(grid.ys))))
+        pieces = max(1, int(np.ceil(length / h - 1e-9)))
+        g, w = gauss_1d(n_gauss)
+        s = ((np.arange(pieces)[:, None] + 0.5 * (1.0 + g[None, :])) / pieces).ravel()
+        pos = a[None, :] + s[:, None] * d[None, :]
+        weights = np.tile(0.5 * w * length / pieces, pieces)
+        return cls(pos, weights, t, follow)
+
+    @classmethod
     def on_side(
         cls,
         grid: StructuredGrid,

@@ -377,6 +377,8 @@ def analytic_errors(
         return {}
     kind = spec["solution"]
     mat = case["materials"][0]
+    if kind == "elastica":
+        return _elastica_errors(case, problem, final)
     if kind == "prandtl_footing":  # the first surface condition is the footing base
         from .problems.footing import bearing_factor_nc
 
@@ -450,6 +452,37 @@ def analytic_errors(
         "measure": "sigma_r after the last step / p",
         "rms": rms(err),
         "max": float(np.max(np.abs(err))),
+    }
+
+
+def _elastica_errors(
+    case: dict[str, Any], problem: Problem, final: MaterialPoints
+) -> dict[str, Any]:
+    """The tip deflection of a cantilever (the first body's rectangle [0, L] x [0, d],
+    clamped at x = 0) under the dead load of the first traction, against the elastica
+    (:mod:`cmpm.analytic.elastica`): the tip is the point that started nearest the
+    traction segment's midpoint."""
+    from .analytic.elastica import cantilever_tip
+
+    mat = case["materials"][0]
+    x0, x1, y0, y1 = case["bodies"][0]["region"]
+    L, d = x1 - x0, y1 - y0
+    tr = problem.tractions[0]
+    total = float(np.sum(np.asarray(problem.scale, float)))
+    P = -float(tr.traction[1]) * float(np.sum(tr.weights)) * total  # [kN per unit width]
+    EI = mat["E"] / (1.0 - mat["nu"] ** 2) * d**3 / 12.0
+    alpha = P * L**2 / EI
+    mid = problem.tractions[0].markers.mean(axis=0)
+    tip = int(np.argmin(np.linalg.norm(problem.points.position - mid, axis=1)))
+    delta = -float(final.position[tip, 1] - problem.points.position[tip, 1])
+    ref = cantilever_tip(alpha).deflection * L
+    return {
+        "solution": "elastica",
+        "measure": "tip deflection after the last step vs the elastica (Euler-Bernoulli)",
+        "alpha": alpha,
+        "deflection": delta,
+        "elastica": ref,
+        "error": delta / ref - 1.0,
     }
 
 

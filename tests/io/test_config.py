@@ -559,3 +559,41 @@ def test_a_random_tan_phi_needs_a_frictional_material_without_a_cut_off():
     clay["materials"][0] = {"name": "soil", "type": "tresca", "E": 2e4, "nu": 0.3, "su": 10.0,
                             "density": 2.0}  # fmt: skip
     assert "a random tan_phi needs one of" in _error(clay)
+
+
+def test_a_traction_on_a_segment_is_a_load_on_a_material_surface():
+    from cmpm.grid.structured import StructuredGrid
+    from cmpm.loads import SurfaceTraction
+
+    grid = StructuredGrid.rectangle(0.0, 4.0, 0.0, 2.0, 8, 4, "q4")
+    t = SurfaceTraction.on_segment(grid, [1.0, 0.2], [1.0, 1.7], pressure=3.0)
+    assert t.weights.sum() == pytest.approx(1.5) and t.markers.shape == (9, 2)
+    assert np.allclose(t.markers[:, 0], 1.0) and t.markers[:, 1].min() > 0.2
+    # walking up the segment the body is on the left: the pressure pushes to -x
+    assert np.allclose(t.traction, [-3.0, 0.0])
+    # Gauss markers per piece integrate a linear function of the arc length exactly
+    y = t.markers[:, 1]
+    assert np.sum(t.weights * y) == pytest.approx(0.5 * (1.7**2 - 0.2**2), rel=1e-12)
+
+
+@pytest.mark.parametrize(("change", "field", "what"), [
+    ({"segment": [[9.9, 0.0], [9.9, 20.0]]}, "loads[0].segment", "inside the grid"),
+    ({"segment": [[9.9, 0.5], [9.9, 0.5]]}, "loads[0].segment", "two distinct points"),
+    ({"side": "right"}, "loads[0].side", "exactly one of side"),
+    ({"extent": [0.0, 1.0]}, "loads[0].extent", "not a segment"),
+])  # fmt: skip
+def test_bad_segment_tractions_name_the_key(change, field, what):
+    raw = _raw("cantilever")
+    raw["loads"][0].update(change)
+    msg = _error(raw)
+    assert field in msg and what in msg
+
+
+def test_the_elastica_comparison_needs_a_cantilever():
+    raw = _raw("cantilever")
+    small = copy.deepcopy(raw)
+    small["analysis"]["strain"] = "small"
+    assert "strain" in _error(small)
+    up = copy.deepcopy(raw)
+    up["loads"][0]["traction"] = [0.0, 100.0]
+    assert "downward" in _error(up)

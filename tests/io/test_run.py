@@ -39,6 +39,8 @@ def test_every_example_runs_and_meets_its_analytic_solution(path, tmp_path):
         assert 0.0 < errors["error"] < (0.3 if drained else 0.15)
     elif errors["solution"] == "surcharge":
         assert errors["rms"] < 1e-10  # kconst, load on the fixed boundary: exact
+    elif errors["solution"] == "elastica":  # 2 cells across the beam: ~1.5 % (shear, h)
+        assert 0.0 < errors["error"] < 0.03
     elif errors["solution"] == "element_test":  # homogeneous: the failure state exactly
         assert errors["max"] < 1e-9
     else:

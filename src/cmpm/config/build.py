@@ -168,9 +168,14 @@ def _build_stage(
             )
             ext = tuple(ld["extent"]) if "extent" in ld else None
             try:
-                tractions.append(
-                    SurfaceTraction.on_side(grid, ld["side"], extent=ext, follow=ld["follow"], **kw)
-                )
+                if "segment" in ld:
+                    a, b = ld["segment"]
+                    tr = SurfaceTraction.on_segment(grid, a, b, follow=ld["follow"], **kw)
+                else:
+                    tr = SurfaceTraction.on_side(
+                        grid, ld["side"], extent=ext, follow=ld["follow"], **kw
+                    )
+                tractions.append(tr)
             except CmpmInputError as exc:  # extent -> loads.extent (the key of the file)
                 raise ConfigError(f"loads.{exc.field}", exc.value, exc.allowed) from None
         else:

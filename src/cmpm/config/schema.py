@@ -123,7 +123,8 @@ BOUNDARY = table(
 LOAD_SCHEMAS: dict[str, dict[str, tuple[Check, Any]]] = {
     "gravity": {"g": (array(number(), 2), _MISSING)},
     "traction": {
-        "side": (choice(*SIDES), _MISSING),
+        "side": (choice(*SIDES), None),
+        "segment": (array(array(number(), 2), 2), None),
         "pressure": (number(), None),
         "traction": (array(number(), 2), None),
         "follow": (boolean, True),
@@ -198,6 +199,7 @@ ANALYTIC = table(
                 "tresca_cylinder",
                 "prandtl_footing",
                 "element_test",
+                "elastica",
             ),
             _MISSING,
         ),
@@ -271,6 +273,13 @@ def _load(path: str, v: dict[str, Any]) -> dict[str, Any]:
     out = table({"type": (text, _MISSING), "per_step": (boolean, False), **LOAD_SCHEMAS[kind]})(
         path, v
     )
+    if kind == "traction" and ("side" in out) == ("segment" in out):
+        raise ConfigError(
+            f"{path}.side", v.get("side", "(missing)"),
+            "give exactly one of side (a grid side) or segment = [[x0, y0], [x1, y1]]",
+        )  # fmt: skip
+    if kind == "traction" and "segment" in out and "extent" in out:
+        raise ConfigError(f"{path}.extent", out["extent"], "applies to a side, not a segment")
     if kind == "traction" and ("pressure" in out) == ("traction" in out):
         raise ConfigError(
             f"{path}.pressure",

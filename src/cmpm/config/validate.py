@@ -326,6 +326,15 @@ def _consistency(case: dict[str, Any]) -> None:
                 px, py = ld["at"]
                 if not (x0 <= px <= x1 and y0 <= py <= y1):
                     raise ConfigError(f"{pre}loads[{i}].at", ld["at"], "must lie inside the grid")
+            for px, py in ld.get("segment", []):
+                if not (x0 <= px <= x1 and y0 <= py <= y1):
+                    raise ConfigError(
+                        f"{pre}loads[{i}].segment", ld["segment"], f"must lie inside the grid "
+                        f"[{x0:g}, {x1:g}] x [{y0:g}, {y1:g}]",
+                    )  # fmt: skip
+                if ld["segment"][0] == ld["segment"][1]:
+                    raise ConfigError(f"{pre}loads[{i}].segment", ld["segment"],
+                                      "must join two distinct points")  # fmt: skip
     if (
         case.get("analytic")
         and case["analytic"]["solution"].startswith("lame")
@@ -352,6 +361,8 @@ def _consistency(case: dict[str, Any]) -> None:
             )
     if case.get("analytic") and case["analytic"]["solution"] == "element_test":
         _check_element_test(case)
+    if case.get("analytic") and case["analytic"]["solution"] == "elastica":
+        _check_elastica(case)
     if case.get("analytic") and case["analytic"]["solution"] == "tresca_cylinder":
         if a["kinematics"] != "axisymmetric" or case["materials"][0]["type"] != "tresca":
             raise ConfigError(
@@ -476,3 +487,24 @@ def _check_element_test(case: dict[str, Any]) -> None:
             "analytic.solution", "element_test", f"the first material {m['name']!r} has no "
             "unconfined strength (c = 0)",
         )  # fmt: skip
+
+
+def _check_elastica(case: dict[str, Any]) -> None:
+    """The elastica compares a cantilever: plane strain, finite strain, a linear-elastic
+    first material, the first body a rectangle from x = 0 (the clamp), and a first load
+    that is a vertical traction on a segment (the dead tip load)."""
+    what = None
+    a = case["analysis"]
+    tractions = [ld for ld in case["loads"] if ld["type"] == "traction"]
+    if a["kinematics"] != "plane_strain" or a.get("strain") != "finite":
+        what = 'needs kinematics = "plane_strain" and strain = "finite"'
+    elif case["materials"][0]["type"] != "linear_elastic":
+        what = "needs a linear_elastic first material"
+    elif case["bodies"][0].get("region") is None:
+        what = "needs the first body as a region = [0, L, y0, y1] (the beam)"
+    elif not tractions or "segment" not in tractions[0] or "traction" not in tractions[0]:
+        what = "needs a traction = [0, ty] on a segment (the tip load) as the first traction"
+    elif tractions[0]["traction"][0] != 0.0 or not tractions[0]["traction"][1] < 0.0:
+        what = "compares a downward tip load: traction = [0, ty] with ty < 0"
+    if what is not None:
+        raise ConfigError("analytic.solution", "elastica", what)
