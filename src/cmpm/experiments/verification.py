@@ -396,20 +396,13 @@ def _plastic_patch(level: int, m: Method) -> Measure:
     ψ = 10°) on level × level cells, the top pushed to 3× the failure strain in 8 steps:
     every point must end at σ_yy = −2 c tan(45° + φ/2), σ_xx = σ_xy = 0."""
     from ..materials.mohr_coulomb import MohrCoulomb
+    from ..problems.element import run_cell_compression
 
     c, phi = 10.0, 30.0
     mat = MohrCoulomb(1.0e4, 0.3, c, phi, 10.0)
     fail = 2.0 * c * np.tan(np.radians(45.0 + phi / 2))
-    steps, total = 8, 3.0 * fail * (1 - 0.3**2) / 1.0e4
-    grid = StructuredGrid.rectangle(0.0, 1.0, 0.0, 1.0, level, level, m.element)
-    kin = get_kinematics("plane_strain")
-    pts = MaterialPoints.fill(grid, kin)
-    bcs = [
-        PrescribedDisplacement(grid.nodes_on("left"), 0),
-        PrescribedDisplacement(grid.nodes_on("bottom"), 1),
-        PrescribedDisplacement(grid.nodes_on("top"), 1, -total / steps),
-    ]
-    res = run(Problem(grid, pts, kin, mat, bcs, n_steps=steps), m.settings())
+    total = 3.0 * fail * (1 - 0.3**2) / 1.0e4
+    res = run_cell_compression(mat, total, 8, m.settings(), level, m.element).result
     sig = res.points.stress
     e = np.column_stack([sig[:, 0], sig[:, 1] + fail, sig[:, 3]]) / fail
     line = res.points.position[:, 1] < 0.5 / level

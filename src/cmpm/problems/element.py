@@ -33,13 +33,17 @@ class CellCompression:
 
 
 def run_cell_compression(
-    material: Material, strain: float, steps: int, settings: Settings | None = None
-) -> CellCompression:
-    """Compress the cell to an axial strain ``strain`` (> 0, magnitude) in ``steps`` equal
-    steps (default settings: Newton, knon, the standard strain)."""
+    material: Material, strain: float, steps: int, settings: Settings | None = None,
+    cells: int = 1, element: str = "q4",
+) -> CellCompression:  # fmt: skip
+    """Compress the square to an axial strain ``strain`` (> 0, magnitude) in ``steps``
+    equal steps (default settings: Newton, knon, the standard strain); ``cells`` × ``cells``
+    cells of ``element`` (the homogeneous field then holds while no point crosses into
+    another cell)."""
     strain = require_positive("strain", strain)
     steps = require_int("steps", steps, 1)
-    grid = StructuredGrid.rectangle(0.0, 1.0, 0.0, 1.0, 1, 1, "q4")
+    cells = require_int("cells", cells, 1)
+    grid = StructuredGrid.rectangle(0.0, 1.0, 0.0, 1.0, cells, cells, element)
     kin = get_kinematics("plane_strain")
     pts = MaterialPoints.fill(grid, kin)
     bcs = [
