@@ -148,5 +148,5 @@ def test_verify_entries_measure_round_off_at_the_finer_level(model):
     assert last.rms < 1e-9 and last.max < 1e-9 and last.oscillation < 1e-10
     assert 2 <= last.displacement <= 8  # Newton iterations of a cell step
     assert BENCHMARKS[f"element_{model}"].columns[2] == "Newton its"
-    if model == "softening":  # 10 steps of 2 % skip the 1 % peak plateau
+    if model == "softening":  # 5 steps of 4 % skip the 1 % peak plateau
         assert row.measures[0].rms > 0.01

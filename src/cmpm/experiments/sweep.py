@@ -413,9 +413,12 @@ def _client(scheduler: str | None, workers: int | None, n: int) -> tuple[Any, An
     # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536, which makes glibc hand
     # every freed numpy buffer back to the system: measured 40 % slower realisations
     # (benchmarks/sweep_timing.py).  Keep its single-threaded BLAS/OpenMP, drop the trim.
+    # Its statistical profiler samples the task thread's stack every 10 ms under the GIL:
+    # off for these workers (nobody looks at a dashboard profile of a sweep).
     env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
     env.pop("MALLOC_TRIM_THRESHOLD_", None)
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):  # this cluster only
+    own = {"distributed.nanny.pre-spawn-environ": env, "distributed.worker.profile.enabled": False}
+    with dask.config.set(own):  # this cluster only
         cluster = LocalCluster(n_workers=max(1, min(w, n)), threads_per_worker=1,
                                processes=True, dashboard_address=None,
                                silence_logs=logging.ERROR if quiet else logging.INFO)  # fmt: skip

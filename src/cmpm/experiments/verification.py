@@ -647,7 +647,7 @@ BENCHMARKS: dict[str, Benchmark] = {
             Benchmark(
                 f"element_{model}",
                 (10, 40, 160),
-                (10, 40),
+                (5, 10, 40),
                 _element(model),
                 f"{what}: axial failure stress in triaxial compression, extension and "
                 "plane-strain compression against the closed forms, / the failure deviator "
