@@ -58,6 +58,10 @@ class MaterialPoints:
         The point's domain as two half-side vectors ``domain[p, 0] = r1`` and
         ``domain[p, 1] = r2`` [m] (corners x_p ± r1 ± r2): GIMP uses their lengths as
         half-widths, CPDI the parallelogram.  Zero when unknown (standard basis only).
+    corners : (n_mp, 4, 2) array
+        The domain corners [m]: state of their own for CPDI2 (they move with the grid);
+        for the other bases the solver leaves them empty (0, 4, 2) between steps, as they
+        follow from the positions and domains: read them with :meth:`corner_positions`.
     """
 
     position: FloatArray
@@ -103,6 +107,14 @@ class MaterialPoints:
     def n(self) -> int:
         """Number of material points."""
         return int(self.position.shape[0])
+
+    def corner_positions(self) -> FloatArray:
+        """(n, 4, 2) domain corners: :attr:`corners` when they are state of their own (CPDI2
+        moves them), else x_p ± r1 ± r2 of the current positions and domains (the solver
+        leaves :attr:`corners` empty between steps for the bases that derive them)."""
+        if self.corners.shape[0] == self.n:
+            return self.corners
+        return domain_corners(self.position, self.domain)
 
     def evolve(self, **changes: object) -> MaterialPoints:
         """These points with some fields replaced, without the checks and copies of the

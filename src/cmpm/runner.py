@@ -227,7 +227,7 @@ def save_checkpoint(path: Path, state: RunState) -> None:
         "material": p.material,
         "mass": p.mass,
         "domain": p.domain,
-        "corners": p.corners,
+        "corners": p.corner_positions(),
     }
     for k, v in p.state.items():
         arrays[f"state__{k}"] = v

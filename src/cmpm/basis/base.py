@@ -14,7 +14,6 @@ import numpy as np
 from .. import kernels
 from .._types import FloatArray, IntArray
 from ..grid.structured import StructuredGrid
-from ..points import domain_corners
 from ..registry import Registry
 
 if TYPE_CHECKING:
@@ -169,10 +168,14 @@ class DomainMixin:
     def advect(
         self, grid: StructuredGrid, points: MaterialPoints, du: FloatArray
     ) -> MaterialPoints:
-        """The points with their corners re-derived from the domain: x_p ± r1 ± r2."""
-        return points.evolve(corners=domain_corners(points.position, points.domain))
+        """The points with their corners left to be derived from the domain, x_p ± r1 ± r2
+        (:meth:`~cmpm.points.MaterialPoints.corner_positions`; 64 MB a step at 10⁶ points
+        that no derived-corner basis reads)."""
+        return points.evolve(corners=_DERIVED)
 
 
+#: empty corners: derive them from the positions and domains when asked
+_DERIVED = np.zeros((0, 4, 2))
 BASES: Registry[Basis] = Registry("basis")
 
 

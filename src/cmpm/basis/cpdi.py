@@ -155,7 +155,7 @@ class CPDI2(DomainMixin):
 
     def geometry(self, points: "MaterialPoints") -> FloatArray:  # noqa: UP037
         """The corner positions (n, 4, 2)."""
-        return points.corners
+        return points.corner_positions()
 
     def interactions(
         self,
@@ -191,7 +191,8 @@ class CPDI2(DomainMixin):
         """Corners move with the FE interpolation of Δu; x_p becomes their centroid."""
         from dataclasses import replace
 
-        nodes, Nc = _corner_functions(grid, points.corners)
-        corners = points.corners + np.einsum("pcn,pcnk->pck", Nc, du[nodes])
+        start = points.corner_positions()
+        nodes, Nc = _corner_functions(grid, start)
+        corners = start + np.einsum("pcn,pcnk->pck", Nc, du[nodes])
         wf, _, _ = quad_weights(corners)
         return replace(points, corners=corners, position=np.einsum("pc,pck->pk", wf, corners))

@@ -21,6 +21,7 @@ non-associated material) never reaches Cholesky or CG: CHOLMOD falls back to Sup
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib.util
 import logging
 import time
@@ -174,6 +175,15 @@ class PardisoError(SolverError):
         self.code = code
 
 
+@functools.cache
+def _mkl() -> Any:
+    """MKL's runtime library, found once per process by pypardiso (its search walks the
+    installation's directory tree: ~0.6 s a time, paid by every new handle before)."""
+    import pypardiso  # type: ignore[import-not-found]
+
+    return pypardiso.PyPardisoSolver().libmkl
+
+
 class _Pardiso:
     """One Pardiso handle: the analysis (ordering, symbolic factor) of a sparsity pattern,
     the numerical factor of the last matrix with that pattern, and solves with it.
@@ -186,11 +196,8 @@ class _Pardiso:
     def __init__(self) -> None:
         import ctypes
 
-        import pypardiso  # type: ignore[import-not-found]
-
         self._ct = ctypes
-        lib = pypardiso.PyPardisoSolver().libmkl  # pypardiso finds MKL's runtime library
-        f = lib.pardiso
+        f = _mkl().pardiso
         i32 = ctypes.POINTER(ctypes.c_int32)
         f.argtypes = [ctypes.POINTER(ctypes.c_int64), i32, i32, i32, i32, i32,
                       ctypes.c_void_p, i32, i32, i32, i32, i32, i32,
