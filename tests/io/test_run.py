@@ -34,6 +34,11 @@ def test_every_example_runs_and_meets_its_analytic_solution(path, tmp_path):
     elif errors["solution"] == "tresca_cylinder":  # CMPM strain, 18 cells (docs/verification)
         assert errors["rms_sigma_r"] < 0.1 and errors["rms_sigma_theta"] < 0.1
         assert abs(errors["plastic_radius"] - errors["plastic_radius_exact"]) < 0.6 / 18
+    elif (
+        errors["solution"] == "prandtl_footing"
+        and config.load(path)["analysis"]["strain"] == "finite"
+    ):  # pushed to 0.4 B on h = B/4: above 2 + π all the way (docs/finite-strain)
+        assert 0.0 < errors["error"] < 0.5
     elif errors["solution"] == "prandtl_footing":  # uniform h = B/10, from above
         drained = "N_c" in errors["measure"]  # c N_c converges more slowly (docs/plasticity)
         assert 0.0 < errors["error"] < (0.3 if drained else 0.15)
