@@ -781,7 +781,8 @@ def _run_locked(
             warnings.append(
                 f"step {s.step}: {s.weak_nodes} free node(s) reached only by the tails of the "
                 f"point functions were left out of the step (retried after a failure); the "
-                f"force left unbalanced on them is {s.weak_load:.2e} of the external load "
+                f"force left unbalanced on them is {s.weak_load:.2e} of the loads and "
+                "reactions "
                 "(docs/finite-strain.md)"
             )
             log.warning("warning: %s", warnings[-1])

@@ -81,7 +81,7 @@ class StepResult:
     stage : index of the stage the step belongs to.
     weak_nodes, weak_load : finite strain, a retried increment: free nodes left out for
         their tiny support (:func:`weak_free_nodes`) and the force left unbalanced on them,
-        Σ|r| there over Σ|f_ext|.
+        Σ|r| there over Σ|f_ext| + Σ|reactions| + Σ|surface-condition forces|.
     linear : what the linear solver did this step: ``analyses`` (orderings),
         ``factorizations`` (numerical), ``reuses`` (a kept factor used again) and the
         seconds of each (``analyse_s``, ``factorize_s``, ``substitute_s``).
@@ -351,7 +351,8 @@ def newton_increment(
         incr, clock.laps, lam, eq.iterations, eq.history, 1, eq.reactions,
         np.split(eq.multipliers, split) if start else [], dropped_motion=con.dropped_motion,
         weak_nodes=int(np.count_nonzero(weak)),
-        weak_load=_left_out_force(t.residual, weak, f_ext) if weak.any() else 0.0,
+        weak_load=(_left_out_force(t.residual, weak, f_ext, eq.reactions, eq.multipliers)
+                   if weak.any() else 0.0),
     )  # fmt: skip
     return res, _end_state(state, new, start, incr, trac, held_pairs, du, lam)
 
@@ -365,10 +366,15 @@ class _NothingToLeaveOut(NotConverged):
 SUPPORT_FLOOR = 1e-2
 
 
-def _left_out_force(residual: FloatArray, weak: BoolArray, f_ext: FloatArray) -> float:
-    """Σ |r| at the left-out nodes over Σ |f_ext|: the load and the out-of-balance
-    internal force the step could not equilibrate there."""
-    total = float(np.abs(f_ext).sum())
+def _left_out_force(
+    residual: FloatArray, weak: BoolArray, f_ext: FloatArray, reactions: FloatArray,
+    multipliers: FloatArray,
+) -> float:  # fmt: skip
+    """Σ |r| at the left-out nodes over the forces the body carries, Σ |f_ext| + Σ |R| +
+    Σ |λ| (loads, support reactions, surface-condition forces: a displacement-driven run
+    has no external load): the out-of-balance force the step could not equilibrate there,
+    relative to the loading."""
+    total = float(np.abs(f_ext).sum() + np.abs(reactions).sum() + np.abs(multipliers).sum())
     left = float(np.abs(residual.reshape(-1, 2)[weak]).sum())
     return left / total if total > 0 else left
 
