@@ -597,3 +597,35 @@ def test_the_elastica_comparison_needs_a_cantilever():
     up = copy.deepcopy(raw)
     up["loads"][0]["traction"] = [0.0, 100.0]
     assert "downward" in _error(up)
+
+
+def test_two_layers_with_one_seed_get_independent_fields():
+    """A sweep gives every field the realisation's seed: the second material's field comes
+    from its own child seed (config.build.material_seed), not the first material's
+    realisation evaluated at its points; the first material keeps the plain seed."""
+    pytest.importorskip("gstools")
+    from cmpm.config.build import material_seed
+    from cmpm.materials.base import STRENGTH
+    from cmpm.randomfield import FieldSpec, PointField
+
+    raw = _raw("slope_random")
+    lower = copy.deepcopy(raw["materials"][0])
+    lower["name"] = "lower"
+    raw["materials"].append(lower)
+    raw["bodies"] = [
+        {"polygon": [[0.0, 3.0], [30.0, 3.0], [30.0, 5.0], [20.0, 5.0], [10.0, 10.0],
+                     [0.0, 10.0]], "material": "soil", "points_per_cell": 2},
+        {"region": [0.0, 30.0, 0.0, 3.0], "material": "lower"},
+    ]  # fmt: skip
+    field = copy.deepcopy(raw["random_fields"][0])
+    field["material"] = "lower"
+    raw["random_fields"].append(field)
+    pts = config.build_problem(config.resolve(raw)).points
+    rf = raw["random_fields"][1]
+    pf = PointField([FieldSpec(rf["mean"], rf["cov"], tuple(rf["scale"]))], averaging="domain")
+    sel = np.flatnonzero(pts.material == 1)
+    own = pf.values(pts.position[sel], pts.domain[sel], material_seed(rf["seed"], 1))[0]
+    shared = pf.values(pts.position[sel], pts.domain[sel], rf["seed"])[0]
+    assert np.allclose(pts.state[STRENGTH][sel] * 25.0, own, rtol=1e-12)
+    assert not np.allclose(own, shared)
+    assert material_seed(7, 0) == 7 and material_seed(7, 1) != material_seed(7, 2)

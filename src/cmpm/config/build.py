@@ -260,12 +260,23 @@ def _refuse_overlapping_bodies(grid: StructuredGrid, bodies: list[dict[str, Any]
         filled += area
 
 
+def material_seed(seed: int, material: int) -> int:
+    """The seed of the random fields of material ``material`` (its index in [[materials]])
+    for a case seed: the seed itself for the first material, an independent child
+    (``SeedSequence([seed, material])``) for the others, so that two layers given one seed
+    (a sweep gives every field the realisation's seed) get independent fields rather than
+    one realisation evaluated at their own points."""
+    if material == 0:
+        return int(seed)
+    return int(np.random.SeedSequence([int(seed), int(material)]).generate_state(1)[0]) & 0x7FFFFFFF
+
+
 def _random_strength(case: dict[str, Any], points: MaterialPoints, materials: list[Any]) -> None:
     """``state["strength"]`` and ``state["friction"]``: each [[random_fields]] material's
     points get their own strength (the field's value / the material's su, c or σ_y) or
     tan φ (/ the material's tan φ; tan ψ follows in proportion); 1 elsewhere.  The strength
     and tan φ fields of one material are generated together, cross-correlated by their
-    ``correlation``, from the strength field's seed."""
+    ``correlation``, from the strength field's seed (:func:`material_seed`)."""
     if not case["random_fields"]:
         return
     from ..materials.base import FRICTION, STRENGTH
@@ -287,7 +298,9 @@ def _random_strength(case: dict[str, Any], points: MaterialPoints, materials: li
         corr = np.array([[1.0, rho], [rho, 1.0]]) if len(fields) == 2 else None
         first = fields[0]
         pf = PointField(specs, corr, averaging=first["averaging"], k=first["sub_points"])
-        values = pf.values(points.position[sel], points.domain[sel], first["seed"])
+        values = pf.values(
+            points.position[sel], points.domain[sel], material_seed(first["seed"], i)
+        )
         for f, v in zip(fields, values, strict=True):
             if f["property"] == "strength":
                 out["strength"][sel] = v / mat[FIELD_STRENGTH[mat["type"]]]
