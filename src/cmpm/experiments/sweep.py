@@ -413,11 +413,18 @@ def _client(scheduler: str | None, workers: int | None, n: int) -> tuple[Any, An
     # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536, which makes glibc hand
     # every freed numpy buffer back to the system: measured 40 % slower realisations
     # (benchmarks/sweep_timing.py).  Keep its single-threaded BLAS/OpenMP, drop the trim.
-    # Its statistical profiler samples the task thread's stack every 10 ms under the GIL:
-    # off for these workers (nobody looks at a dashboard profile of a sweep).
+    # Its statistical profiler samples the task thread's stack every 10 ms, and its event-loop
+    # tick runs every 20 ms, each taking the GIL from the realisation: measured 8-16 % slower
+    # realisations in a worker than in a plain process, -5 % with both eased (profiler off,
+    # a 1 s tick, no GIL-contention sampling; benchmarks/sweep_timing.py).
     env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
     env.pop("MALLOC_TRIM_THRESHOLD_", None)
-    own = {"distributed.nanny.pre-spawn-environ": env, "distributed.worker.profile.enabled": False}
+    own = {
+        "distributed.nanny.pre-spawn-environ": env,
+        "distributed.worker.profile.enabled": False,
+        "distributed.admin.system-monitor.gil.enabled": False,
+        "distributed.admin.tick.interval": "1s",
+    }
     with dask.config.set(own):  # this cluster only
         cluster = LocalCluster(n_workers=max(1, min(w, n)), threads_per_worker=1,
                                processes=True, dashboard_address=None,
