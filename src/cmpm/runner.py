@@ -472,7 +472,7 @@ def _elastica_errors(
     P = -float(tr.traction[1]) * float(np.sum(tr.weights)) * total  # [kN per unit width]
     EI = mat["E"] / (1.0 - mat["nu"] ** 2) * d**3 / 12.0
     alpha = P * L**2 / EI
-    mid = problem.tractions[0].markers.mean(axis=0)
+    mid = tr.markers.mean(axis=0)
     tip = int(np.argmin(np.linalg.norm(problem.points.position - mid, axis=1)))
     delta = -float(final.position[tip, 1] - problem.points.position[tip, 1])
     ref = cantilever_tip(alpha).deflection * L
