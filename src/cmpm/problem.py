@@ -91,6 +91,8 @@ class Stage:
         (:func:`cmpm.strength.factor_of_safety`): no loads; its steps ramp the strength
         reduction from 1 to F after the earlier stages.  A plain run keeps F = 1 (its
         steps only hold equilibrium).
+    time_step : duration of each step [s] (a cut-back halves it with the increment); what
+        a viscoplastic material (``relaxation_time``) integrates over.  None: no time.
     """
 
     n_steps: int = 1
@@ -105,9 +107,11 @@ class Stage:
     settings: Settings | None = None
     name: str = ""
     strength_reduction: bool = False
+    time_step: float | None = None
 
     def __post_init__(self) -> None:
         self.n_steps = require_int("steps", self.n_steps, 0 if self.initial_stress else 1)
+        self.time_step = check_time_step(self.time_step)
         if self.scale is None:
             self.scale = np.ones(self.n_steps)
         self.scale = np.asarray(self.scale, float)
@@ -162,6 +166,8 @@ class Problem:
         Stages after the first, which is defined by the fields above.
     settings : Settings, optional
         Method settings of the first stage (default: the run's).
+    time_step : float, optional
+        Duration of a step of the first stage [s] (see :class:`Stage`).
     """
 
     grid: StructuredGrid
@@ -179,15 +185,26 @@ class Problem:
     initial_stress: GeostaticStress | None = None
     stages: list[Stage] = field(default_factory=list)
     settings: Settings | None = None
+    time_step: float | None = None
 
     def __post_init__(self) -> None:
         self.materials = as_material_set(self.material)
         self.materials.check_ids(self.points.material)
+        self.time_step = check_time_step(self.time_step)
         first = self._first_stage()
         self.n_steps, self.scale = first.n_steps, first.scale
         self.gravity, self.body_force = first.gravity, first.body_force
         for st in self.all_stages:
             st.check(self.grid, self.kinematics)
+        viscous = self.materials.viscous
+        timeless = [k for k, st in enumerate(self.all_stages) if st.n_steps and st.time_step is None]
+        if viscous and timeless:
+            name = getattr(self.materials.materials[viscous[0]], "name", "?")
+            raise CmpmInputError(
+                "time_step", None,
+                f"material #{viscous[0]} ({name}) has a relaxation time: give the duration "
+                f"of a step [s] (stage #{timeless[0]} has none)",
+            )  # fmt: skip
         self.kinematics.check_positions(self.points.position)
         self.grid.locate(self.points.position)  # raises if a point lies outside the grid
 
@@ -195,6 +212,7 @@ class Problem:
         return Stage(
             self.n_steps, self.displacements, self.surfaces, self.loads, self.tractions,
             self.gravity, self.body_force, self.scale, self.initial_stress, self.settings,
+            time_step=self.time_step,
         )  # fmt: skip
 
     @property
@@ -206,6 +224,19 @@ class Problem:
     def total_steps(self) -> int:
         """Steps of all stages."""
         return sum(s.n_steps for s in self.all_stages)
+
+
+def check_time_step(value: object) -> float | None:
+    """A step duration: None or a finite number > 0 [s]."""
+    if value is None:
+        return None
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        v = float("nan")
+    if isinstance(value, bool) or not (np.isfinite(v) and v > 0.0):
+        raise CmpmInputError("time_step", value, "must be a finite number > 0 [s]")
+    return v
 
 
 @dataclass(frozen=True)

@@ -117,6 +117,16 @@ def factor_of_safety(
             "equilibrium, so non-convergence alone overestimates the factor of safety",
         )
     base = as_material_set(problem.materials)
+    if base.viscous:
+        # the overstress of a viscous material carries any load for a while: no trial would
+        # lose equilibrium, and the displacement would measure the trial's duration
+        m = base.materials[base.viscous[0]]
+        raise CmpmInputError(
+            f"material #{base.viscous[0]} ({getattr(m, 'name', '?')}) relaxation_time",
+            getattr(m, "relaxation_time", None),
+            "strength reduction finds the collapse of the rate-independent model: remove "
+            "relaxation_time for `cmpm fos`",
+        )
     trials: list[Trial] = []
     results: dict[float, Any] = {}
     staged = bool(problem.stages) and problem.all_stages[-1].strength_reduction

@@ -19,6 +19,7 @@ import numpy as np
 from .._types import FloatArray, IntArray
 from ..errors import CmpmInputError
 from ..registry import Registry
+from .viscous import duvaut_lions
 
 
 class Material(Protocol):
@@ -147,15 +148,23 @@ class MaterialSet:
         full.update(state)
         return full
 
+    @property
+    def viscous(self) -> list[int]:
+        """Indices of the materials with a relaxation time (rate-dependent)."""
+        return [i for i, m in enumerate(self.materials) if relaxation_time(m) is not None]
+
     def update(
-        self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray], ids: IntArray
-    ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
+        self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray],
+        ids: IntArray, dt: float | None = None,
+    ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:  # fmt: skip
         """The :meth:`Material.update` of every point's own material.
 
+        ``dt`` [s]: the duration of the increment, which a material with a relaxation time
+        needs (:mod:`cmpm.materials.viscous`); refused as missing for such a material.
         D_alg is (n, 4, 4), or (4, 4) when one material gives one shared tangent.
         """
         if len(self.materials) == 1:
-            sig, st, D = self.materials[0].update(stress, dstrain, state)
+            sig, st, D = _own_update(self.materials[0], stress, dstrain, state, dt)
             return sig, {**state, **st}, np.asarray(D, float)
         n = stress.shape[0]
         sig = np.empty_like(stress)
@@ -172,12 +181,36 @@ class MaterialSet:
             if getattr(m, "point_friction", False):
                 own.add(FRICTION)
             mine = {k: v[sel] for k, v in state.items() if k in own}
-            s_i, st_i, D_i = m.update(stress[sel], dstrain[sel], mine)
+            s_i, st_i, D_i = _own_update(m, stress[sel], dstrain[sel], mine, dt)
             sig[sel] = s_i
             D[sel] = _per_point(D_i, sel.size)
             for k, v in st_i.items():
                 new[k][sel] = v
         return sig, new, D
+
+
+def relaxation_time(material: Material) -> float | None:
+    """τ [s] of a viscoplastic material, None for a rate-independent one."""
+    tau = getattr(material, "relaxation_time", None)
+    return None if tau is None else float(tau)
+
+
+def _own_update(
+    m: Material, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray],
+    dt: float | None,
+) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:  # fmt: skip
+    """``m.update``, made viscoplastic over ``dt`` when ``m`` has a relaxation time."""
+    out = m.update(stress, dstrain, state)
+    tau = relaxation_time(m)
+    if tau is None:
+        return out
+    if dt is None or not dt > 0.0:
+        raise CmpmInputError(
+            "time_step", dt,
+            f"material {m.name!r} has relaxation_time = {tau:g} s: its update needs the "
+            "duration of each step (a number > 0 [s])",
+        )  # fmt: skip
+    return duvaut_lions(m.elastic_tangent(), stress, dstrain, state, out, dt / tau)
 
 
 #: the state variable of a point's own strength: the ratio of its strength (su, c, σ_y)

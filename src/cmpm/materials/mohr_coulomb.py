@@ -29,6 +29,7 @@ from ..errors import CmpmInputError, require_positive
 from . import principal
 from .base import FRICTION, MATERIALS, STRENGTH, with_point_strength
 from .linear_elastic import LinearElastic
+from .viscous import check_relaxation_time
 
 #: yield and ordering tolerance, relative to the stress scale of the point
 TOLERANCE = 1e-12
@@ -538,6 +539,8 @@ class MohrCoulomb(_PrincipalReturn):
     tension_cutoff : σ_t [kPa], the largest principal stress (Rankine planes σ_i <= σ_t,
         associated flow, no softening), 0 <= σ_t < c cot φ at peak and residual strength
         (at or above the apex it would never act).  None: no cut-off.
+    relaxation_time : τ [s] of the viscoplastic regularisation
+        (:mod:`cmpm.materials.viscous`); None: rate-independent.
     """
 
     c: float = 0.0
@@ -546,12 +549,14 @@ class MohrCoulomb(_PrincipalReturn):
     softening: Softening | None = None
     tension_cutoff: float | None = None
     name: str = "mohr_coulomb"
+    relaxation_time: float | None = None
     linear: ClassVar[bool] = False
     point_friction: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         LinearElastic(self.E, self.nu)
         c = _number("c", self.c, 0.0, np.inf, "must be a finite number >= 0 [kPa]")
+        check_relaxation_time(self.relaxation_time)
         phi = _angle("phi", self.phi, 0.0, 90.0, "must be an angle 0 < phi < 90 [degrees]")
         if not 0.0 < phi < 90.0:
             raise CmpmInputError("phi", self.phi, "must be an angle 0 < phi < 90 [degrees]")
@@ -609,16 +614,20 @@ class Tresca(_PrincipalReturn):
     ----------
     E, nu : elastic constants [kPa].
     su : undrained shear strength [kPa] (> 0).
+    relaxation_time : τ [s] of the viscoplastic regularisation
+        (:mod:`cmpm.materials.viscous`); None: rate-independent.
     """
 
     su: float = 1.0
     name: str = "tresca"
+    relaxation_time: float | None = None
     symmetric_tangent: ClassVar[bool] = True
     linear: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
         LinearElastic(self.E, self.nu)
         require_positive("su", self.su)
+        check_relaxation_time(self.relaxation_time)
 
     def strength(self) -> Strength:
         """c = su, φ = ψ = 0."""
@@ -659,6 +668,8 @@ class DruckerPrager(_PrincipalReturn):
     E, nu : elastic constants.
     c, phi, psi : cohesion [kPa] and angles [degrees] as for Mohr–Coulomb.
     match : ``plane_strain`` | ``outer`` | ``inner``.
+    relaxation_time : τ [s] of the viscoplastic regularisation
+        (:mod:`cmpm.materials.viscous`); None: rate-independent.
     """
 
     c: float = 0.0
@@ -666,11 +677,13 @@ class DruckerPrager(_PrincipalReturn):
     psi: float = 0.0
     match: str = "plane_strain"
     name: str = "drucker_prager"
+    relaxation_time: float | None = None
     linear: ClassVar[bool] = False
     point_friction: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         MohrCoulomb(self.E, self.nu, self.c, self.phi, self.psi)  # the same parameter rules
+        check_relaxation_time(self.relaxation_time)
         if self.match not in MATCHES:
             raise CmpmInputError("match", self.match, f"must be one of {', '.join(MATCHES)}")
 

@@ -24,6 +24,7 @@ from .. import kernels
 from .._types import FloatArray
 from ..errors import CmpmInputError, require_positive
 from .base import MATERIALS, STRENGTH, with_point_strength
+from .viscous import check_relaxation_time
 from .linear_elastic import LinearElastic
 
 #: relative yield tolerance: f > TOL σ_y counts as plastic
@@ -43,6 +44,8 @@ class VonMises:
     sigma_y : initial yield stress in uniaxial tension [kPa] (> 0); the undrained shear
         strength is sigma_y / √3.
     H : linear hardening modulus dσ_y/dε̄_p [kPa] (>= 0; 0 is perfect plasticity).
+    relaxation_time : τ [s] of the viscoplastic regularisation
+        (:mod:`cmpm.materials.viscous`); None: rate-independent.
 
     State: ``eps_p`` (n, 4) plastic strain (engineering shear), ``eps_q`` (n,) the
     equivalent plastic strain ε̄_p = ∫ √(⅔ ε̇_p : ε̇_p).
@@ -53,12 +56,14 @@ class VonMises:
     sigma_y: float
     H: float = 0.0
     name: str = "von_mises"
+    relaxation_time: float | None = None
     symmetric_tangent: ClassVar[bool] = True
     linear: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
         LinearElastic(self.E, self.nu)  # validates E and nu
         require_positive("sigma_y", self.sigma_y)
+        check_relaxation_time(self.relaxation_time)
         try:
             h = float(self.H)
         except (TypeError, ValueError):

@@ -34,12 +34,12 @@ class CellCompression:
 
 def run_cell_compression(
     material: Material, strain: float, steps: int, settings: Settings | None = None,
-    cells: int = 1, element: str = "q4",
+    cells: int = 1, element: str = "q4", time_step: float | None = None,
 ) -> CellCompression:  # fmt: skip
     """Compress the square to an axial strain ``strain`` (> 0, magnitude) in ``steps``
     equal steps (default settings: Newton, knon, the standard strain); ``cells`` × ``cells``
     cells of ``element`` (the homogeneous field then holds while no point crosses into
-    another cell)."""
+    another cell); ``time_step`` [s]: each step's duration (a viscoplastic material)."""
     strain = require_positive("strain", strain)
     steps = require_int("steps", steps, 1)
     cells = require_int("cells", cells, 1)
@@ -51,5 +51,5 @@ def run_cell_compression(
         PrescribedDisplacement(grid.nodes_on("bottom"), 1),
         PrescribedDisplacement(grid.nodes_on("top"), 1, -strain / steps),
     ]
-    prob = Problem(grid, pts, kin, material, bcs, n_steps=steps)
+    prob = Problem(grid, pts, kin, material, bcs, n_steps=steps, time_step=time_step)
     return CellCompression(run(prob, settings or Settings("knon")), strain / steps)

@@ -99,7 +99,7 @@ class FiniteIncrementSystem(IncrementSystem):
         b_tr = finite.push(dF_stress, self.be_n)
         eps_tr = finite.log_strain(b_tr)
         tau, state, D = self.method.materials.update(
-            np.zeros_like(eps_tr), eps_tr, p.state, p.material
+            np.zeros_like(eps_tr), eps_tr, p.state, p.material, self.dt
         )
         F_new = finite.compose(dF_stress, self.F_n)
         J_new = finite.det5(F_new)

@@ -93,6 +93,7 @@ class IncrementSystem:
     f_ext: FloatArray  # (n_dof,) total external force at the end of the increment
     fixed_tangent: sp.csr_matrix | None = None  # kconst under Newton
     average: CellAverage | None = None  # B-bar: the cells' volumetric averages
+    dt: float | None = None  # the increment's duration [s] (viscoplastic materials)
 
     @property
     def petrov_galerkin(self) -> bool:
@@ -114,7 +115,9 @@ class IncrementSystem:
         dstrain = kin.strain_at(self.strain, nodal, p.position)
         if self.average is not None:
             dstrain = bbar_strain(dstrain, self.average)
-        stress, state, D = self.method.materials.update(p.stress, dstrain, p.state, p.material)
+        stress, state, D = self.method.materials.update(
+            p.stress, dstrain, p.state, p.material, self.dt
+        )
         sig_f = stress if self.average is None else bbar_stress(stress, self.average)
         f_int = internal_force(
             self.basis, kin, p.position, sig_f, p.volume, self.grid.n_nodes

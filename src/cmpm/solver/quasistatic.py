@@ -227,7 +227,8 @@ def steps(
                 res, state = paper_step(problem, stage, method, state, step, s)
             else:
                 res, state = newton_step(
-                    problem, stage, method, state, step, s, method.settings.max_cutbacks
+                    problem, stage, method, state, step, s, method.settings.max_cutbacks,
+                    stage.time_step,
                 )
             state = replace(state, step=step, stage_step=n)
             res.stage = k
@@ -258,19 +259,21 @@ def run(
 
 # -- Newton ---------------------------------------------------------------------------------
 def newton_step(
-    problem: Problem, stage: Stage, method: Method, state: RunState, n: int, s: float, cuts: int
-) -> tuple[StepResult, RunState]:
-    """One step by Newton iterations; halves the increment up to ``cuts`` times.
+    problem: Problem, stage: Stage, method: Method, state: RunState, n: int, s: float, cuts: int,
+    dt: float | None = None,
+) -> tuple[StepResult, RunState]:  # fmt: skip
+    """One step by Newton iterations; halves the increment (and its duration ``dt`` [s])
+    up to ``cuts`` times.
 
     At finite strain an increment that fails is first retried without the free nodes that
     the point functions reach only with their tails (:func:`weak_free_nodes`)."""
     try:
-        return newton_increment(problem, stage, method, state, n, s)
+        return newton_increment(problem, stage, method, state, n, s, dt=dt)
     except (NotConverged, PointsInvertedError) as exc:
         failure: SolverError = exc
     if method.settings.strain == "finite":
         try:
-            return newton_increment(problem, stage, method, state, n, s, drop_weak=True)
+            return newton_increment(problem, stage, method, state, n, s, True, dt)
         except _NothingToLeaveOut:
             pass  # the first failure stands
         except (NotConverged, PointsInvertedError) as exc:
@@ -281,8 +284,9 @@ def newton_step(
             f"step {n}: no equilibrium at load factor {lam:.6g} (increment {s:.3g} after "
             f"{method.settings.max_cutbacks} cut-backs): {failure}"
         ) from None
-    first, mid = newton_step(problem, stage, method, state, n, 0.5 * s, cuts - 1)
-    second, end = newton_step(problem, stage, method, mid, n, 0.5 * s, cuts - 1)
+    half = None if dt is None else 0.5 * dt
+    first, mid = newton_step(problem, stage, method, state, n, 0.5 * s, cuts - 1, half)
+    second, end = newton_step(problem, stage, method, mid, n, 0.5 * s, cuts - 1, half)
     return _join(first, second), end
 
 
@@ -294,9 +298,11 @@ def newton_increment(
     n: int,
     s: float,
     drop_weak: bool = False,
+    dt: float | None = None,
 ) -> tuple[StepResult, RunState]:
-    """One increment of factor ``s`` to equilibrium, committed (raises NotConverged);
-    ``drop_weak``: without the weakly supported free nodes (finite strain)."""
+    """One increment of factor ``s`` and duration ``dt`` [s] to equilibrium, committed
+    (raises NotConverged); ``drop_weak``: without the weakly supported free nodes (finite
+    strain)."""
     grid, kin, points = problem.grid, problem.kinematics, state.points
     clock = Clock()
     setup = _begin(problem, stage, method, state, n)
@@ -334,7 +340,7 @@ def newton_increment(
             strain, average, f"recovery {method.settings.recovery!r}", method.settings.locking
         )
     kind = FiniteIncrementSystem if method.settings.strain == "finite" else IncrementSystem
-    system = kind(grid, kin, method, points, inter, strain, f_ext, fixed_K, average)
+    system = kind(grid, kin, method, points, inter, strain, f_ext, fixed_K, average, dt)
     eq = solve_increment(system, con, f"step {n}, load factor {lam:.6g}")
     clock.lap("newton")
     for k, v in eq.timings.items():  # where the Newton time went
