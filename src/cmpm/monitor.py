@@ -24,10 +24,13 @@ _SIG = {False: ["sigma_xx", "sigma_yy", "sigma_zz", "tau_xy"],
 
 
 def header(axisymmetric: bool) -> list[str]:
-    """Columns of ``monitor.csv``."""
+    """Columns of ``monitor.csv``: the step, its stage, load factor and end time [s] (0
+    without step durations), the monitor and its point, the point's position and
+    displacement from the start of the run [m], its stress [kPa], p and q."""
     xy = ["r", "z"] if axisymmetric else ["x", "y"]
-    return ["step", "stage", "load_factor", "monitor", "point", *xy, *_SIG[axisymmetric],
-            "p", "q"]  # fmt: skip
+    u = [f"u_{c}" for c in xy]
+    return ["step", "stage", "load_factor", "time", "monitor", "point", *xy, *u,
+            *_SIG[axisymmetric], "p", "q"]  # fmt: skip
 
 
 def nearest_points(position: FloatArray, where: list[list[float]]) -> IntArray:
@@ -51,15 +54,17 @@ def p_q(stress: FloatArray) -> tuple[FloatArray, FloatArray]:
 
 
 def rows(
-    step: int, stage: int, load_factor: float, index: IntArray, position: FloatArray,
-    stress: FloatArray,
+    step: int, stage: int, load_factor: float, time: float, index: IntArray,
+    position: FloatArray, start: FloatArray, stress: FloatArray,
 ) -> list[tuple[Any, ...]]:  # fmt: skip
-    """One row per monitored point of a committed step."""
+    """One row per monitored point of a committed step (``start``: the points' initial
+    positions (n, 2))."""
     sig = stress[index]
     p, q = p_q(sig)
     x = position[index]
+    u = x - start[index]
     return [
-        (step, stage, load_factor, k, int(index[k]), *x[k], *sig[k], p[k], q[k])
+        (step, stage, load_factor, time, k, int(index[k]), *x[k], *u[k], *sig[k], p[k], q[k])
         for k in range(index.size)
     ]
 
@@ -91,23 +96,26 @@ def read_rows(path: Path, up_to: int) -> list[tuple[Any, ...]]:
     out = []
     for i in range(n):
         r = [cols[h][i] for h in names]
-        out.append((int(r[0]), int(r[1]), r[2], int(r[3]), int(r[4]), *r[5:]))
+        out.append((int(r[0]), int(r[1]), r[2], r[3], int(r[4]), int(r[5]), *r[6:]))
     return out
 
 
 def summary(table: list[tuple[Any, ...]], axisymmetric: bool) -> list[dict[str, Any]]:
-    """Per monitored point: its point id, start position and the oscillation of each
-    stress component and of p and q over the steps."""
+    """Per monitored point: its point id, its largest and last displacement [m], and the
+    oscillation of each stress component and of p and q over the steps."""
     if not table:
         return []
-    arr = np.array([r[3:] for r in table], dtype=float)  # monitor, point, x, y, σ (4), p, q
+    # monitor, point, x, y, u_x, u_y, σ (4), p, q
+    arr = np.array([r[4:] for r in table], dtype=float)
     names = [*_SIG[axisymmetric], "p", "q"]
     out = []
     for k in np.unique(arr[:, 0]).astype(int):
         sel = arr[arr[:, 0] == k]
         steps = np.arange(sel.shape[0], dtype=float)
+        u = np.hypot(sel[:, 4], sel[:, 5])
         out.append({
             "monitor": int(k), "point": int(sel[0, 1]),
-            "oscillation": {n: oscillation(sel[:, 4 + j], steps) for j, n in enumerate(names)},
+            "max_displacement": float(u.max()), "final_displacement": float(u[-1]),
+            "oscillation": {n: oscillation(sel[:, 6 + j], steps) for j, n in enumerate(names)},
         })  # fmt: skip
     return out

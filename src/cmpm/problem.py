@@ -197,7 +197,9 @@ class Problem:
         for st in self.all_stages:
             st.check(self.grid, self.kinematics)
         viscous = self.materials.viscous
-        timeless = [k for k, st in enumerate(self.all_stages) if st.n_steps and st.time_step is None]
+        timeless = [
+            k for k, st in enumerate(self.all_stages) if st.n_steps and st.time_step is None
+        ]
         if viscous and timeless:
             name = getattr(self.materials.materials[viscous[0]], "name", "?")
             raise CmpmInputError(

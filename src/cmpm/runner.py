@@ -219,6 +219,7 @@ def save_checkpoint(path: Path, state: RunState) -> None:
         "load_factor": np.array(state.load_factor),
         "stage": np.array(state.stage),
         "stage_step": np.array(state.stage_step),
+        "time": np.array(state.time),
         "held": np.array(state.held, dtype=float),
         "position": p.position,
         "volume": p.volume,
@@ -323,6 +324,7 @@ def _read_checkpoint(path: Path) -> tuple[RunState, dict[str, Any]]:
     state = RunState(
         int(a["step"]), pts, surf, trac, float(a["load_factor"]), int(a["stage"]),
         int(a["stage_step"]), held, held_markers,
+        float(a["time"]) if "time" in a else 0.0,  # older checkpoints: runs without time
     )  # fmt: skip
     return state, a
 
@@ -652,6 +654,11 @@ def run_case(
             "warning: the strength_reduction stage is used by `cmpm fos`; `cmpm run` keeps "
             "F = 1 there (its steps only hold equilibrium)"
         )
+    if config.time_step_unused(case):
+        log.warning(
+            "warning: time_step has no effect: no material has a relaxation_time (the "
+            "rate-independent models do not depend on time)"
+        )
     problem, settings = preflight(case)
     try:
         if out.is_symlink() and not out.exists():
@@ -787,7 +794,8 @@ def _run_locked(
             )
             log.warning("warning: %s", warnings[-1])
         run_log.append(
-            {"step": s.step, "load_factor": s.load_factor, "iterations": s.iterations,
+            {"step": s.step, "load_factor": s.load_factor, "time": s.time,
+             "iterations": s.iterations,
              "substeps": s.substeps, "residuals": s.history, "timings": s.timings,
              "linear_solver": s.linear, "weak_nodes": s.weak_nodes, "weak_load": s.weak_load,
              "analytic": step_record(case, problem, s)}
@@ -796,7 +804,8 @@ def _run_locked(
         reaction_rows.extend(reaction_table(groups[s.stage], s))
         if watched.size:
             monitor_rows.extend(monitor.rows(
-                s.step, s.stage, s.load_factor, watched, st.points.position, st.points.stress
+                s.step, s.stage, s.load_factor, s.time, watched, st.points.position,
+                problem.points.position, st.points.stress,
             ))  # fmt: skip
         last = s.step == problem.total_steps
         if s.step % every == 0 or last:

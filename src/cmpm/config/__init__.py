@@ -13,7 +13,7 @@ in; it is written next to the results.
 from .build import body_box, boundary_nodes, build_grid, build_problem, settings, surface_points
 from .checks import ConfigError
 from .schema import COMPONENTS, MATERIAL_BASE, SIDES, STRENGTH_REDUCTION, stage_tables
-from .validate import editable, estimate_memory, load, loads, resolve
+from .validate import editable, estimate_memory, load, loads, resolve, time_step_unused
 from .writer import dumps
 
 __all__ = [
@@ -35,4 +35,5 @@ __all__ = [
     "settings",
     "stage_tables",
     "surface_points",
+    "time_step_unused",
 ]

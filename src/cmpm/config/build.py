@@ -193,7 +193,7 @@ def _build_stage(
         steps, disp, surfaces, loads, tractions, gravity, scale=factors,
         initial_stress=GeostaticStress(k0["surface"], k0["K0"], k0.get("unit_weight"))
         if k0 else None,
-        name=name,
+        name=name, time_step=table_.get("time_step"),
     )  # fmt: skip
 
 
@@ -368,7 +368,7 @@ def build_problem(case: dict[str, Any]) -> Problem:
     return Problem(
         grid, points, kin, materials, first.displacements, first.surfaces, first.loads,
         first.tractions, first.gravity, first.body_force, first.n_steps, first.scale,
-        first.initial_stress, stages[1:], first.settings,
+        first.initial_stress, stages[1:], first.settings, first.time_step,
     )  # fmt: skip
 
 

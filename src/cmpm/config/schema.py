@@ -42,6 +42,7 @@ ANALYSIS = table(
         "strain": (choice("small", "finite"), "small"),
         "steps": (integer(1), None),
         "factors": (array(number()), None),
+        "time_step": (number(0.0, lo_open=True), None),
         "title": (text, None),
     }
 )
@@ -63,6 +64,8 @@ ELASTIC: dict[str, tuple[Check, Any]] = {
     "E": (number(0.0, lo_open=True), _MISSING),
     "nu": (number(-1.0, 0.5, lo_open=True, hi_open=True), _MISSING),
 }
+#: the viscoplastic regularisation of a plastic model (cmpm.materials.viscous) [s]
+VISCOUS: dict[str, tuple[Check, Any]] = {"relaxation_time": (number(0.0, lo_open=True), None)}
 FRICTION: dict[str, tuple[Check, Any]] = {  # c, phi, psi as for Mohr–Coulomb
     "c": (number(0.0), _MISSING),
     "phi": (number(0.0, 90.0, lo_open=True, hi_open=True), _MISSING),
@@ -74,8 +77,9 @@ MATERIAL_PARAMS: dict[str, dict[str, tuple[Check, Any]]] = {
         **ELASTIC,
         "sigma_y": (number(0.0, lo_open=True), _MISSING),
         "H": (number(0.0), 0.0),
+        **VISCOUS,
     },
-    "tresca": {**ELASTIC, "su": (number(0.0, lo_open=True), _MISSING)},
+    "tresca": {**ELASTIC, "su": (number(0.0, lo_open=True), _MISSING), **VISCOUS},
     "mohr_coulomb": {
         **ELASTIC,
         **FRICTION,
@@ -90,11 +94,13 @@ MATERIAL_PARAMS: dict[str, dict[str, tuple[Check, Any]]] = {
             None,
         ),
         "tension_cutoff": (number(0.0), None),
+        **VISCOUS,
     },
     "drucker_prager": {
         **ELASTIC,
         **FRICTION,
         "match": (choice("plane_strain", "outer", "inner"), "plane_strain"),
+        **VISCOUS,
     },
 }
 BODY = table(
@@ -343,6 +349,7 @@ def _stage(path: str, v: dict[str, Any]) -> dict[str, Any]:
             "type": (choice("load", "strength_reduction"), "load"),
             "steps": (integer(0), _MISSING),
             "factors": (array(number()), None),
+            "time_step": (number(0.0, lo_open=True), None),
             "initial_stress": (INITIAL_STRESS, None),
             "solver": (STAGE_SOLVER, None),
             "boundary": (table_array(_boundary), []),
@@ -387,10 +394,12 @@ def stage_tables(case: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
     A case without [[stages]] is one stage made of its [analysis] steps and factors and its
     top-level [[boundary]] and [[loads]].
     """
-    if case["stages"]:
-        return [(f"stages[{i}].", st) for i, st in enumerate(case["stages"])]
     a = case["analysis"]
+    if case["stages"]:  # [analysis] time_step is every stage's default
+        dt = {"time_step": a["time_step"]} if "time_step" in a else {}
+        return [(f"stages[{i}].", {**dt, **st}) for i, st in enumerate(case["stages"])]
     one = {"steps": a["steps"], "boundary": case["boundary"], "loads": case["loads"]}
-    if "factors" in a:
-        one["factors"] = a["factors"]
+    for key in ("factors", "time_step"):
+        if key in a:
+            one[key] = a[key]
     return [("", one)]

@@ -218,6 +218,28 @@ def _reduction_stage(case: dict[str, Any]) -> None:
                               "start from (else use [strength_reduction] alone)")  # fmt: skip
 
 
+def _time_steps(case: dict[str, Any]) -> None:
+    """A viscoplastic material needs every stage with steps to have a duration."""
+    viscous = [m["name"] for m in case["materials"] if m.get("relaxation_time") is not None]
+    if not viscous:
+        return
+    for prefix, st in stage_tables(case):
+        if st["steps"] and "time_step" not in st:
+            key = f"{prefix}time_step" if prefix else "analysis.time_step"
+            raise ConfigError(
+                key, "(missing)",
+                f"material {viscous[0]!r} has a relaxation_time: give the duration of a step "
+                "[s] ([analysis] time_step, or per stage)",
+            )  # fmt: skip
+
+
+def time_step_unused(case: dict[str, Any]) -> bool:
+    """Whether the case gives step durations that no material uses."""
+    if any(m.get("relaxation_time") is not None for m in case["materials"]):
+        return False
+    return "time_step" in case["analysis"] or any("time_step" in s for s in case["stages"])
+
+
 def _consistency(case: dict[str, Any]) -> None:
     _random_fields(case)
     _reduction_stage(case)
@@ -249,6 +271,7 @@ def _consistency(case: dict[str, Any]) -> None:
             )
         if "factors" in a:
             _nonzero_sum("analysis.factors", a["factors"])
+    _time_steps(case)
     (x0, x1), (y0, y1) = g["x"], g["y"]
     if a["kinematics"] == "axisymmetric" and x0 < 0:
         raise ConfigError("grid.x", g["x"], "axisymmetric grids need r >= 0")

@@ -24,8 +24,8 @@ from .. import kernels
 from .._types import FloatArray
 from ..errors import CmpmInputError, require_positive
 from .base import MATERIALS, STRENGTH, with_point_strength
-from .viscous import check_relaxation_time
 from .linear_elastic import LinearElastic
+from .viscous import check_relaxation_time
 
 #: relative yield tolerance: f > TOL σ_y counts as plastic
 YIELD_TOLERANCE = 1e-12

@@ -79,6 +79,7 @@ class StepResult:
         (m,) marker forces.  None in paper mode (no equilibrium is formed).
     timings : seconds per phase.
     stage : index of the stage the step belongs to.
+    time : the time at the end of the step [s] (Σ of the step durations; 0 without them).
     weak_nodes, weak_load : finite strain, a retried increment: free nodes left out for
         their tiny support (:func:`weak_free_nodes`) and the force left unbalanced on them,
         Σ|r| there over Σ|f_ext| + Σ|reactions| + Σ|surface-condition forces|.
@@ -112,6 +113,7 @@ class StepResult:
     linear: dict[str, float] = field(default_factory=dict)
     weak_nodes: int = 0
     weak_load: float = 0.0
+    time: float = 0.0
 
 
 @dataclass
@@ -138,6 +140,7 @@ class RunState:
     stage : index of the current stage; stage_step : its completed steps.
     held : final λ of every completed stage (their loads stay applied).
     held_markers : per completed stage, its traction marker positions.
+    time : the time reached [s] (Σ of the step durations; 0 without them).
     """
 
     step: int
@@ -149,6 +152,7 @@ class RunState:
     stage_step: int = 0
     held: list[float] = field(default_factory=list)
     held_markers: list[list[FloatArray]] = field(default_factory=list)
+    time: float = 0.0
 
     @classmethod
     def initial(cls, problem: Problem) -> RunState:
@@ -227,11 +231,19 @@ def steps(
                 res, state = paper_step(problem, stage, method, state, step, s)
             else:
                 res, state = newton_step(
-                    problem, stage, method, state, step, s, method.settings.max_cutbacks,
+                    problem,
+                    stage,
+                    method,
+                    state,
+                    step,
+                    s,
+                    method.settings.max_cutbacks,
                     stage.time_step,
                 )
-            state = replace(state, step=step, stage_step=n)
-            res.stage = k
+            state = replace(
+                state, step=step, stage_step=n, time=state.time + (stage.time_step or 0.0)
+            )
+            res.stage, res.time = k, state.time
             res.linear = {key: v - before[key] for key, v in method.linear.counters().items()}
             yield res, state
         state = finish_stage(state)
