@@ -257,14 +257,18 @@ def _draw_grid(ax: Any, folder: Path) -> None:
 
 
 def stress_paths(folder: Path, out: Path | None = None) -> Path:
-    """The monitored points' p–q paths and their stress components against the step
+    """The monitored points' p–q paths, their stress components against the step and
+    their displacement against the time (the step when the run has no step durations)
     (``monitor.csv`` of a run with ``[output] monitor``), as one PNG."""
     from .monitor import read
 
     cols = read(Path(folder) / "monitor.csv")
     plt = _pyplot()
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(16, 4.5))
     sig = [h for h in cols if h.startswith(("sigma_", "tau_"))]
+    u = [h for h in cols if h.startswith("u_")]
+    timed = "time" in cols and bool(np.any(cols["time"] > 0))
+    clock = cols["time"] if timed else cols["step"]
     for k in np.unique(cols["monitor"]).astype(int):
         sel = cols["monitor"] == k
         pid = int(cols["point"][sel][0])
@@ -272,6 +276,15 @@ def stress_paths(folder: Path, out: Path | None = None) -> Path:
         for j, h in enumerate(sig):
             b.plot(cols["step"][sel], cols[h][sel], ["-", "--", ":", "-."][j % 4],
                    color=f"C{k % 10}", label=f"{h} ({k})" if k < 3 else None)  # fmt: skip
+        if len(u) == 2:
+            c.plot(clock[sel], np.hypot(cols[u[0]][sel], cols[u[1]][sel]), "-",
+                   color=f"C{k % 10}", label=f"monitor {k}")  # fmt: skip
+    c.set_xlabel("time [s]" if timed else "step")
+    c.set_ylabel("|u| [m]")
+    c.set_title("displacement of the monitored points")
+    c.grid(True, alpha=0.3)
+    if len(u) == 2:
+        c.legend(fontsize=7)
     a.set_xlabel("p = −tr σ / 3 [kPa]")
     a.set_ylabel("q = √(3 J₂) [kPa]")
     a.set_title("stress paths")

@@ -48,7 +48,7 @@ from .analytic.plastic_cylinder import TrescaCylinder
 from .basis.base import BASES
 from .errors import CmpmInputError, SolverError
 from .io import write_atomic, write_csv, write_json
-from .measures import rms
+from .measures import failed_mass, rms
 from .points import MaterialPoints
 from .problem import Problem
 from .recovery.double_mapping import smooth_stress
@@ -900,6 +900,8 @@ def _run_locked(
         "timings": [{"step": r["step"], **r.get("timings", {})} for r in run_log],
         "errors": analytic_errors(case, problem, records, final.points),
         "monitor": monitor.summary(monitor_rows, ax),
+        "motion": motion_summary(problem.points, final.points, case["output"]["moved"]),
+        "time": final.time,
         "warnings": warnings,
     }
     # the commit point: status "complete" is written last, after everything it vouches for
@@ -909,9 +911,27 @@ def _run_locked(
     return 0
 
 
+def motion_summary(start: MaterialPoints, end: MaterialPoints, moved: float) -> dict[str, Any]:
+    """How far the body moved: the largest point displacement [m], and for the points
+    that moved more than ``moved`` [m] (the failed mass) their largest horizontal travel
+    (run-out) and initial volume (:func:`cmpm.measures.failed_mass`); the total mass at
+    the start and the end (the points carry their mass: equal unless a point was lost)."""
+    u = end.position - start.position
+    runout, failed = failed_mass(u, start.volume, moved)
+    return {
+        "moved": moved,
+        "max_displacement": float(np.linalg.norm(u, axis=1).max()) if u.size else 0.0,
+        "runout": runout,
+        "failed_volume": failed,
+        "failed_points": int(np.count_nonzero(np.linalg.norm(u, axis=1) > moved)),
+        "mass_start": float(start.mass.sum()),
+        "mass_end": float(end.mass.sum()),
+    }
+
+
 RUN_LOG = "run_log.jsonl"
 MONITOR = "monitor.csv"
-NEWTON_KEYS = ("step", "load_factor", "iterations", "substeps", "residuals")
+NEWTON_KEYS = ("step", "load_factor", "time", "iterations", "substeps", "residuals")
 
 
 def _jsonable(o: Any) -> Any:

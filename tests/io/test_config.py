@@ -629,3 +629,33 @@ def test_two_layers_with_one_seed_get_independent_fields():
     assert np.allclose(pts.state[STRENGTH][sel] * 25.0, own, rtol=1e-12)
     assert not np.allclose(own, shared)
     assert material_seed(7, 0) == 7 and material_seed(7, 1) != material_seed(7, 2)
+
+
+def test_a_viscous_material_needs_step_durations_per_stage():
+    raw = _raw("staged_column")
+    raw["materials"][0]["relaxation_time"] = 2.0
+    assert "stages[0].time_step" in _error(raw) and "relaxation_time" in _error(raw)
+    raw["analysis"]["time_step"] = 0.5  # every stage's default
+    raw["stages"][1]["time_step"] = 4.0
+    prob = config.build_problem(config.resolve(raw))
+    assert [s.time_step for s in prob.all_stages] == [0.5, 4.0]
+    assert prob.materials.materials[0].relaxation_time == 2.0
+    raw["materials"][0]["relaxation_time"] = -1.0
+    assert "materials[0].relaxation_time" in _error(raw)
+    raw["materials"][0]["relaxation_time"] = 2.0
+    raw["stages"][1]["time_step"] = 0.0
+    assert "stages[1].time_step" in _error(raw)
+    # durations without a viscous material have no effect: the run says so
+    raw = _raw("column")
+    raw["analysis"]["time_step"] = 1.0
+    assert config.time_step_unused(config.resolve(raw))
+
+
+def test_a_run_with_unused_time_steps_warns(tmp_path, caplog):
+    raw = _raw("column")
+    raw["analysis"]["time_step"] = 1.0
+    path = tmp_path / "c.toml"
+    path.write_text(config.dumps(config.resolve(raw)))
+    with caplog.at_level("WARNING"):
+        assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 0
+    assert "time_step has no effect" in caplog.text

@@ -192,6 +192,7 @@ OUTPUT = table(
         "checkpoint_every": (integer(1), 1),
         "smoothing": (array(choice("dm", "dm_cmpm"), min_length=0), []),
         "monitor": (array(array(number(), 2), min_length=0), []),
+        "moved": (number(0.0, lo_open=True), 0.1),
     }
 )
 ANALYTIC = table(
