@@ -89,14 +89,13 @@ def duvaut_lions(
     sig = np.array(sig_bar, dtype=float, copy=True)
     sig[i] = w * (trial[i] + r * sig_bar[i])
     new: dict[str, FloatArray] = {}
-    for k, v in st_bar.items():
-        v = np.asarray(v)
-        old = state.get(k)
-        if old is None or v.dtype.kind != "f" or np.shape(old) != v.shape:
-            new[k] = v
+    for k, val in st_bar.items():
+        v = np.asarray(val)
+        if k not in state or v.dtype.kind != "f" or np.shape(state[k]) != v.shape:
+            new[k] = v  # not an internal variable of the return (or not a float one)
             continue
         out = np.array(v, dtype=float, copy=True)
-        out[i] = w * (np.asarray(old)[i] + r * v[i])
+        out[i] = w * (np.asarray(state[k])[i] + r * v[i])
         new[k] = out
     n = stress.shape[0]
     D = np.array(np.broadcast_to(np.asarray(D_bar, float), (n, 4, 4)), copy=True)
