@@ -471,6 +471,9 @@ def _cmd_lab(args: argparse.Namespace) -> int:
     material = MATERIALS.get(
         m["type"], **{k: v for k, v in m.items() if k not in config.MATERIAL_BASE}
     )
+    if m.get("relaxation_time") is not None:  # the lab's paths have no time axis
+        print(f"cmpm: warning: the lab drives the rate-independent model; {name!r}'s "
+              "relaxation_time is not used", file=sys.stderr)  # fmt: skip
     result = run_path(material, args.path, args.confining, args.strain, args.steps)
     files = write_lab(result, args.out, args.path)
     print(f"{name} ({m['type']}), {args.path}: q from {result.q[0]:.4g} to {result.q[-1]:.4g} "

@@ -99,3 +99,15 @@ def test_a_softening_slope_flows_through_many_cells_and_slows(tmp_path):
     data = np.genfromtxt(last, delimiter=",", names=True)
     assert np.all(np.isfinite(data["sigma_xx"])) and np.all(np.isfinite(data["eps_q"]))
     assert data["eps_q"].max() > 0.005  # points at the residual strength
+
+
+@pytest.mark.slow
+def test_vertical_cut_stability_number_against_the_limit_analysis_bounds(tmp_path):
+    """Strength reduction of the Tresca vertical cut: N = F γH/su converges from above
+    towards the bounds 3.64 <= γH_c/su <= 3.83; at h = H/20 (3.99 measured) it must lie
+    above the lower bound and within 5 % of the upper one."""
+    out = tmp_path / "cut"
+    assert main(["fos", str(ROOT / "examples" / "vertical_cut.toml"), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    N = summary["factor_of_safety"] * 20.0 * 10.0 / 60.0
+    assert 3.64 < N < 1.05 * 3.83
