@@ -71,3 +71,17 @@ def test_prandtl_reissner_factor_and_mechanism_extent():
     assert bearing_factor_nc(30.0) == pytest.approx(30.14, abs=0.01)  # textbook value
     x, d = prandtl_extent(0.0)
     assert x == pytest.approx(1.5) and d == pytest.approx(np.sqrt(0.5))  # B/2 + B, B/√2
+
+
+@pytest.mark.slow
+def test_viscoplastic_non_associated_footing_approaches_the_rate_independent_one():
+    """φ = 20°, ψ = 0 at h = B/8: the rate-independent run converges there (15.775 c,
+    docs/plasticity.md); the viscoplastic one (1 s steps, τ = 10⁻³ s, r = 1000) converges
+    at the default tolerance and lies just above it (the overstress), within 1 %."""
+    from cmpm.problems.footing import bearing_factor_nc, drained_footing
+
+    plain = drained_footing(1 / 8, 20.0, 0.0)
+    viscous = drained_footing(1 / 8, 20.0, 0.0, relaxation_time=1e-3)
+    assert all(s.history[-1] < 1e-9 for s in viscous.result.steps)
+    assert plain.peak <= viscous.peak < 1.01 * plain.peak
+    assert viscous.peak > bearing_factor_nc(20.0)  # h = B/8 stays above N_c (+6 %)

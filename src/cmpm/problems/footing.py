@@ -143,6 +143,7 @@ def run_footing(
     strain: str = "small",
     headroom: float | None = None,
     residual_tolerance: float = 1e-9,
+    time_step: float | None = None,
 ) -> FootingRun:
     """One footing run (defaults: Tresca, E/su = 5000, ν = 0.49, Q4 + B-bar, h = B/16).
 
@@ -154,7 +155,8 @@ def run_footing(
     ``solver``: the linear solver (``superlu``, ``auto``, ``pardiso``, ...); ``strain``:
     ``small`` or ``finite`` (docs/finite-strain.md); ``headroom``: the height of the
     empty cells above the ground that take the heave (default two cells, 2 h);
-    ``residual_tolerance``: Newton's (docs/plasticity.md: non-associated flow).
+    ``residual_tolerance``: Newton's (docs/plasticity.md: non-associated flow);
+    ``time_step``: each step's duration [s], for a viscoplastic ``material``.
     """
     fx, fy = fine or (B, B)
     xs = graded(fx, h, width, growth)
@@ -176,7 +178,7 @@ def run_footing(
     if rough:  # a marker on the symmetry line already has u_x = 0
         surfaces.append(SurfaceDisplacement(markers[markers[:, 0] > 0], 0, 0.0))
     mat = material or Tresca(E, nu, su)
-    prob = Problem(grid, pts, kin, mat, bcs, surfaces, n_steps=steps)
+    prob = Problem(grid, pts, kin, mat, bcs, surfaces, n_steps=steps, time_step=time_step)
     opts: dict[str, object] = {"q8": "quartic17"} if element == "q8" and recovery == "cmpm" else {}
     settings = Settings(
         "knon", recovery=recovery, recovery_options=opts, locking=locking, solver=solver,
@@ -205,6 +207,7 @@ def drained_footing(
     steps: int = 24,
     base: str = "nodes",
     residual_tolerance: float = 1e-9,
+    relaxation_time: float | None = None,
 ) -> FootingRun:
     """The strip footing on weightless Mohr–Coulomb soil (c, φ, ψ in degrees): the grid is
     refined over Prandtl's mechanism (:func:`prandtl_extent`, with a margin) and the domain
@@ -212,6 +215,8 @@ def drained_footing(
     to compare with :func:`bearing_factor_nc`.  The default 12 mm (1.2 % of B, E/c = 10⁴)
     reaches the flat part of the curve while ground-node markers keep their grip at
     h = B/32; with associated flow the curve still rises slowly there.
+    ``relaxation_time`` [s]: the soil is viscoplastic (Duvaut–Lions), each step lasting
+    1 s (docs/plasticity.md).
     """
     from ..materials.mohr_coulomb import MohrCoulomb
 
@@ -219,8 +224,9 @@ def drained_footing(
     return run_footing(
         h, element, recovery, locking, rough, su=c, width=max(5.0, 1.6 * x),
         depth=max(5.0, 3.0 * d), settlement=settlement, steps=steps,
-        material=MohrCoulomb(E, nu, c, phi, psi), fine=(1.15 * x, 1.25 * d), base=base,
-        residual_tolerance=residual_tolerance,
+        material=MohrCoulomb(E, nu, c, phi, psi, relaxation_time=relaxation_time),
+        fine=(1.15 * x, 1.25 * d), base=base, residual_tolerance=residual_tolerance,
+        time_step=None if relaxation_time is None else 1.0,
     )  # fmt: skip
 
 

@@ -231,15 +231,9 @@ def steps(
                 res, state = paper_step(problem, stage, method, state, step, s)
             else:
                 res, state = newton_step(
-                    problem,
-                    stage,
-                    method,
-                    state,
-                    step,
-                    s,
-                    method.settings.max_cutbacks,
+                    problem, stage, method, state, step, s, method.settings.max_cutbacks,
                     stage.time_step,
-                )
+                )  # fmt: skip
             state = replace(
                 state, step=step, stage_step=n, time=state.time + (stage.time_step or 0.0)
             )
