@@ -8,6 +8,7 @@ is allowed; the CLI prints it without a traceback and exits with status 2.
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Iterable
 
 
@@ -39,6 +40,20 @@ def require_positive(field: str, value: float) -> float:
         raise CmpmInputError(field, value, "must be a positive number") from None
     if not (v > 0.0 and v < float("inf")):
         raise CmpmInputError(field, value, "must be a finite number > 0")
+    return v
+
+
+def optional_positive(field: str, value: object, what: str) -> float | None:
+    """None, or ``value`` as a finite float > 0; else :class:`CmpmInputError` with ``what``
+    (booleans are refused, not read as 0/1)."""
+    if value is None:
+        return None
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        v = float("nan")
+    if isinstance(value, bool) or not (math.isfinite(v) and v > 0.0):
+        raise CmpmInputError(field, value, what)
     return v
 
 

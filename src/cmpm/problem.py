@@ -9,7 +9,7 @@ import numpy as np
 
 from ._types import FloatArray
 from .constraints import PrescribedDisplacement, SurfaceDisplacement
-from .errors import CmpmInputError, require_int, require_positive
+from .errors import CmpmInputError, optional_positive, require_int, require_positive
 from .grid.structured import StructuredGrid
 from .kinematics import Kinematics
 from .loads import NodalLoad, SurfaceTraction
@@ -230,15 +230,7 @@ class Problem:
 
 def check_time_step(value: object) -> float | None:
     """A step duration: None or a finite number > 0 [s]."""
-    if value is None:
-        return None
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        v = float("nan")
-    if isinstance(value, bool) or not (np.isfinite(v) and v > 0.0):
-        raise CmpmInputError("time_step", value, "must be a finite number > 0 [s]")
-    return v
+    return optional_positive("time_step", value, "must be a finite number > 0 [s]")
 
 
 @dataclass(frozen=True)

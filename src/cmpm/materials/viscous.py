@@ -27,27 +27,17 @@ return (not a closest-point projection in the energy norm).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .._types import FloatArray
-from ..errors import CmpmInputError
+from ..errors import optional_positive
 
 
 def check_relaxation_time(value: object) -> float | None:
     """``relaxation_time`` validated: None (rate-independent) or a finite number > 0 [s]."""
-    if value is None:
-        return None
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        v = float("nan")
-    if isinstance(value, bool) or not (math.isfinite(v) and v > 0.0):
-        raise CmpmInputError(
-            "relaxation_time", value, "must be a finite number > 0 [s] (omit it: rate-independent)"
-        )
-    return v
+    return optional_positive(
+        "relaxation_time", value, "must be a finite number > 0 [s] (omit it: rate-independent)"
+    )
 
 
 def duvaut_lions(
