@@ -85,3 +85,13 @@ def test_viscoplastic_non_associated_footing_approaches_the_rate_independent_one
     assert all(s.history[-1] < 1e-9 for s in viscous.result.steps)
     assert plain.peak <= viscous.peak < 1.01 * plain.peak
     assert viscous.peak > bearing_factor_nc(20.0)  # h = B/8 stays above N_c (+6 %)
+
+
+@pytest.mark.slow
+def test_soft_clay_footing_within_3_percent_of_prandtl_at_b_over_64():
+    """E/su = 500 (the issue's range), smooth, Q4 + B-bar, point markers, h = B/64,
+    5 cm: the second half of the load-settlement curve within 3 % of (2 + π) su
+    (measured 5.03-5.18 su; docs/plasticity.md)."""
+    r = run_footing(1 / 64, E=5000.0, settlement=0.05, steps=25, base="points", headroom=0.1)
+    p = r.pressure / r.su
+    assert np.all(np.abs(p[len(p) // 2:] / PRANDTL - 1) < 0.03)
