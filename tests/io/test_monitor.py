@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from cmpm.cli import main
 from cmpm.monitor import nearest_points, p_q, read
@@ -45,8 +46,14 @@ def test_monitored_rows_are_the_points_of_the_written_steps(tmp_path):
             row = rows[pid]
             for name in ("sigma_xx", "sigma_yy", "x", "y"):
                 assert float(row[head.index(name)]) == cols[name][sel][0]
+            for name in ("u_x", "u_y"):  # the displacement since the start of the run
+                assert float(row[head.index(name)]) == pytest.approx(cols[name][sel][0], abs=1e-12)
     summary = json.loads((out / "summary.json").read_text())["monitor"]
     assert [m["monitor"] for m in summary] == [0, 1]
+    for m in summary:
+        sel = cols["monitor"] == m["monitor"]
+        u = np.hypot(cols["u_x"][sel], cols["u_y"][sel])
+        assert m["max_displacement"] == pytest.approx(u.max()) and u.max() > 0
     # self-weight grows linearly: monotone paths do not oscillate
     assert all(abs(v) < 1e-9 * 1e3 for m in summary for v in m["oscillation"].values())
     if __import__("importlib.util").util.find_spec("matplotlib"):

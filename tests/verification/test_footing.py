@@ -94,4 +94,4 @@ def test_soft_clay_footing_within_3_percent_of_prandtl_at_b_over_64():
     (measured 5.03-5.18 su; docs/plasticity.md)."""
     r = run_footing(1 / 64, E=5000.0, settlement=0.05, steps=25, base="points", headroom=0.1)
     p = r.pressure / r.su
-    assert np.all(np.abs(p[len(p) // 2:] / PRANDTL - 1) < 0.03)
+    assert np.all(np.abs(p[len(p) // 2 :] / PRANDTL - 1) < 0.03)
