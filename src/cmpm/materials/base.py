@@ -210,7 +210,8 @@ def _own_update(
             f"material {m.name!r} has relaxation_time = {tau:g} s: its update needs the "
             "duration of each step (a number > 0 [s])",
         )  # fmt: skip
-    return duvaut_lions(m.elastic_tangent(), stress, dstrain, state, out, dt / tau)
+    full = {**m.initial_state(stress.shape[0]), **state}  # an absent variable is virgin
+    return duvaut_lions(m.elastic_tangent(), stress, dstrain, full, out, dt / tau)
 
 
 #: the state variable of a point's own strength: the ratio of its strength (su, c, σ_y)
