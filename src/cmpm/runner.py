@@ -917,13 +917,14 @@ def motion_summary(start: MaterialPoints, end: MaterialPoints, moved: float) -> 
     (run-out) and initial volume (:func:`cmpm.measures.failed_mass`); the total mass at
     the start and the end (the points carry their mass: equal unless a point was lost)."""
     u = end.position - start.position
+    dist = np.linalg.norm(u, axis=1)
     runout, failed = failed_mass(u, start.volume, moved)
     return {
         "moved": moved,
-        "max_displacement": float(np.linalg.norm(u, axis=1).max()) if u.size else 0.0,
+        "max_displacement": float(dist.max()) if dist.size else 0.0,
         "runout": runout,
         "failed_volume": failed,
-        "failed_points": int(np.count_nonzero(np.linalg.norm(u, axis=1) > moved)),
+        "failed_points": int(np.count_nonzero(dist > moved)),
         "mass_start": float(start.mass.sum()),
         "mass_end": float(end.mass.sum()),
     }
