@@ -4,6 +4,7 @@ import logging
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 import cmpm.solver.linear as linear
 from cmpm.solver.linear import Factorization, factorize
@@ -37,6 +38,20 @@ def test_auto_solves_to_the_reference_and_marks_its_choice_replaceable():
     u, res = fac.solve(f)
     assert res < 1e-8 and np.allclose(u, ref, rtol=1e-8, atol=1e-10)
     assert fac._fallback or fac.name == "superlu"
+
+
+def test_an_inaccurate_direct_factor_is_refined_to_the_residual_limit():
+    # the factor of a slightly perturbed matrix (as after perturbed pivots): its plain
+    # solve misses the limit, iterative refinement against K reaches it in a few steps
+    K, f = _spd(seed=2)
+    shift = 1e-3 * float(K.diagonal().mean())
+    lu = spla.splu((K + shift * sp.eye(K.shape[0])).tocsc())
+    plain = lu.solve(f)
+    assert np.linalg.norm(K @ plain - f) / np.linalg.norm(f) > linear.RESIDUAL_LIMIT
+    fac = Factorization(K, "pardiso-sym", True, lu.solve)
+    u, res = fac.solve(f)
+    assert res <= linear.RESIDUAL_LIMIT and fac.name == "pardiso-sym"
+    assert np.allclose(u, spla.spsolve(K.tocsc(), f), rtol=1e-5)
 
 
 # -- the solver object: every path to the reference, reuse and its invalidation -------------

@@ -30,6 +30,26 @@ def test_q4_bbar_limit_load_converges_to_prandtl(rough):
     assert errors[2] < 0.035  # h = B/32 (graded); B/64 in docs/plasticity.md
 
 
+@pytest.mark.slow
+def test_q8_with_3x3_points_holds_its_plateau_within_3_percent_at_b_over_32():
+    # with Q8's reduced 2×2 points this run peaks 16 % low and falls to half (a spurious
+    # mechanism once the points move, docs/plasticity.md); 3×3 points keep a plateau
+    r = run_footing(1 / 32, "q8", locking="none", solver="auto")
+    p = r.pressure / r.su
+    assert r.n_points == 9 * 2209  # the default for Q8: 3×3 points per cell
+    assert abs(r.limit / PRANDTL - 1) < 0.03
+    assert p[-1] > 0.985 * p.max()  # no softening of a perfectly plastic soil
+
+
+def test_q8_default_points_and_the_coarse_q8_limit():
+    r = run_footing(1 / 8, "q8", locking="none", steps=15)
+    assert all(s.history[-1] < 1e-9 for s in r.result.steps)
+    assert r.n_points == 9 * 289
+    p = r.pressure / r.su
+    assert abs(p[-1] - p[-2]) < 0.01 * p[-1]
+    assert 1.0 < r.limit / PRANDTL < 1.15  # h = B/8: 10 % above, from above
+
+
 def test_point_markers_keep_their_grip_where_ground_node_markers_lose_it():
     # E/su = 500 pushed to a full cell (h = B/8): the ground-node markers end up above the
     # points of their cell and the pressure collapses; markers on the top point layer hold

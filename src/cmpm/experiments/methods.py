@@ -62,11 +62,14 @@ class Method:
     solution: str = "paper"
     bc: str = "grid"
     strain: str = "small"
+    #: material points per cell and direction (2: the 2×2 Gauss points)
+    per_cell: int = 2
 
     @property
     def label(self) -> str:
         """e.g. ``q4-kconst-cmpm``, ``q4-knon-gimp-cmpm``, ``q4-knon-dm-gauss``,
-        ``q4-knon-standard-bbar``, ``q4-knon-cmpm-surface`` (defaults left out)."""
+        ``q4-knon-standard-bbar``, ``q4-knon-cmpm-surface``, ``q8-knon-standard-p3`` (3×3
+        points per cell; defaults left out)."""
         parts = [self.element, self.stiffness]
         if self.basis != "standard":
             parts.append(self.basis)
@@ -79,6 +82,8 @@ class Method:
             parts.append(self.bc)
         if self.strain != "small":
             parts.append(self.strain)
+        if self.per_cell != 2:
+            parts.append(f"p{self.per_cell}")
         return "-".join(parts)
 
     @property

@@ -15,7 +15,8 @@ and log-log plots.  Benchmarks (docs/verification.md explains each):
 * ``surcharge``         the column under a top pressure;
 * ``patch_quadratic``   a quadratic displacement field imposed at every node;
 
-elasto-plastic, under Newton with their own methods (:func:`plastic_methods`):
+elasto-plastic, under Newton with their own methods (:func:`plastic_methods`; the footings
+:func:`footing_methods`, whose Q8 has 3×3 points per cell):
 
 * ``plastic_patch``     a Mohr–Coulomb square in plane-strain compression past failure;
 * ``plastic_cylinder``  Hill's Tresca tube at 0.9 of the limit pressure;
@@ -182,6 +183,16 @@ def plastic_methods() -> list[Method]:
         for rec in ("standard", "cmpm")
         for lk in ("none", "bbar")
     ] + [Method("q8", "knon", "standard", solution="newton")]
+
+
+def footing_methods() -> list[Method]:
+    """The footings' methods: the Q4 ones of :func:`plastic_methods`, and Q8 with 3×3
+    points per cell (with its reduced 2×2 points Q8 forms spurious mechanisms once the
+    points move: the footing at B/32 falls to half its capacity, docs/plasticity.md)."""
+    return [
+        *(m for m in plastic_methods() if m.element == "q4"),
+        Method("q8", "knon", "standard", solution="newton", per_cell=3),
+    ]
 
 
 @dataclass(frozen=True)
@@ -439,10 +450,15 @@ def _footing(rough: bool, phi: float = 0.0, psi: float = 0.0) -> Callable[[int, 
         from ..problems.footing import bearing_factor_nc, drained_footing, run_footing
 
         if phi == 0.0:
-            r = run_footing(1.0 / level, m.element, m.recovery, m.locking, rough=rough)
+            r = run_footing(
+                1.0 / level, m.element, m.recovery, m.locking, rough=rough, per_cell=m.per_cell
+            )
             q = r.limit  # the plateau
         else:
-            r = drained_footing(1.0 / level, phi, psi, m.element, m.recovery, m.locking, rough)
+            r = drained_footing(
+                1.0 / level, phi, psi, m.element, m.recovery, m.locking, rough,
+                per_cell=m.per_cell,
+            )  # fmt: skip
             q = r.peak
         err = abs(q / bearing_factor_nc(phi) - 1.0)
         nan = float("nan")
@@ -633,7 +649,7 @@ BENCHMARKS: dict[str, Benchmark] = {
             (4, 8, 16),
             _footing(False),
             "|q_lim / ((2 + π) su) − 1|, smooth strip on Tresca clay, E/su = 5000, n = B/h",
-            plastic_methods,
+            footing_methods,
         ),
         Benchmark(
             "footing_rough",
@@ -641,7 +657,7 @@ BENCHMARKS: dict[str, Benchmark] = {
             (4, 8, 16),
             _footing(True),
             "as footing, rough",
-            plastic_methods,
+            footing_methods,
         ),
         *(
             Benchmark(
@@ -676,7 +692,7 @@ BENCHMARKS: dict[str, Benchmark] = {
             _footing(False, 20.0, 20.0),
             "|q_lim / (c N_c) − 1|, smooth strip on weightless Mohr–Coulomb soil, φ = ψ = 20°, "
             "N_c = 14.83 (Prandtl–Reissner)",
-            plastic_methods,
+            footing_methods,
         ),
     ]
 }

@@ -144,6 +144,7 @@ def run_footing(
     headroom: float | None = None,
     residual_tolerance: float = 1e-9,
     time_step: float | None = None,
+    per_cell: int | None = None,
 ) -> FootingRun:
     """One footing run (defaults: Tresca, E/su = 5000, ν = 0.49, Q4 + B-bar, h = B/16).
 
@@ -156,7 +157,10 @@ def run_footing(
     ``small`` or ``finite`` (docs/finite-strain.md); ``headroom``: the height of the
     empty cells above the ground that take the heave (default two cells, 2 h);
     ``residual_tolerance``: Newton's (docs/plasticity.md: non-associated flow);
-    ``time_step``: each step's duration [s], for a viscoplastic ``material``.
+    ``time_step``: each step's duration [s], for a viscoplastic ``material``;
+    ``per_cell``: points per cell and direction, default 2 for Q4 (the 2×2 Gauss points)
+    and 3 for Q8 (2×2 is Q8's reduced integration, which forms spurious mechanisms once the
+    points move, docs/plasticity.md).
     """
     fx, fy = fine or (B, B)
     xs = graded(fx, h, width, growth)
@@ -165,7 +169,9 @@ def run_footing(
     ys = np.concatenate([-ys_down[::-1], h * np.arange(1, above + 1)])
     grid = StructuredGrid.from_coordinates(xs, ys, element)
     kin = get_kinematics("plane_strain")
-    pts = MaterialPoints.fill(grid, kin, region=(0.0, width, -depth, 0.0))
+    if per_cell is None:
+        per_cell = 3 if element == "q8" else 2
+    pts = MaterialPoints.fill(grid, kin, region=(0.0, width, -depth, 0.0), per_cell=per_cell)
     bcs = [
         PrescribedDisplacement(grid.nodes_on("left"), 0),
         PrescribedDisplacement(grid.nodes_on("right"), 0),
@@ -208,6 +214,7 @@ def drained_footing(
     base: str = "nodes",
     residual_tolerance: float = 1e-9,
     relaxation_time: float | None = None,
+    per_cell: int | None = None,
 ) -> FootingRun:
     """The strip footing on weightless Mohr–Coulomb soil (c, φ, ψ in degrees): the grid is
     refined over Prandtl's mechanism (:func:`prandtl_extent`, with a margin) and the domain
@@ -216,7 +223,7 @@ def drained_footing(
     reaches the flat part of the curve while ground-node markers keep their grip at
     h = B/32; with associated flow the curve still rises slowly there.
     ``relaxation_time`` [s]: the soil is viscoplastic (Duvaut–Lions), each step lasting
-    1 s (docs/plasticity.md).
+    1 s (docs/plasticity.md); ``per_cell``: as for :func:`run_footing`.
     """
     from ..materials.mohr_coulomb import MohrCoulomb
 
@@ -226,7 +233,7 @@ def drained_footing(
         depth=max(5.0, 3.0 * d), settlement=settlement, steps=steps,
         material=MohrCoulomb(E, nu, c, phi, psi, relaxation_time=relaxation_time),
         fine=(1.15 * x, 1.25 * d), base=base, residual_tolerance=residual_tolerance,
-        time_step=None if relaxation_time is None else 1.0,
+        time_step=None if relaxation_time is None else 1.0, per_cell=per_cell,
     )  # fmt: skip
 
 
@@ -236,7 +243,7 @@ def main(out: Path = Path("cmpm-out/footing")) -> None:
     print(f"q_lim / su (Prandtl {PRANDTL:.4f}); graded grids")
     curves: dict[str, FootingRun] = {}
     for element, locking, hs in (("q4", "bbar", (1 / 8, 1 / 16, 1 / 32)),
-                                 ("q8", "none", (1 / 8, 1 / 16))):  # fmt: skip
+                                 ("q8", "none", (1 / 8, 1 / 16, 1 / 32))):  # fmt: skip
         for rough in (False, True):
             runs = [run_footing(h, element, locking=locking, rough=rough) for h in hs]
             label = f"{element} {locking} {'rough' if rough else 'smooth'}"

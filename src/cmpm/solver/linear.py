@@ -84,6 +84,8 @@ class Factorization:
             assert self._refactor is not None
             self._apply = self._refactor()
         u, res = self._try(f)
+        if self.name != "pyamg" and np.isfinite(res) and res > RESIDUAL_LIMIT:
+            u, res = self._refine(f, u, res)
         if (
             self._fallback
             and self.name != "superlu"
@@ -96,6 +98,26 @@ class Factorization:
             u, res = self._try(f)
         if not np.all(np.isfinite(u)):
             raise SolverError(f"solver {self.name!r} returned non-finite values (singular system?)")
+        return u, res
+
+    def _refine(self, f: FloatArray, u: FloatArray, res: float) -> tuple[FloatArray, float]:
+        """Iterative refinement with the factor: u += K⁻¹(f − K u) while it helps (at most
+        three back-substitutions).  It recovers the accuracy a perturbed pivot (Pardiso's
+        symmetric-indefinite type) or an ill-conditioned tangent costs a direct factor; a
+        factor that refinement cannot rescue is left to the fallback and the residual check.
+        """
+        for _ in range(3):
+            du, _r = self._try(f - self.K @ u)
+            if not np.all(np.isfinite(du)):
+                break
+            v = u + du
+            norm_f = float(np.linalg.norm(f))
+            r = float(np.linalg.norm(self.K @ v - f)) / (norm_f if norm_f > 0 else 1.0)
+            if not r < 0.5 * res:
+                break
+            u, res = v, r
+            if res <= RESIDUAL_LIMIT:
+                break
         return u, res
 
     def _try(self, f: FloatArray) -> tuple[FloatArray, float]:
@@ -256,7 +278,10 @@ class _Pardiso:
         ip[0] = 1  # the values below, not Pardiso's defaults
         ip[1] = 2  # METIS nested-dissection ordering
         ip[9] = 13 if mtype == PARDISO_GEN else 8  # pivot perturbation 1e-13 / 1e-8
-        ip[10] = ip[12] = 1 if mtype == PARDISO_GEN else 0  # scaling and matching
+        # scaling and weighted matching: the general type, and the symmetric-indefinite
+        # one, whose Bunch-Kaufman pivoting stays inside supernodes (MKL's advice for
+        # indefinite tangents: fewer perturbed pivots); Cholesky needs neither
+        ip[10] = ip[12] = 0 if mtype == PARDISO_SPD else 1
         ip[17] = -1  # report the factor's non-zeros
         ip[20] = 1  # Bunch-Kaufman pivoting for the symmetric indefinite type
         ip[34] = 1  # zero-based indices

@@ -17,6 +17,7 @@ incremental right-hand side (González Acosta et al. 2017), for linear elasticit
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field, replace
 
@@ -50,6 +51,8 @@ from .step import (
     prescribed,
     surface_constraints,
 )
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -217,6 +220,14 @@ def steps(
         raise CmpmInputError(
             "strain", " and ".join(kinds), "every stage of a run needs the same strain setting"
         )
+    if state is None and reduced_q8(problem) and not _SAID["reduced_q8"]:
+        _SAID["reduced_q8"] = True  # once per process (a strength reduction runs many trials)
+        log.warning(
+            "warning: Q8 cells hold 2×2 points or fewer (Q8's reduced integration) under a "
+            "plastic material: once the points leave the Gauss positions the plastic flow can "
+            "form spurious mechanisms that lower the capacity; use 3×3 points per cell "
+            "(points_per_cell = 3)"
+        )
     state = state or RunState.initial(problem)
     while state.stage < len(stages):
         k = state.stage
@@ -241,6 +252,24 @@ def steps(
             res.linear = {key: v - before[key] for key, v in method.linear.counters().items()}
             yield res, state
         state = finish_stage(state)
+
+
+#: warnings already given in this process
+_SAID = {"reduced_q8": False}
+
+
+def reduced_q8(problem: Problem) -> bool:
+    """Whether a plastic body fills Q8 cells with at most 2×2 points (the run warns).
+
+    Q8's 2×2 Gauss points are its reduced integration: 4 points × 3 strains cannot control
+    the 13 deformation modes of a cell, which Gauss positions keep non-communicating; once
+    the points move off them, plastic flow (whose tangent loses a deviatoric stiffness per
+    point) finds spurious mechanisms: the Q8 footing at h = B/32 peaks 16 % low and falls
+    to half its capacity with 2×2 points, 3×3 points give +0.7 % (docs/plasticity.md)."""
+    if problem.grid.element.name != "q8" or problem.materials.linear:
+        return False
+    counts = np.bincount(problem.grid.locate(problem.points.position).cell)
+    return bool(np.median(counts[counts > 0]) <= 4)
 
 
 def run(
