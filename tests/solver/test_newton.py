@@ -202,11 +202,11 @@ def test_a_singular_plastic_tangent_cuts_the_step_and_an_elastic_one_fails(monke
 
     real, calls, fail_at = newton.check_residual, [], [2]
 
-    def fails_once(name, residual, tolerance):
+    def fails_once(name, residual, tolerance, limit=1e-6):
         calls.append(name)
         if len(calls) == fail_at[0]:  # 2: a plastic tangent in the first step
             raise SolverError("solver 'x' left a relative residual of 1e-3: singular")
-        real(name, residual, tolerance)
+        real(name, residual, tolerance, limit)
 
     monkeypatch.setattr(newton, "check_residual", fails_once)
     res = run(_plastic_cylinder(steps=2, delta=0.01), Settings("knon"))
@@ -216,6 +216,40 @@ def test_a_singular_plastic_tangent_cuts_the_step_and_an_elastic_one_fails(monke
     with pytest.raises(SolverError, match="singular") as exc:  # elastic: not supported
         run(_block(material=None, steps=1), Settings("knon"))
     assert "no equilibrium" not in str(exc.value)
+
+
+def _inexact_factors(monkeypatch, eta):
+    """Every factor's solves miss by a fixed offset, eta × its first solution: a relative
+    residual of eta that iterative refinement cannot reduce (as near a mechanism)."""
+    import cmpm.solver.newton as newton
+
+    real = newton._factor
+
+    def factor(system, con, K):
+        fac = real(system, con, K)
+        inner, offset = fac._apply, []
+
+        def apply(f):
+            x = np.asarray(inner(f))
+            if not offset:
+                offset.append(eta * x)
+            return x + offset[0]
+
+        fac._apply = apply
+        return fac
+
+    monkeypatch.setattr(newton, "_factor", factor)
+
+
+def test_an_inexact_plastic_correction_still_reaches_equilibrium(monkeypatch):
+    exact = run(_plastic_cylinder(steps=2, delta=0.01), Settings("knon"))
+    _inexact_factors(monkeypatch, 1e-5)  # above the 1e-6 a linear solve must reach
+    res = run(_plastic_cylinder(steps=2, delta=0.01), Settings("knon"))
+    assert np.any(res.points.state["eps_q"] > 0)
+    assert all(s.history[-1] <= 1e-9 and s.substeps == 1 for s in res.steps)
+    np.testing.assert_allclose(res.points.stress, exact.points.stress, atol=1e-6)
+    with pytest.raises(SolverError, match="singular"):  # an elastic stiffness: checked strictly
+        run(_block(steps=1), Settings("knon"))
 
 
 def test_a_step_that_cannot_converge_fails_with_its_history():

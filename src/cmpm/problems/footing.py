@@ -215,6 +215,7 @@ def drained_footing(
     residual_tolerance: float = 1e-9,
     relaxation_time: float | None = None,
     per_cell: int | None = None,
+    solver: str = "superlu",
 ) -> FootingRun:
     """The strip footing on weightless Mohr–Coulomb soil (c, φ, ψ in degrees): the grid is
     refined over Prandtl's mechanism (:func:`prandtl_extent`, with a margin) and the domain
@@ -223,7 +224,7 @@ def drained_footing(
     reaches the flat part of the curve while ground-node markers keep their grip at
     h = B/32; with associated flow the curve still rises slowly there.
     ``relaxation_time`` [s]: the soil is viscoplastic (Duvaut–Lions), each step lasting
-    1 s (docs/plasticity.md); ``per_cell``: as for :func:`run_footing`.
+    1 s (docs/plasticity.md); ``per_cell``, ``solver``: as for :func:`run_footing`.
     """
     from ..materials.mohr_coulomb import MohrCoulomb
 
@@ -233,7 +234,7 @@ def drained_footing(
         depth=max(5.0, 3.0 * d), settlement=settlement, steps=steps,
         material=MohrCoulomb(E, nu, c, phi, psi, relaxation_time=relaxation_time),
         fine=(1.15 * x, 1.25 * d), base=base, residual_tolerance=residual_tolerance,
-        time_step=None if relaxation_time is None else 1.0, per_cell=per_cell,
+        time_step=None if relaxation_time is None else 1.0, per_cell=per_cell, solver=solver,
     )  # fmt: skip
 
 

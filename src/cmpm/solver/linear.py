@@ -74,23 +74,22 @@ class Factorization:
         self._refactor = refactor
         self._seconds = seconds  # the owning solver's clock ("substitute")
 
-    def solve(self, f: FloatArray) -> tuple[FloatArray, float]:
+    def solve(self, f: FloatArray, limit: float | None = None) -> tuple[FloatArray, float]:
         """u with K u = f and the relative residual ‖K u − f‖ / ‖f‖ (checked, see module).
 
-        A solver that ``auto`` chose and that fails here (an iterative solve that stalls,
+        A direct factor whose residual exceeds :data:`RESIDUAL_LIMIT` is refined
+        (:meth:`_refine`).  A solver that ``auto`` chose and that fails here (a residual
+        above ``limit``, default :data:`RESIDUAL_LIMIT`: an iterative solve that stalls,
         non-finite values) is replaced by SuperLU for this matrix, said once in the log:
         ``auto`` never leaves a solve to a solver that failed on it."""
+        limit = RESIDUAL_LIMIT if limit is None else limit
         if self._valid is not None and not self._valid():
             assert self._refactor is not None
             self._apply = self._refactor()
         u, res = self._try(f)
         if self.name != "pyamg" and np.isfinite(res) and res > RESIDUAL_LIMIT:
             u, res = self._refine(f, u, res)
-        if (
-            self._fallback
-            and self.name != "superlu"
-            and not (np.isfinite(res) and res <= RESIDUAL_LIMIT)
-        ):
+        if self._fallback and self.name != "superlu" and not (np.isfinite(res) and res <= limit):
             _warn_fallback(self.name, res)
             self.name, self._apply = "superlu", _superlu(self.K, self.symmetric)
             self._valid = self._refactor = None
@@ -382,6 +381,10 @@ _MODULE = {"superlu": "scipy", "cholmod": "sksparse", "pardiso": "pypardiso", "p
 LINEAR_SOLVERS: tuple[str, ...] = ("superlu", "cholmod", "pardiso", "pyamg")
 #: relative residual above which a solve counts as failed (a direct solve gives ~1e-14)
 RESIDUAL_LIMIT = 1e-6
+#: the limit for a Newton correction with a plastic tangent: an inexact direction only
+#: slows the iteration (whose own residual decides equilibrium), and a tangent near a
+#: mechanism (a footing at its limit load) is solved no better by any direct solver
+INEXACT_LIMIT = 1e-3
 AUTO_ORDER = ("pardiso", "cholmod", "pyamg", "superlu")
 #: solvers that need a symmetric matrix (Cholesky, CG)
 SYMMETRIC_ONLY = ("cholmod",)
@@ -636,9 +639,10 @@ def factorize(
     return LinearSolver(solver, tolerance).factorize(K, symmetric, modes)
 
 
-def check_residual(name: str, res: float, tolerance: float) -> None:
-    """Refuse a solve whose relative residual exceeds :data:`RESIDUAL_LIMIT`."""
-    if res > max(RESIDUAL_LIMIT, 100.0 * tolerance):
+def check_residual(name: str, res: float, tolerance: float, limit: float = RESIDUAL_LIMIT) -> None:
+    """Refuse a solve whose relative residual exceeds ``limit`` (:data:`RESIDUAL_LIMIT`;
+    :data:`INEXACT_LIMIT` for a Newton correction with a plastic tangent)."""
+    if res > max(limit, 100.0 * tolerance):
         raise SolverError(
             f"solver {name!r} left a relative residual of {res:.2e}: the stiffness is singular "
             "or nearly so (is the body supported against rigid motion? do some cells hold too "

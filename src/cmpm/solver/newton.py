@@ -37,7 +37,7 @@ from ..locking import (
     bbar_stress,
 )
 from ..points import MaterialPoints
-from .linear import Factorization, check_residual
+from .linear import INEXACT_LIMIT, RESIDUAL_LIMIT, Factorization, check_residual
 from .step import Clock, Method, PointsInvertedError
 
 #: Armijo constant and halvings of the backtracking line search
@@ -189,8 +189,11 @@ def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -
                 clock.lap("factorize")
             assert K is not None
             rhs = con.reduce_vector(trial.residual, K, first)
-            v, lin_res = fac.solve(rhs)
-            check_residual(fac.name, lin_res, st.tolerance)
+            # elastic: the residual check detects an unsupported body; plastic: an
+            # inexact correction (a tangent near a mechanism) still leads to equilibrium
+            limit = RESIDUAL_LIMIT if _elastic_tangent(system) else INEXACT_LIMIT
+            v, lin_res = fac.solve(rhs, limit)
+            check_residual(fac.name, lin_res, st.tolerance, limit)
         except SolverError as exc:
             if _elastic_tangent(system):
                 raise  # an elastic stiffness is singular: the body is not supported
