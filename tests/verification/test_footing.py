@@ -115,3 +115,16 @@ def test_soft_clay_footing_within_3_percent_of_prandtl_at_b_over_64():
     r = run_footing(1 / 64, E=5000.0, settlement=0.05, steps=25, base="points", headroom=0.1)
     p = r.pressure / r.su
     assert np.all(np.abs(p[len(p) // 2 :] / PRANDTL - 1) < 0.03)
+
+
+def test_the_viscous_extrapolation_recovers_the_rate_independent_non_associated_footing():
+    # `cmpm verify footing_drained_psi0`: two viscous rates extrapolated in 1/r against the
+    # rate-independent run, on a grid where that one still converges (h = B/4)
+    from cmpm.experiments.verification import _footing_viscous, drained_methods
+    from cmpm.problems.footing import bearing_factor_nc, drained_footing
+
+    m = drained_methods()[0]
+    got = _footing_viscous(20.0, 0.0)(4, m)
+    plain = drained_footing(1 / 4, 20.0, 0.0).peak / bearing_factor_nc(20.0) - 1
+    assert got.rms == pytest.approx(abs(plain), abs=0.005)
+    assert 0 < got.displacement < 0.02  # the overstress at r = 300: small and positive

@@ -22,6 +22,8 @@ elasto-plastic, under Newton with their own methods (:func:`plastic_methods`; th
 * ``plastic_cylinder``  Hill's Tresca tube at 0.9 of the limit pressure;
 * ``footing``, ``footing_rough``  Prandtl's strip footing on Tresca clay;
 * ``footing_drained``   the strip on weightless Mohr–Coulomb soil (φ = ψ = 20°);
+* ``footing_drained_30``   the same, φ = ψ = 30°;
+* ``footing_drained_psi0`` the same, φ = 20°, ψ = 0, viscoplastic at two rates extrapolated;
 
 element tests, one point through the laboratory paths (:mod:`cmpm.lab`) and one cell in
 plane-strain compression under Newton:
@@ -442,9 +444,11 @@ def _plastic_cylinder(level: int, m: Method) -> Measure:
     )  # fmt: skip
 
 
-def _footing(rough: bool, phi: float = 0.0, psi: float = 0.0) -> Callable[[int, Method], Measure]:
+def _footing(
+    rough: bool, phi: float = 0.0, psi: float = 0.0, settlement: float = 0.012
+) -> Callable[[int, Method], Measure]:
     """Strip footing, h = B/level: |q_lim / (strength × N_c) − 1| (Tresca: N_c = 2 + π, the
-    plateau; Mohr–Coulomb: Prandtl–Reissner, the peak of the curve)."""
+    plateau; Mohr–Coulomb: Prandtl–Reissner, the peak of the curve up to ``settlement``)."""
 
     def runner(level: int, m: Method) -> Measure:
         from ..problems.footing import bearing_factor_nc, drained_footing, run_footing
@@ -457,7 +461,7 @@ def _footing(rough: bool, phi: float = 0.0, psi: float = 0.0) -> Callable[[int, 
         else:
             r = drained_footing(
                 1.0 / level, phi, psi, m.element, m.recovery, m.locking, rough,
-                per_cell=m.per_cell,
+                settlement=settlement, steps=round(2000 * settlement), per_cell=m.per_cell,
             )  # fmt: skip
             q = r.peak
         err = abs(q / bearing_factor_nc(phi) - 1.0)
@@ -465,6 +469,42 @@ def _footing(rough: bool, phi: float = 0.0, psi: float = 0.0) -> Callable[[int, 
         return Measure(1.0 / level, err, err, err, nan)
 
     return runner
+
+
+#: the two rates r = Δt/τ of the viscoplastic footing, whose overstress ∝ 1/r extrapolates
+#: to the rate-independent limit: q∞ = q(1000) − (3/7)(q(300) − q(1000))
+VISCOUS_RATES = (300.0, 1000.0)
+
+
+def _footing_viscous(phi: float, psi: float) -> Callable[[int, Method], Measure]:
+    """The non-associated drained footing, whose rate-independent Newton stalls on fine
+    grids: viscoplastic (Duvaut–Lions) at two rates, the peaks extrapolated in 1/r;
+    |q∞ / (c N_c) − 1|; the displacement column holds the overstress share of the slower
+    rate, (q(300) − q∞) / q∞."""
+
+    def runner(level: int, m: Method) -> Measure:
+        from ..problems.footing import bearing_factor_nc, drained_footing
+
+        q = [
+            drained_footing(
+                1.0 / level, phi, psi, m.element, m.recovery, m.locking,
+                relaxation_time=1.0 / r, per_cell=m.per_cell,
+            ).peak
+            for r in VISCOUS_RATES
+        ]  # fmt: skip
+        (r1, r2), (q1, q2) = VISCOUS_RATES, q
+        q_inf = q2 - (q1 - q2) * r1 / (r2 - r1)
+        err = abs(q_inf / bearing_factor_nc(phi) - 1.0)
+        return Measure(1.0 / level, err, err, err, float("nan"), (q1 - q_inf) / q_inf)
+
+    return runner
+
+
+def drained_methods() -> list[Method]:
+    """The drained footings' methods: Q4 + B-bar with the standard and the CMPM strain (Q8
+    loses its tangent at the cone's apex beside the footing edge beyond h = B/8,
+    docs/plasticity.md; plain Q4 locks)."""
+    return [m for m in plastic_methods() if m.element == "q4" and m.locking == "bbar"]
 
 
 # -- element tests (one point through the lab paths, one cell through the MPM step) ------
@@ -693,6 +733,25 @@ BENCHMARKS: dict[str, Benchmark] = {
             "|q_lim / (c N_c) − 1|, smooth strip on weightless Mohr–Coulomb soil, φ = ψ = 20°, "
             "N_c = 14.83 (Prandtl–Reissner)",
             footing_methods,
+        ),
+        Benchmark(
+            "footing_drained_30",
+            (8, 16, 32),
+            (4, 8, 16),
+            _footing(False, 30.0, 30.0, settlement=0.016),
+            "as footing_drained, φ = ψ = 30°, N_c = 30.14, the peak up to 16 mm",
+            drained_methods,
+        ),
+        Benchmark(
+            "footing_drained_psi0",
+            (8, 16, 32),
+            (4, 8, 16),
+            _footing_viscous(20.0, 0.0),
+            "as footing_drained, φ = 20°, ψ = 0 (non-associated): viscoplastic at r = Δt/τ = "
+            "300 and 1000, the peaks extrapolated in 1/r; displacement column: the overstress "
+            "share at r = 300",
+            drained_methods,
+            ("max", "oscillation", "overstress"),
         ),
     ]
 }
