@@ -47,6 +47,22 @@ def strain_at(
 
 
 @njit(parallel=True, cache=True)
+def elastic_update(stress: FloatArray, dstrain: FloatArray, D: FloatArray) -> FloatArray:
+    """σ + Δε Dᵀ (n, 4) for one (4, 4) D: ``LinearElastic.update``.  numpy's matmul of a
+    (n, 4) by a (4, 4) goes to a threaded BLAS that, next to numba's and MKL's thread
+    pools, ran 4-5x slower than one thread (0.25 s at 10⁶ points)."""
+    n = stress.shape[0]
+    out = np.empty((n, 4))
+    for p in prange(n):
+        for i in range(4):
+            acc = stress[p, i]
+            for j in range(4):
+                acc += D[i, j] * dstrain[p, j]
+            out[p, i] = acc
+    return out
+
+
+@njit(parallel=True, cache=True)
 def point_motion(
     node: IntArray, N: FloatArray, dN: FloatArray, du: FloatArray, x: FloatArray, axisym: bool
 ) -> tuple[FloatArray, FloatArray, FloatArray]:

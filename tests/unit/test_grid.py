@@ -56,6 +56,14 @@ def test_outside_points_error_lists_count_and_which():
     assert list(err.value.indices) == [1, 2]
 
 
+@pytest.mark.parametrize("bad", [(np.nan, 0.5), (0.5, np.inf), (-np.inf, 0.2), (0.2, np.nan)])
+def test_non_finite_positions_count_as_outside(bad):
+    g = StructuredGrid.rectangle(0.0, 1.0, 0.0, 1.0, 2, 2)
+    with pytest.raises(PointsOutsideGridError) as err:
+        g.locate(np.array([[0.2, 0.2], bad, [0.7, 0.9]]))
+    assert list(err.value.indices) == [1]
+
+
 def test_neighbours():
     g = StructuredGrid.rectangle(0.0, 4.0, 0.0, 3.0, 4, 3)
     assert list(g.cell_neighbours(0)) == [0, 1, 4, 5]

@@ -379,3 +379,17 @@ def test_finite_strain_internal_force_kernel_equals_numpy(basis, kin_name):
     u = rng.normal(size=system.grid.n_dofs) * 0.02
     ref, got = _both(lambda: system.evaluate(u).f_int)
     assert np.allclose(got, ref, rtol=0, atol=1e-11 * np.abs(ref).max())
+
+
+@needs_numba
+def test_the_elastic_update_kernel_equals_the_numpy_reference():
+    from cmpm.materials import LinearElastic
+
+    rng = np.random.default_rng(7)
+    mat = LinearElastic(2.5e4, 0.3)
+    stress, dstrain = rng.normal(size=(1000, 4)) * 10, rng.normal(size=(1000, 4)) * 1e-3
+    ref, got = _both(lambda: mat.update(stress, dstrain, {}))
+    np.testing.assert_allclose(got[0], ref[0], rtol=1e-14, atol=1e-12)
+    assert not np.shares_memory(got[0], stress)
+    empty = mat.update(np.zeros((0, 4)), np.zeros((0, 4)), {})[0]
+    assert empty.shape == (0, 4)

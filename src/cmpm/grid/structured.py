@@ -222,12 +222,13 @@ class StructuredGrid:
         x = np.asarray(x, dtype=float).reshape(-1, 2)
         x0, x1, y0, y1 = self.bounds
         ax, ay = tol * (x1 - x0), tol * (y1 - y0)
-        outside = (
-            ~np.isfinite(x).all(axis=1)
-            | (x[:, 0] < x0 - ax)
-            | (x[:, 0] > x1 + ax)
-            | (x[:, 1] < y0 - ay)
-            | (x[:, 1] > y1 + ay)
+        # a NaN fails every comparison, an infinity one of them: both count as outside
+        # (no separate isfinite pass: its row-wise all() cost 50 ms at 10⁶ points)
+        outside = ~(
+            (x[:, 0] >= x0 - ax)
+            & (x[:, 0] <= x1 + ax)
+            & (x[:, 1] >= y0 - ay)
+            & (x[:, 1] <= y1 + ay)
         )
         if outside.any():
             idx = np.flatnonzero(outside)

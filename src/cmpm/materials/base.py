@@ -250,7 +250,7 @@ def with_point_strength(
     dep = st["eps_p"]
     out = new * sv[:, None]
     elastic = ~np.any(dep != 0.0, axis=1)
-    out[elastic] = (stress + dstrain @ De.T)[elastic]
+    out[elastic] = (stress + dstrain @ De)[elastic]  # De symmetric
     st = {**st, "eps_p": eps_p + sv[:, None] * dep, "eps_q": st["eps_q"] * sv, STRENGTH: sv}
     return out, st, D
 

@@ -7,6 +7,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .. import kernels
 from .._types import FloatArray
 from ..errors import CmpmInputError, require_positive
 from .base import MATERIALS
@@ -62,7 +63,7 @@ class LinearElastic:
         """(K, G, D, σ + D Δε): the elastic predictor of the plastic models."""
         lam, G = self.lame
         D = self.D
-        return lam + 2.0 * G / 3.0, G, D, stress + dstrain @ D.T
+        return lam + 2.0 * G / 3.0, G, D, stress + dstrain @ D  # D = Dᵀ, see update
 
     def elastic_tangent(self) -> FloatArray:
         """The constant (4, 4) elastic matrix."""
@@ -77,4 +78,12 @@ class LinearElastic:
     ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
         """σ + D Δε (n, 4), the state unchanged, and the tangent D (4, 4)."""
         D = self.D
-        return stress + dstrain @ D.T, state, D
+        nb = kernels.compiled()
+        if nb is not None and stress.ndim == 2 and stress.shape[0] > 0:
+            s = nb.elastic_update(
+                np.ascontiguousarray(stress, dtype=float),
+                np.ascontiguousarray(dstrain, dtype=float), D,
+            )  # fmt: skip
+            return s, state, D
+        # D is symmetric: Δε Dᵀ = Δε D (the C-ordered D is faster for numpy's matmul)
+        return stress + dstrain @ D, state, D

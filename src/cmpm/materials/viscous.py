@@ -64,7 +64,7 @@ def duvaut_lions(
     whose inviscid update is elastic keep it bit for bit.
     """
     sig_bar, st_bar, D_bar = inviscid
-    trial = stress + dstrain @ De.T
+    trial = stress + dstrain @ De  # De symmetric, as the models' own trial
     plastic = np.any(sig_bar != trial, axis=1)
     for k, v in st_bar.items():
         if k in state and np.asarray(v).dtype.kind == "f":

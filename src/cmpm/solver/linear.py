@@ -198,8 +198,18 @@ class PardisoError(SolverError):
 
 @functools.cache
 def _mkl() -> Any:
-    """MKL's runtime library, found once per process by pypardiso (its search walks the
-    installation's directory tree: ~0.6 s a time, paid by every new handle before)."""
+    """MKL's runtime library, found once per process: in ``<prefix>/lib`` (pip's wheel),
+    else by pypardiso (whose search walks the installation's directory tree, ~1 s)."""
+    import ctypes
+    import glob
+    import os
+    import sys
+
+    if "PYPARDISO_MKL_RT" not in os.environ:  # pip's MKL wheel puts it in <prefix>/lib:
+        # looked up there directly in ~1 ms (pypardiso's recursive glob takes ~1 s)
+        for path in sorted(glob.glob(f"{sys.prefix}/lib/libmkl_rt.so*"), key=len):
+            with contextlib.suppress(OSError):
+                return ctypes.CDLL(path)
     import pypardiso  # type: ignore[import-not-found]
 
     return pypardiso.PyPardisoSolver().libmkl
