@@ -362,6 +362,97 @@ def reduction_map(
     return sel, out_ptr, out_idx
 
 
+@njit(cache=True)
+def node_pairs(cells: IntArray, n_nodes: int) -> tuple[IntArray, IntArray, IntArray]:
+    """The node-to-node pattern of all cells (n_cells, k): (nptr (n_node + 1), pcol
+    (n_pairs,) sorted within each node's row, pos (n_cells, k, k) the pair index of every
+    (a, b) of every cell): the sort-based pairs of ``assembly.cell_pattern`` without the
+    global sort, through each node's cells."""
+    nc, k = cells.shape
+    cptr = np.zeros(n_nodes + 1, dtype=np.int64)
+    for c in range(nc):
+        for a in range(k):
+            cptr[cells[c, a] + 1] += 1
+    for i in range(n_nodes):
+        cptr[i + 1] += cptr[i]
+    fill = cptr[:-1].copy()
+    ncell = np.empty(cptr[-1], dtype=np.int64)
+    for c in range(nc):
+        for a in range(k):
+            n = cells[c, a]
+            ncell[fill[n]] = c
+            fill[n] += 1
+    seen = np.full(n_nodes, -1, dtype=np.int64)
+    nptr = np.zeros(n_nodes + 1, dtype=np.int64)
+    for i in range(n_nodes):  # count each node's distinct neighbours
+        d = 0
+        for e in range(cptr[i], cptr[i + 1]):
+            for b in range(k):
+                j = cells[ncell[e], b]
+                if seen[j] != i:
+                    seen[j] = i
+                    d += 1
+        nptr[i + 1] = nptr[i] + d
+    pcol = np.empty(nptr[-1], dtype=np.int64)
+    seen[:] = -1
+    for i in range(n_nodes):  # collect, then insertion-sort the short row
+        q = nptr[i]
+        for e in range(cptr[i], cptr[i + 1]):
+            for b in range(k):
+                j = cells[ncell[e], b]
+                if seen[j] != i:
+                    seen[j] = i
+                    pcol[q] = j
+                    q += 1
+        for u in range(nptr[i] + 1, nptr[i + 1]):
+            v = pcol[u]
+            w = u - 1
+            while w >= nptr[i] and pcol[w] > v:
+                pcol[w + 1] = pcol[w]
+                w -= 1
+            pcol[w + 1] = v
+    pos = np.empty((nc, k, k), dtype=np.int64)
+    for c in range(nc):
+        for a in range(k):
+            r = cells[c, a]
+            for b in range(k):
+                j = cells[c, b]
+                for u in range(nptr[r], nptr[r + 1]):
+                    if pcol[u] == j:
+                        pos[c, a, b] = u
+                        break
+    return nptr, pcol, pos
+
+
+@njit(cache=True)
+def fill_cell_blocks(
+    cells: IntArray, nptr: IntArray, pcol: IntArray, pos: IntArray, indices: IntArray,
+    slot: IntArray,
+) -> None:  # fmt: skip
+    """The node pairs of :func:`node_pairs` expanded to the 2×2 DOF blocks of
+    ``assembly.cell_pattern``, written into ``indices`` (4 n_pairs) and ``slot``
+    (n_cells, 4 k²) of the caller's index type: DOF row 2a+i holds the 2 deg(a) columns
+    2b, 2b+1 of node a's neighbours b; slot is ordered (a, i, b, j)."""
+    nc, k = cells.shape
+    for a in range(nptr.size - 1):
+        d = nptr[a + 1] - nptr[a]
+        for u in range(nptr[a], nptr[a + 1]):
+            t = u - nptr[a]
+            for i in range(2):
+                for j in range(2):
+                    indices[4 * nptr[a] + 2 * i * d + 2 * t + j] = 2 * pcol[u] + j
+    for c in range(nc):
+        for a in range(k):
+            r = cells[c, a]
+            d = nptr[r + 1] - nptr[r]
+            for i in range(2):
+                for b in range(k):
+                    off = 4 * nptr[r] + 2 * i * d + 2 * (pos[c, a, b] - nptr[r])
+                    q = ((a * 2 + i) * k + b) * 2
+                    slot[c, q] = off
+                    slot[c, q + 1] = off + 1
+
+
 # -- CSV text (textfmt.format_rows): %.12g floats and decimal integers --------------------
 @njit(parallel=True, cache=True)
 def g12_parts(F: FloatArray, is_float: np.ndarray) -> tuple[IntArray, IntArray, np.ndarray]:

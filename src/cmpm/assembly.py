@@ -63,32 +63,42 @@ def cell_pattern(grid: StructuredGrid) -> CellPattern:
     cells = grid.cells.astype(np.int64)
     nc, k = cells.shape
     nn = grid.n_nodes
-    key = (cells[:, :, None] * nn + cells[:, None, :]).ravel()  # (nc k k) pairs (a, b)
-    srt = np.sort(key)  # by row node, then column node (np.unique hashes: 5x slower here)
-    pairs = srt[np.r_[True, srt[1:] != srt[:-1]]]
-    prow, pcol = pairs // nn, pairs % nn
-    nptr = np.zeros(nn + 1, dtype=np.int64)
-    np.cumsum(np.bincount(prow, minlength=nn), out=nptr[1:])
-    deg = np.diff(nptr)
-    # DOF row 2a+i holds 2 deg(a) entries 2b, 2b+1 for the nodes b of node row a
+    nb = kernels.compiled()
+    if nb is not None:  # through each node's cells, no global sort (3x faster at 10⁶)
+        nptr, pcol, pair = nb.node_pairs(cells, nn)
+        deg = np.diff(nptr)
+        it = _index_dtype(4 * pcol.size)
+        indices = np.empty(4 * pcol.size, dtype=it)
+        slot = np.empty((nc, 4 * k * k), dtype=it)
+        nb.fill_cell_blocks(cells, nptr, pcol, pair, indices, slot)
+    else:
+        key = (cells[:, :, None] * nn + cells[:, None, :]).ravel()  # (nc k k) pairs (a, b)
+        srt = np.sort(key)  # by row node, then column node (np.unique hashes: 5x slower)
+        pairs = srt[np.r_[True, srt[1:] != srt[:-1]]]
+        prow, pcol = pairs // nn, pairs % nn
+        nptr = np.zeros(nn + 1, dtype=np.int64)
+        np.cumsum(np.bincount(prow, minlength=nn), out=nptr[1:])
+        deg = np.diff(nptr)
+        # DOF row 2a+i holds 2 deg(a) entries 2b, 2b+1 for the nodes b of node row a
+        indices = np.empty(4 * pairs.size, dtype=np.int64)
+        base = 4 * nptr[prow] + 2 * (np.arange(pairs.size) - nptr[prow])
+        for i in range(2):
+            for j in range(2):
+                indices[base + 2 * i * deg[prow] + j] = 2 * pcol + j
+        pos = np.searchsorted(pairs, key).reshape(nc, k, 1, k, 1)  # pair slot of (a, b)
+        start = nptr[cells].reshape(nc, k, 1, 1, 1)
+        ii = np.arange(2).reshape(1, 1, 2, 1, 1)
+        jj = np.arange(2).reshape(1, 1, 1, 1, 2)
+        slot = 4 * start + 2 * ii * deg[cells].reshape(nc, k, 1, 1, 1) + 2 * (pos - start) + jj
     indptr = np.empty(2 * nn + 1, dtype=np.int64)
     indptr[0:-1:2] = 4 * nptr[:-1]
     indptr[1::2] = 4 * nptr[:-1] + 2 * deg
     indptr[-1] = 4 * nptr[-1]
-    indices = np.empty(4 * pairs.size, dtype=np.int64)
-    base = 4 * nptr[prow] + 2 * (np.arange(pairs.size) - nptr[prow])
-    for i in range(2):
-        for j in range(2):
-            indices[base + 2 * i * deg[prow] + j] = 2 * pcol + j
-    pos = np.searchsorted(pairs, key).reshape(nc, k, 1, k, 1)  # pair slot of (a, b)
-    start = nptr[cells].reshape(nc, k, 1, 1, 1)
-    ii = np.arange(2).reshape(1, 1, 2, 1, 1)
-    jj = np.arange(2).reshape(1, 1, 1, 1, 2)
-    slot = 4 * start + 2 * ii * deg[cells].reshape(nc, k, 1, 1, 1) + 2 * (pos - start) + jj
     ex, ey = np.arange(nc) % grid.nx, np.arange(nc) // grid.nx
     pattern = CellPattern(
-        indptr.astype(_index_dtype(indices.size)), indices.astype(_index_dtype(indices.size)),
-        slot.reshape(nc, 4 * k * k).astype(_index_dtype(indices.size)),
+        indptr.astype(_index_dtype(indices.size)),
+        indices.astype(_index_dtype(indices.size), copy=False),
+        slot.reshape(nc, 4 * k * k).astype(_index_dtype(indices.size), copy=False),
         (ex % 2 + 2 * (ey % 2)).astype(np.intp),
         grid.n_dofs,
     )  # fmt: skip

@@ -187,6 +187,20 @@ def test_the_cell_pattern_is_the_assembled_pattern_of_all_cells(element):
 
 
 @needs_numba
+@pytest.mark.parametrize("element", ["q4", "q8"])
+def test_the_cell_pattern_kernel_equals_the_sort_based_reference(element):
+    from cmpm.assembly import cell_pattern
+
+    def build():
+        g = StructuredGrid.rectangle(0.0, 3.0, 0.0, 2.0, 5, 3, element)
+        return cell_pattern(g)  # a fresh grid: nothing cached
+
+    ref, got = _both(build)
+    for name in ("indptr", "indices", "slot", "colour"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(ref, name))
+
+
+@needs_numba
 def test_the_reduction_map_kernel_equals_the_numpy_reference():
     import scipy.sparse as sp
 
