@@ -260,6 +260,31 @@ def internal_force(
     return f
 
 
+@njit(cache=True)
+def _evenly_spaced(xs: FloatArray) -> bool:
+    h = (xs[-1] - xs[0]) / (xs.size - 1)
+    for i in range(xs.size - 1):  # noqa: SIM110 (a plain loop for numba)
+        if abs(xs[i + 1] - xs[i] - h) > 1e-9 * h:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _line_index(xs: FloatArray, v: float, even: bool) -> int:
+    """The cell column of coordinate v: (number of lines <= v) − 1, clipped to the cells
+    (``np.searchsorted(xs, v, side="right") - 1`` clipped)."""
+    m = xs.size - 1
+    if even:
+        e = int((v - xs[0]) / (xs[-1] - xs[0]) * m)
+        e = min(max(e, 0), m - 1)
+        while e > 0 and v < xs[e]:
+            e -= 1
+        while e < m - 1 and v >= xs[e + 1]:
+            e += 1
+        return e
+    return min(max(np.searchsorted(xs, v, side="right") - 1, 0), m - 1)
+
+
 @njit(parallel=True, cache=True)
 def locate(
     xs: FloatArray, ys: FloatArray, x: FloatArray
@@ -267,14 +292,18 @@ def locate(
     """(cell, ex, ey, local (n, 2)) of points inside the grid lines xs, ys:
     ``StructuredGrid.locate`` after its outside check."""
     n = x.shape[0]
-    nx, ny = xs.size - 1, ys.size - 1
+    nx = xs.size - 1
     cell = np.empty(n, dtype=np.intp)
     exs = np.empty(n, dtype=np.intp)
     eys = np.empty(n, dtype=np.intp)
     local = np.empty((n, 2))
+    # evenly spaced lines (a rectangle grid): the cell from the spacing and a one-step
+    # correction for round-off, the same index as the binary search (70 ns a point)
+    ux = _evenly_spaced(xs)
+    uy = _evenly_spaced(ys)
     for p in prange(n):
-        ex = min(max(np.searchsorted(xs, x[p, 0], side="right") - 1, 0), nx - 1)
-        ey = min(max(np.searchsorted(ys, x[p, 1], side="right") - 1, 0), ny - 1)
+        ex = _line_index(xs, x[p, 0], ux)
+        ey = _line_index(ys, x[p, 1], uy)
         exs[p] = ex
         eys[p] = ey
         cell[p] = ey * nx + ex

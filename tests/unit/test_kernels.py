@@ -163,6 +163,23 @@ def test_location_and_cell_functions_equal_the_numpy_reference(element):
     assert np.allclose(got.dN, ref.dN, rtol=1e-13, atol=1e-14)
 
 
+@needs_numba
+def test_location_on_an_evenly_spaced_grid_equals_the_binary_search():
+    # the spacing's guess with its correction must land where searchsorted does, on the
+    # grid lines themselves (round-off of linspace) and at the far boundaries
+    rng = np.random.default_rng(6)
+    g = StructuredGrid.rectangle(-0.3, 0.4, 0.1, 0.8, 7, 9)
+    on_lines = np.array([[x, y] for x in g.xs for y in g.ys[::2]])
+    inside = np.column_stack([rng.uniform(-0.3, 0.4, 400), rng.uniform(0.1, 0.8, 400)])
+    below, above = np.nextafter(on_lines, -np.inf), np.nextafter(on_lines, np.inf)
+    x = np.vstack([on_lines, inside, below, above])
+    x = np.clip(x, [-0.3, 0.1], [0.4, 0.8])
+    ref, got = _both(lambda: g.locate(x))
+    for name in ("cell", "ex", "ey"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(ref, name))
+    np.testing.assert_allclose(got.local, ref.local, rtol=1e-13, atol=1e-13)
+
+
 @pytest.mark.parametrize("element", ["q4", "q8"])
 def test_the_cell_pattern_is_the_assembled_pattern_of_all_cells(element):
     """Every cell block lands where a COO assembly of all cells would put it."""
