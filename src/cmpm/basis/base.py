@@ -91,7 +91,13 @@ class Interactions:
         A node dropped this way keeps Δu = 0, an error of at most that fraction.
         """
         a = np.abs(self.N)
-        g = np.abs(self.dN).max(axis=2) if self.dN.size else np.zeros_like(a)
+        # the two gradient components compared directly: a max() over the length-2 axis
+        # is numpy's slow short-axis reduction (~0.3 s at 10⁶ points)
+        g = (
+            np.maximum(np.abs(self.dN[..., 0]), np.abs(self.dN[..., 1]))
+            if self.dN.size
+            else np.zeros_like(a)
+        )
         nonzero = (a > TOUCH * a.max(axis=1, keepdims=True, initial=0.0)) | (
             g > TOUCH * g.max(axis=1, keepdims=True, initial=0.0)
         )
