@@ -95,7 +95,7 @@ def check_cell_node_sets(
 
 def bbar_strain(strain: FloatArray, avg: CellAverage) -> FloatArray:
     """ε̄ (n, 4): each point's volumetric strain replaced by its cell's average."""
-    vol = strain[:, :3].sum(axis=1)
+    vol = strain[:, 0] + strain[:, 1] + strain[:, 2]  # not numpy's slow short-axis sum
     out = strain.copy()
     out[:, :3] += ((avg.mean(vol) - vol) / 3.0)[:, None]
     return out
@@ -103,7 +103,7 @@ def bbar_strain(strain: FloatArray, avg: CellAverage) -> FloatArray:
 
 def bbar_stress(stress: FloatArray, avg: CellAverage) -> FloatArray:
     """σ with its mean stress replaced by the cell average: Σ Bᵀ (this) V = Σ B̄ᵀ σ V."""
-    p = stress[:, :3].sum(axis=1) / 3.0
+    p = (stress[:, 0] + stress[:, 1] + stress[:, 2]) / 3.0
     out = stress.copy()
     out[:, :3] += (avg.mean(p) - p)[:, None]
     return out
