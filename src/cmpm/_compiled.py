@@ -151,41 +151,6 @@ def _b_and_db(
 
 
 @njit(cache=True)
-def _cells_by_colour(
-    cell: IntArray, colour: IntArray
-) -> tuple[IntArray, IntArray, IntArray, IntArray]:
-    """(start, order, cstart, cells): the points grouped by cell (counting sort: cell c's
-    points are order[start[c]:start[c + 1]], in their input order) and the occupied cells
-    grouped by colour (colour g's are cells[cstart[g]:cstart[g + 1]]).  Cells of one
-    colour share no node, so their blocks can be added in parallel; the sums stay in a
-    fixed order (colour by colour, a cell's points in input order) whatever the threads."""
-    nc = colour.size
-    start = np.zeros(nc + 1, dtype=np.int64)
-    for p in range(cell.size):
-        start[cell[p] + 1] += 1
-    for c in range(nc):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(cell.size, dtype=np.int64)
-    for p in range(cell.size):
-        order[fill[cell[p]]] = p
-        fill[cell[p]] += 1
-    cstart = np.zeros(5, dtype=np.int64)
-    for c in range(nc):
-        if start[c + 1] > start[c]:
-            cstart[colour[c] + 1] += 1
-    for g in range(4):
-        cstart[g + 1] += cstart[g]
-    cfill = cstart[:4].copy()
-    cells = np.empty(cstart[4], dtype=np.int64)
-    for c in range(nc):
-        if start[c + 1] > start[c]:
-            cells[cfill[colour[c]]] = c
-            cfill[colour[c]] += 1
-    return start, order, cstart, cells
-
-
-@njit(parallel=True, cache=True)
 def cell_stiffness(
     cell: IntArray,
     N: FloatArray,
@@ -196,31 +161,23 @@ def cell_stiffness(
     slot: IntArray,
     nnz: int,
     axisym: bool,
-    colour: IntArray,
 ) -> FloatArray:
     """CSR data of K = Σ_p B_pᵀ D_p B_p w_p for points whose k functions are their cell's
     nodes in cell order; ``slot[c]`` (n_cells, (2k)²) places cell c's block: the cell path
-    of ``assembly.stiffness``.  D is (1, 4, 4) shared or (n, 4, 4) per point; the cells of
-    one ``colour`` (n_cells,) are summed in parallel (:func:`_cells_by_colour`)."""
-    k = N.shape[1]
+    of ``assembly.stiffness``.  D is (1, 4, 4) shared or (n, 4, 4) per point."""
+    n, k = N.shape
     m = 2 * k
-    start, order, cstart, cells = _cells_by_colour(cell, colour)
     data = np.zeros(nnz)
+    B = np.zeros((4, m))
+    DB = np.empty((4, m))
     shared = D.shape[0] == 1
-    for g in range(4):
-        lo = cstart[g]
-        for t in prange(cstart[g + 1] - lo):
-            c = cells[lo + t]
-            B = np.zeros((4, m))
-            DB = np.empty((4, m))
-            for e in range(start[c], start[c + 1]):
-                p = order[e]
-                _b_and_db(B, DB, N, dN, x, D, p, 0 if shared else p, axisym)
-                add_block(data, slot[c], B, DB, weight[p])
+    for p in range(n):
+        _b_and_db(B, DB, N, dN, x, D, p, 0 if shared else p, axisym)
+        add_block(data, slot[cell[p]], B, DB, weight[p])
     return data
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def bbar_cell_stiffness(
     cell: IntArray,
     group: IntArray,
@@ -234,7 +191,6 @@ def bbar_cell_stiffness(
     slot: IntArray,
     nnz: int,
     axisym: bool,
-    colour: IntArray,
 ) -> FloatArray:
     """CSR data of K = Σ_p B̄_pᵀ D_p B̄_p V_p with B̄_p = B_p + ⅓ m (b̄_e − mᵀ B_p), b̄_e the
     volume-weighted cell average of mᵀ B (``share`` = V_p / Σ_{q∈e} V_q, ``group`` the
@@ -243,6 +199,8 @@ def bbar_cell_stiffness(
     n, k = N.shape
     m = 2 * k
     bbar = np.zeros((n_groups, m))
+    B = np.zeros((4, m))
+    DB = np.empty((4, m))
     for p in range(n):
         for a in range(k):
             vx = dN[p, a, 0] + (N[p, a] / x[p, 0] if axisym else 0.0)
@@ -250,49 +208,29 @@ def bbar_cell_stiffness(
             bbar[group[p], 2 * a + 1] += share[p] * dN[p, a, 1]
     data = np.zeros(nnz)
     shared = D.shape[0] == 1
-    start, order, cstart, cells = _cells_by_colour(cell, colour)
-    for col in range(4):  # the cells of one colour in parallel (:func:`_cells_by_colour`)
-        lo = cstart[col]
-        for t in prange(cstart[col + 1] - lo):
-            c = cells[lo + t]
-            B = np.zeros((4, m))
-            DB = np.empty((4, m))
-            for e in range(start[c], start[c + 1]):
-                _bbar_block(data, slot[c], B, DB, bbar, group, N, dN, x, D, volume,
-                            order[e], shared, axisym)  # fmt: skip
+    for p in range(n):
+        g = group[p]
+        for a in range(k):
+            hoop = N[p, a] / x[p, 0] if axisym else 0.0
+            cx = (bbar[g, 2 * a] - dN[p, a, 0] - hoop) / 3.0
+            cy = (bbar[g, 2 * a + 1] - dN[p, a, 1]) / 3.0
+            B[0, 2 * a] = dN[p, a, 0] + cx
+            B[1, 2 * a] = cx
+            B[2, 2 * a] = hoop + cx
+            B[3, 2 * a] = dN[p, a, 1]
+            B[0, 2 * a + 1] = cy
+            B[1, 2 * a + 1] = dN[p, a, 1] + cy
+            B[2, 2 * a + 1] = cy
+            B[3, 2 * a + 1] = dN[p, a, 0]
+        q = 0 if shared else p
+        for i in range(4):
+            for c in range(m):
+                s = 0.0
+                for j in range(4):
+                    s += D[q, i, j] * B[j, c]
+                DB[i, c] = s
+        add_block(data, slot[cell[p]], B, DB, volume[p])
     return data
-
-
-@njit(cache=True)
-def _bbar_block(
-    data: FloatArray, row: IntArray, B: FloatArray, DB: FloatArray, bbar: FloatArray,
-    group: IntArray, N: FloatArray, dN: FloatArray, x: FloatArray, D: FloatArray,
-    volume: FloatArray, p: int, shared: bool, axisym: bool,
-) -> None:  # fmt: skip
-    """Point p's B̄ᵀ D B̄ V added at ``row`` (its cell's slots)."""
-    k = N.shape[1]
-    m = 2 * k
-    g = group[p]
-    for a in range(k):
-        hoop = N[p, a] / x[p, 0] if axisym else 0.0
-        cx = (bbar[g, 2 * a] - dN[p, a, 0] - hoop) / 3.0
-        cy = (bbar[g, 2 * a + 1] - dN[p, a, 1]) / 3.0
-        B[0, 2 * a] = dN[p, a, 0] + cx
-        B[1, 2 * a] = cx
-        B[2, 2 * a] = hoop + cx
-        B[3, 2 * a] = dN[p, a, 1]
-        B[0, 2 * a + 1] = cy
-        B[1, 2 * a + 1] = dN[p, a, 1] + cy
-        B[2, 2 * a + 1] = cy
-        B[3, 2 * a + 1] = dN[p, a, 0]
-    q = 0 if shared else p
-    for i in range(4):
-        for c in range(m):
-            s = 0.0
-            for j in range(4):
-                s += D[q, i, j] * B[j, c]
-            DB[i, c] = s
-    add_block(data, row, B, DB, volume[p])
 
 
 @njit(cache=True)

@@ -263,7 +263,7 @@ def _stiffness_cells(
             inter.cell, inter.N, inter.dN, np.ascontiguousarray(position, dtype=float),
             np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
             np.ascontiguousarray(weight, dtype=float), pat.slot, pat.indices.size,
-            kinematics.axisymmetric, pat.colour,
+            kinematics.axisymmetric,
         )  # fmt: skip
         return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(pat.n_dofs, pat.n_dofs))
     order = np.argsort(inter.cell, kind="stable")

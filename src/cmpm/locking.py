@@ -212,7 +212,7 @@ def bbar_stiffness(
             np.ascontiguousarray(x, dtype=float),
             np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
             np.ascontiguousarray(volume, dtype=float), pat.slot, pat.indices.size,
-            kin.axisymmetric, pat.colour,
+            kin.axisymmetric,
         )  # fmt: skip
         return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(pat.n_dofs, pat.n_dofs))
     D_point = deviatoric_projection(D)
