@@ -282,7 +282,8 @@ def _line_index(xs: FloatArray, v: float, even: bool) -> int:
         while e < m - 1 and v >= xs[e + 1]:
             e += 1
         return e
-    return min(max(np.searchsorted(xs, v, side="right") - 1, 0), m - 1)
+    e = int(np.searchsorted(xs, v, side="right")) - 1
+    return min(max(e, 0), m - 1)
 
 
 @njit(parallel=True, cache=True)
