@@ -609,12 +609,14 @@ def preflight(case: dict[str, Any]) -> tuple[Problem, Any]:
     built, every stage's method is prepared (the checks a run makes before step 1) and the
     output formats are available.  Used by ``run`` before anything is written and by
     ``run --check``.  Returns (problem, settings)."""
+    from .solver.quasistatic import warn_reduced_q8
     from .solver.step import Method
 
     problem = config.build_problem(case)
     settings = config.settings(case)
     for stage in problem.all_stages:
         Method.prepare(problem, stage.settings or settings)
+    warn_reduced_q8(problem)
     formats = case["output"]["formats"]
     if "parquet" in formats:
         try:

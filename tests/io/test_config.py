@@ -659,3 +659,24 @@ def test_a_run_with_unused_time_steps_warns(tmp_path, caplog):
     with caplog.at_level("WARNING"):
         assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 0
     assert "time_step has no effect" in caplog.text
+
+
+def test_check_warns_of_a_plastic_body_in_reduced_q8_cells(tmp_path, caplog, monkeypatch):
+    import logging
+
+    import cmpm.solver.quasistatic as qs
+
+    caplog.set_level(logging.WARNING)
+
+    text = (ROOT / "examples" / "footing_tresca.toml").read_text()
+    assert 'element = "q4"' in text and "points_per_cell" not in text
+    for q8, per_cell, warns in (("q8", "", True), ("q8", "points_per_cell = 3\n", False),
+                                ("q4", "", False)):  # fmt: skip
+        monkeypatch.setitem(qs._SAID, "reduced_q8", False)
+        case = text.replace('element = "q4"', f'element = "{q8}"')
+        case = case.replace('material = "clay"\n', f'material = "clay"\n{per_cell}', 1)
+        path = tmp_path / f"{q8}{bool(per_cell)}.toml"
+        path.write_text(case)
+        caplog.clear()
+        assert main(["run", str(path), "--check"]) == 0
+        assert ("use 3×3 points per cell" in caplog.text) is warns, (q8, per_cell)

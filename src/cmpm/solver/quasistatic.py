@@ -220,14 +220,8 @@ def steps(
         raise CmpmInputError(
             "strain", " and ".join(kinds), "every stage of a run needs the same strain setting"
         )
-    if state is None and reduced_q8(problem) and not _SAID["reduced_q8"]:
-        _SAID["reduced_q8"] = True  # once per process (a strength reduction runs many trials)
-        log.warning(
-            "warning: Q8 cells hold 2×2 points or fewer (Q8's reduced integration) under a "
-            "plastic material: once the points leave the Gauss positions the plastic flow can "
-            "form spurious mechanisms that lower the capacity; use 3×3 points per cell "
-            "(points_per_cell = 3)"
-        )
+    if state is None:
+        warn_reduced_q8(problem)
     state = state or RunState.initial(problem)
     while state.stage < len(stages):
         k = state.stage
@@ -270,6 +264,19 @@ def reduced_q8(problem: Problem) -> bool:
         return False
     counts = np.bincount(problem.grid.locate(problem.points.position).cell)
     return bool(np.median(counts[counts > 0]) <= 4)
+
+
+def warn_reduced_q8(problem: Problem) -> None:
+    """Say in the log, once per process (a strength reduction runs many trials), when
+    :func:`reduced_q8` holds; called before a run and by ``cmpm run --check``."""
+    if not _SAID["reduced_q8"] and reduced_q8(problem):
+        _SAID["reduced_q8"] = True
+        log.warning(
+            "warning: Q8 cells hold 2×2 points or fewer (Q8's reduced integration) under a "
+            "plastic material: once the points leave the Gauss positions the plastic flow can "
+            "form spurious mechanisms that lower the capacity; use 3×3 points per cell "
+            "(points_per_cell = 3)"
+        )
 
 
 def run(
