@@ -523,6 +523,9 @@ class LinearSolver:
         if last is not None and last.symmetric == symmetric and _same_matrix(A, last.K):
             self.stats["reuses"] += 1
             return last
+        # a new matrix: let the old factor (its matrix, Pardiso's upper-triangle copy) go
+        # before the new one is built, not after (~110 MB less peak at 10⁶ points, knon)
+        self._last = last = None
         name = self.name
         if not symmetric and name in SYMMETRIC_ONLY:
             log.info("solver %r needs a symmetric matrix: using superlu for this one", name)
@@ -580,13 +583,19 @@ class LinearSolver:
                 log.info("pardiso: matrix not positive definite, using the indefinite type")
                 self._pardiso_numeric(h, PARDISO_SYM, indptr, indices, data)
             token[0] = h.generation
-            fac.name = _PARDISO_NAMES[h.mtype]
+            owner = owner_ref()
+            if owner is not None:
+                owner.name = _PARDISO_NAMES[h.mtype]
             return h.solve
 
         fac = Factorization(
             A, "pardiso", symmetric, lambda f: f, valid=lambda: h.generation == token[0],
             refactor=load,
         )  # fmt: skip
+        # a weak reference: a closure holding the factorisation that holds the closure
+        # would be a cycle, and a replaced factor (its matrix, ~110 MB at 10⁶ points) would
+        # wait for the garbage collector
+        owner_ref = weakref.ref(fac)
         fac._apply = load()
         return fac
 
