@@ -524,7 +524,7 @@ class LinearSolver:
             self.stats["reuses"] += 1
             return last
         # a new matrix: let the old factor (its matrix, Pardiso's upper-triangle copy) go
-        # before the new one is built, not after (~110 MB less peak at 10⁶ points, knon)
+        # before the new one is built, not after (~70 MB less held at 10⁶ points, knon)
         self._last = last = None
         name = self.name
         if not symmetric and name in SYMMETRIC_ONLY:
@@ -593,7 +593,7 @@ class LinearSolver:
             refactor=load,
         )  # fmt: skip
         # a weak reference: a closure holding the factorisation that holds the closure
-        # would be a cycle, and a replaced factor (its matrix, ~110 MB at 10⁶ points) would
+        # would be a cycle, and a replaced factor (its matrix, ~70 MB at 10⁶ points) would
         # wait for the garbage collector
         owner_ref = weakref.ref(fac)
         fac._apply = load()
