@@ -110,8 +110,7 @@ class Factorization:
             if not np.all(np.isfinite(du)):
                 break
             v = u + du
-            norm_f = float(np.linalg.norm(f))
-            r = float(np.linalg.norm(self.K @ v - f)) / (norm_f if norm_f > 0 else 1.0)
+            r = self._residual(v, f)
             if not r < 0.5 * res:
                 break
             u, res = v, r
@@ -124,9 +123,15 @@ class Factorization:
         u = np.asarray(self._apply(f))
         if self._seconds is not None:
             self._seconds["substitute"] += time.perf_counter() - t0
+        return u, self._residual(u, f)
+
+    def _residual(self, u: FloatArray, f: FloatArray) -> float:
+        """‖K u − f‖ / ‖f‖ (‖K u‖ for f = 0; infinite for a non-finite u)."""
+        if not np.all(np.isfinite(u)):
+            return float("inf")
         norm_f = float(np.linalg.norm(f))
-        r = float(np.linalg.norm(self.K @ u - f)) if np.all(np.isfinite(u)) else np.inf
-        return u, (r / norm_f if norm_f > 0 else r)
+        r = float(np.linalg.norm(self.K @ u - f))
+        return r / norm_f if norm_f > 0 else r
 
 
 _WARNED: set[str] = set()
