@@ -9,7 +9,10 @@ Usage::
 
 Each size runs in a fresh subprocess (peak resident memory of that case alone).  Phases
 (``StepResult.timings``): ``newton_residual`` = material return maps + internal force (and
-the line search), ``newton_tangent`` = assembly, ``newton_factorize``, ``newton_solve``.
+the line search), ``newton_tangent`` = assembly, ``newton_factorize`` (the reduction of
+the tangent to the free DOFs and the factorisation), ``newton_solve``.  ``linear`` = the
+linear solver's own seconds (numerical factorisation, ordering and substitutions,
+``StepResult.linear``) per iteration, and ``it/lin`` the iteration against it.
 No timing is asserted anywhere; the table is for the notes.
 """
 
@@ -34,6 +37,8 @@ def one_case(n: int, recovery: str, steps: int = 15, solver: str = "superlu") ->
     out = {"n_points": r.n_points, "iterations": its, "steps": len(steps), "limit": r.limit}
     for k in ("newton_residual", "newton_tangent", "newton_factorize", "newton_solve"):
         out[k] = sum(s.timings.get(k, 0.0) for s in steps) / its
+    lin = ("analyse_s", "factorize_s", "substitute_s")
+    out["linear"] = sum(s.linear.get(k, 0.0) for s in steps for k in lin) / its
     out["step_total"] = sum(sum(v for k, v in s.timings.items() if not k.startswith("newton_"))
                             for s in steps) / len(steps)  # fmt: skip
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -56,15 +61,19 @@ def main() -> None:
         return
     print(f"recovery: {args.recovery}; seconds per Newton iteration by phase")
     print(f"{'B/h':>5} {'points':>7} {'it/step':>7} {'return+f':>9} {'assembly':>9} "
-          f"{'factorize':>9} {'solve':>7} {'s/step':>7} {'peak MB':>8} {'q/su':>7}")  # fmt: skip
+          f"{'factorize':>9} {'solve':>7} {'linear':>7} {'it/lin':>6} {'s/step':>7} "
+          f"{'peak MB':>8} {'q/su':>7}")  # fmt: skip
     for n in args.h:
         case = [str(n), args.recovery, str(args.steps), args.solver]
         out = subprocess.run([sys.executable, __file__, "--case", *case],
                              capture_output=True, text=True, check=True)  # fmt: skip
         t = json.loads(out.stdout.strip().splitlines()[-1])
+        it = sum(t[k] for k in ("newton_residual", "newton_tangent", "newton_factorize",
+                                "newton_solve"))  # fmt: skip
         print(f"{n:>5} {t['n_points']:>7d} {t['iterations'] / t['steps']:>7.1f} "
               f"{t['newton_residual']:>9.3f} {t['newton_tangent']:>9.3f} "
               f"{t['newton_factorize']:>9.3f} {t['newton_solve']:>7.3f} "
+              f"{t['linear']:>7.3f} {it / max(t['linear'], 1e-12):>6.2f} "
               f"{t['step_total']:>7.2f} {t['peak_rss_mb']:>8.0f} {t['limit']:>7.3f}",
               flush=True)  # fmt: skip
 

@@ -330,12 +330,41 @@ def solve_constrained(
         passed to the solver (used by ``pyamg`` as its near-null space).
     tolerance : relative residual for an iterative solver.
     """
-    con = StepConstraints(K.shape[0], fixed_dofs, fixed_values, active_nodes, C, g)
     ls = solver if isinstance(solver, LinearSolver) else LinearSolver(solver, tolerance)
+    con, A, rhs = reduced_system(K, f, fixed_dofs, fixed_values, active_nodes, C, g, ls)
+    return solve_reduced(con, A, rhs, ls, coordinates)
+
+
+def reduced_system(
+    K: sp.csr_matrix,
+    f: FloatArray,
+    fixed_dofs: IntArray,
+    fixed_values: FloatArray,
+    active_nodes: BoolArray,
+    C: sp.csr_matrix | None,
+    g: FloatArray | None,
+    solver: LinearSolver,
+) -> tuple[StepConstraints, sp.csr_matrix, FloatArray]:
+    """The first half of :func:`solve_constrained`: the step's constraints, the reduced
+    matrix Tᵀ K_ff T and right-hand side (with the prescribed values).  Nothing after
+    needs K, so a caller that drops it frees the full matrix before the factorisation."""
+    con = StepConstraints(K.shape[0], fixed_dofs, fixed_values, active_nodes, C, g)
+    return con, solver.reduce(K, con), con.reduce_vector(f, K, first=True)
+
+
+def solve_reduced(
+    con: StepConstraints,
+    A: sp.csr_matrix,
+    rhs: FloatArray,
+    solver: LinearSolver,
+    coordinates: FloatArray | None = None,
+) -> Solution:
+    """The second half of :func:`solve_constrained`: solve the reduced system and expand
+    the solution to every DOF (``coordinates``: the rigid-body modes for ``pyamg``)."""
     modes = None
-    if coordinates is not None and ls.name == "pyamg":
+    if coordinates is not None and solver.name == "pyamg":
         modes = con.rigid_modes(coordinates)
-    v, res = solve_linear(ls.reduce(K, con), con.reduce_vector(f, K, first=True), ls, modes)
+    v, res = solve_linear(A, rhs, solver, modes)
     du = con.expand(v, first=True)
     return Solution(
         du.reshape(-1, 2), con.active_nodes.copy(), con.free.size, res, con.ignored_prescribed,

@@ -59,9 +59,10 @@ class MaterialPoints:
         ``domain[p, 1] = r2`` [m] (corners x_p ± r1 ± r2): GIMP uses their lengths as
         half-widths, CPDI the parallelogram.  Zero when unknown (standard basis only).
     corners : (n_mp, 4, 2) array
-        The domain corners [m]: state of their own for CPDI2 (they move with the grid);
-        for the other bases the solver leaves them empty (0, 4, 2) between steps, as they
-        follow from the positions and domains: read them with :meth:`corner_positions`.
+        The domain corners [m]: state of their own for CPDI2 (they move with the grid).
+        When not given they stay empty (0, 4, 2), and the solver leaves them so between
+        steps for the other bases, as they follow from the positions and domains (64 bytes
+        a point not stored): read them with :meth:`corner_positions`.
     """
 
     position: FloatArray
@@ -99,9 +100,9 @@ class MaterialPoints:
         dom = np.asarray(self.domain, dtype=float)
         self.domain = np.zeros((n, 2, 2)) if dom.size == 0 else np.array(dom).reshape(n, 2, 2)
         cor = np.asarray(self.corners, dtype=float)
-        if cor.size == 0:
-            cor = domain_corners(self.position, self.domain)
-        self.corners = np.array(cor).reshape(n, 4, 2)
+        # not given: left to be derived from the positions and domains when asked
+        # (:meth:`corner_positions`), as the solver leaves them between steps
+        self.corners = np.zeros((0, 4, 2)) if cor.size == 0 else np.array(cor).reshape(n, 4, 2)
 
     @property
     def n(self) -> int:

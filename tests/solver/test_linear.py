@@ -272,3 +272,144 @@ def test_surface_constraints_reduce_to_the_products_and_selections_are_gathered(
             assert abs(R - ref).max() <= 1e-14 * abs(ref).max()
         gathered = ls._map is not None and ls._map[0] == con.free[con.keep].tobytes()
         assert gathered == (C is single)
+
+
+def test_the_product_plan_equals_the_sparse_products_and_follows_k_free_and_t():
+    """Coupling constraints: Tᵀ K_ff T by the kept plan equals the sparse products for new
+    values on K's pattern; a new T (other weights), free set or pattern builds a new plan."""
+    from cmpm.constraints import StepConstraints
+
+    K, _ = _stiffness(n=6)
+    n = K.shape[0]
+    active = np.ones(n // 2, dtype=bool)
+    rng = np.random.default_rng(11)
+
+    def coupling(seed: int) -> sp.csr_matrix:
+        # markers between nodes: each row couples 2-4 DOFs (a master and its others)
+        r = np.random.default_rng(seed)
+        rows = [r.choice(np.arange(4, n), size=r.integers(2, 5), replace=False) for _ in range(3)]
+        C = sp.lil_matrix((3, n))
+        for i, cols in enumerate(rows):
+            C[i, cols] = r.uniform(0.2, 1.0, size=cols.size)
+        return sp.csr_matrix(C)
+
+    ls = LinearSolver("superlu")
+    K2 = K.copy()
+    K2.data = rng.normal(size=K.nnz)
+    other = sp.csr_matrix(K + sp.eye(n, k=7))
+    cases = [(K, 1, [0, 1]), (K2, 1, [0, 1]), (K2, 2, [0, 1]), (K2, 2, [0, 1, 3]),
+             (other, 2, [0, 1, 3])]  # fmt: skip
+    plans = []
+    for A, seed, fixed in cases:
+        C = coupling(seed)
+        con = StepConstraints(n, np.array(fixed), np.zeros(len(fixed)), active, C, np.ones(3))
+        assert con.T is not None and len(set(np.diff(con.T.indptr))) > 1  # coupled rows
+        R = ls.reduce(A, con)
+        ref = con.reduce_matrix(A)
+        assert R.shape == ref.shape and R.has_sorted_indices
+        assert abs(R - ref).max() <= 1e-13 * abs(ref).max()
+        plans.append(ls._plan)
+    assert plans[1] is plans[0]  # new values on the same pattern: the same plan
+    assert all(plans[i] is not plans[i - 1] for i in (2, 3, 4))  # T, free set, pattern
+
+
+def test_the_product_plan_handles_any_numbering_of_t_and_its_exact_zeros():
+    """The general path (T's kept columns not ascending, explicit zeros, an empty row)."""
+    from cmpm.solver.linear import _ProductPlan, _reduction_map
+
+    K, _ = _stiffness(n=4)
+    n = K.shape[0]
+    rng = np.random.default_rng(5)
+    free = np.arange(2, n)
+    nf = free.size
+    nk = nf - 2
+    rows = np.concatenate([np.arange(nk), [nk, nk, nk, nk + 1]])
+    cols = np.concatenate([rng.permutation(nk), [0, 3, 5, 1]])
+    vals = np.concatenate([np.ones(nk), [0.3, 0.0, -0.7, 0.0]])  # row nk+1: only a zero
+    T = sp.csr_matrix((vals, (rows, cols)), shape=(nf, nk))
+    T.sort_indices()
+    Kff = K[free][:, free]
+    plan = _ProductPlan(K, free.tobytes(), T, _reduction_map(K, free))
+    R = plan.apply(K)
+    ref = (T.T @ Kff @ T).tocsr()
+    assert R.has_sorted_indices
+    assert abs(R - ref).max() <= 1e-13 * abs(ref).max()
+
+
+@pytest.mark.parametrize("name", DIRECT)
+def test_a_released_factor_refactorises_on_its_next_solve_and_keeps_the_ordering(name):
+    """release_factor frees the numbers but not the ordering: a factorisation still held
+    solves its own matrix again (refactorising), the next matrix of the same pattern is
+    not re-analysed, and the same matrix is factorised afresh, not handed back freed."""
+    K, f = _stiffness()
+    ref = np.linalg.solve(K.toarray(), f)
+    ls = LinearSolver(name)
+    fac = ls.factorize(K)
+    ls.release_factor()
+    if name == "pardiso":
+        assert ls._pardiso is not None and ls._pardiso.data.size == 0  # phase 0 ran
+    assert _relerr(fac.solve(f)[0], ref) < 1e-10
+    again = ls.factorize(K)
+    assert ls.stats["reuses"] == 0
+    assert _relerr(again.solve(f)[0], ref) < 1e-10
+    ls.release_factor()
+    u, _ = ls.factorize(K * 3.0).solve(f)
+    assert _relerr(u, ref / 3.0) < 1e-10
+    if name != "superlu":
+        assert ls.stats["analyses"] == 1
+
+
+def _release_counts(monkeypatch):
+    calls = []
+    orig = LinearSolver.release_factor
+
+    def counted(self):
+        calls.append(1)
+        orig(self)
+
+    monkeypatch.setattr(LinearSolver, "release_factor", counted)
+    return calls
+
+
+@pytest.mark.parametrize("solution", ["paper", "newton"])
+@pytest.mark.parametrize("name", DIRECT)
+def test_a_knon_run_frees_each_factor_after_its_step_with_the_same_results(
+    name, solution, monkeypatch
+):
+    """knon: every step's factor is released once solved with (the paper step, a converged
+    Newton increment); the ordering is kept over the run and the results are those of
+    a run that keeps every factor."""
+    with monkeypatch.context() as m:
+        m.setattr(LinearSolver, "release_factor", lambda self: None)
+        kept = _knon_column(name, solution)
+    calls = _release_counts(monkeypatch)
+    freed = _knon_column(name, solution)
+    assert len(calls) == len(freed.steps)
+    if name != "superlu":
+        assert sum(s.linear["analyses"] for s in freed.steps) == 1
+    for a, b in zip(kept.steps, freed.steps, strict=True):
+        assert np.array_equal(a.du, b.du) and np.array_equal(a.stress, b.stress)
+
+
+def _knon_column(name, solution, steps=3):
+    from cmpm import (
+        LinearElastic,
+        MaterialPoints,
+        PrescribedDisplacement,
+        Problem,
+        Settings,
+        StructuredGrid,
+        get_kinematics,
+        run,
+    )  # fmt: skip
+
+    g = StructuredGrid.rectangle(0.0, 1.0, 0.0, 2.0, 4, 8, "q4")
+    kin = get_kinematics("plane_strain")
+    pts = MaterialPoints.fill(g, kin)
+    bcs = [
+        PrescribedDisplacement(g.nodes_on("bottom"), 0, 0.0),
+        PrescribedDisplacement(g.nodes_on("bottom"), 1, 0.0),
+        PrescribedDisplacement(g.nodes_on("top"), 1, -1e-2),
+    ]
+    problem = Problem(g, pts, kin, LinearElastic(1e4, 0.3), bcs, n_steps=steps)
+    return run(problem, Settings(stiffness="knon", solver=name, solution=solution))

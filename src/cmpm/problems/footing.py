@@ -166,7 +166,7 @@ def run_footing(
     xs = graded(fx, h, width, growth)
     ys_down = graded(fy, h, depth, growth)
     above = 2 if headroom is None else max(2, int(np.ceil(headroom / h)))
-    ys = np.concatenate([-ys_down[::-1], h * np.arange(1, above + 1)])
+    ys = np.concatenate([-ys_down[::-1], h * np.arange(1, above + 1)]).astype(np.float64)
     grid = StructuredGrid.from_coordinates(xs, ys, element)
     kin = get_kinematics("plane_strain")
     if per_cell is None:

@@ -312,6 +312,16 @@ class _Pardiso:
         """Forward and back substitution (phase 33) with the current factor."""
         return self._call(33, b)
 
+    def release_factor(self) -> None:
+        """Free the numerical factor (phase 0), keeping the ordering and symbolic analysis:
+        the next :meth:`factor` on the same pattern needs no new analysis, and a
+        factorisation still holding this handle refactorises before it solves again."""
+        if self.analysed and self.data.size:
+            with contextlib.suppress(PardisoError):
+                self._call(0)
+            self.data = np.zeros(0)
+            self.generation += 1
+
     def release(self) -> None:
         """Free Pardiso's internal memory (phase −1)."""
         if self.analysed:
@@ -370,6 +380,107 @@ def _reduction_map(K: sp.csr_matrix, free: IntArray) -> tuple[IntArray, IntArray
     indptr = np.zeros(free.size + 1, dtype=np.int64)
     np.cumsum(np.bincount(r[sel], minlength=free.size), out=indptr[1:])
     return sel, indptr, c[sel]
+
+
+class _ProductPlan:
+    """Tᵀ K_ff T as a linear map of K's data, for a fixed pattern of K, free set and T.
+
+    Surface constraints that couple DOFs (sliding markers between nodes) leave T (n_f, n_k)
+    with one unit entry in each kept row and a few weights in the rows of the eliminated
+    masters.  An entry K_ij of two kept rows lands, unchanged, on (t(i), t(j)); an entry
+    touching a master spreads over the products of the two rows of T.  The plan stores
+    both as index arrays, so each Newton iteration of a step reduces its tangent by one
+    gather and a small scatter-add instead of two sparse products (~10x faster for the
+    sliding footing), on a pattern that does not change from iteration to iteration.
+    Exact zeros of T (the solved constraint weights of nodes a marker does not see) are
+    dropped: they add nothing but structural entries.
+    """
+
+    def __init__(
+        self,
+        K: sp.csr_matrix,
+        key: bytes,
+        T: sp.csr_matrix,
+        gather: tuple[IntArray, IntArray, IntArray],
+    ) -> None:
+        self.indptr_ref, self.indices_ref, self.key = K.indptr, K.indices, key
+        self.T = (T.indptr.copy(), T.indices.copy(), T.data.copy())
+        sel, ptr, idx = (np.asarray(a, dtype=np.int64) for a in gather)
+        Tc = sp.csr_matrix(T, copy=True)
+        Tc.eliminate_zeros()
+        Tc.sort_indices()
+        nf, nk = Tc.shape
+        self.n = nk
+        tlen = np.diff(Tc.indptr)
+        first = Tc.indptr[:-1].clip(max=max(Tc.nnz - 1, 0))
+        # a row of T is simple when it holds one unit weight: t(i) is then its column
+        simple = (tlen == 1) & (Tc.data[first] == 1.0) if Tc.nnz else np.zeros(nf, bool)
+        col = np.where(simple, Tc.indices[first] if Tc.nnz else 0, -1).astype(np.int64)
+        rows = np.repeat(np.arange(nf, dtype=np.int64), np.diff(ptr))
+        plain = simple[rows] & simple[idx]
+        self.a_src = sel[plain]
+        a_row, a_col = col[rows[plain]], col[idx[plain]]
+        a_key = a_row * nk + a_col
+        # the entries that touch a non-simple row: every product of their two rows of T
+        eb = np.flatnonzero(~plain)
+        rb, cb = rows[eb], idx[eb]
+        lr, lc = tlen[rb], tlen[cb]
+        cnt = lr * lc
+        rep = np.repeat(np.arange(eb.size), cnt)
+        local = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        ti = Tc.indptr[rb[rep]] + local // lc[rep]
+        tj = Tc.indptr[cb[rep]] + local % lc[rep]
+        b_key = Tc.indices[ti].astype(np.int64) * nk + Tc.indices[tj]
+        self.b_weight = Tc.data[ti] * Tc.data[tj]
+        self.b_src = sel[eb[rep]]
+        if a_key.size < 2 or np.all(a_key[1:] > a_key[:-1]):
+            # the plain entries already in CSR order (T numbers the kept DOFs ascending):
+            # merge in the few keys only the spread entries create, without a global sort
+            extra = np.unique(b_key)
+            if a_key.size:
+                at = np.searchsorted(a_key, extra).clip(max=a_key.size - 1)
+                extra = extra[a_key[at] != extra]
+            ins = np.searchsorted(a_key, extra)
+            keys = np.insert(a_key, ins, extra)
+            out_rows = np.insert(a_row, ins, extra // nk)
+            out_cols = np.insert(a_col, ins, extra % nk)
+            # a plain entry moves up by the number of extra keys inserted at or before it
+            self.a_dst = (
+                np.arange(a_key.size)
+                + np.cumsum(np.bincount(ins, minlength=a_key.size + 1))[: a_key.size]
+            )
+        else:  # another numbering of T: the general way
+            keys = np.unique(np.concatenate([a_key, b_key]))
+            out_rows, out_cols = keys // nk, keys % nk
+            self.a_dst = np.searchsorted(keys, a_key)
+        self.b_dst = np.searchsorted(keys, b_key)
+        self.dense = self.a_dst.size == keys.size  # every entry has a plain part: a gather
+        it = np.int32 if keys.size < 2**31 - 1 else np.int64
+        self.indices = out_cols.astype(it)
+        self.indptr = np.zeros(nk + 1, dtype=it)
+        np.cumsum(np.bincount(out_rows, minlength=nk), out=self.indptr[1:])
+
+    def applies(self, K: sp.csr_matrix, key: bytes, T: sp.csr_matrix) -> bool:
+        """Whether this plan is the one for K's pattern, this free set and this T."""
+        return (
+            self.key == key
+            and (self.indptr_ref is K.indptr or np.array_equal(self.indptr_ref, K.indptr))
+            and (self.indices_ref is K.indices or np.array_equal(self.indices_ref, K.indices))
+            and all(
+                np.array_equal(a, b)
+                for a, b in zip(self.T, (T.indptr, T.indices, T.data), strict=True)
+            )
+        )
+
+    def apply(self, K: sp.csr_matrix) -> sp.csr_matrix:
+        """Tᵀ K_ff T (n_k, n_k), CSR with sorted indices, for K on the plan's pattern."""
+        if self.dense:
+            data = K.data[self.a_src]
+        else:
+            data = np.zeros(self.indices.size)
+            data[self.a_dst] = K.data[self.a_src]
+        np.add.at(data, self.b_dst, self.b_weight * K.data[self.b_src])
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
 
 def _same_matrix(A: sp.csr_matrix, B: sp.csr_matrix) -> bool:
@@ -462,6 +573,7 @@ class LinearSolver:
         # never keeping a knon step's matrices alive into the next step
         self._reduced: tuple[weakref.ref[Any], bytes, weakref.ref[Any]] | None = None
         self._map: tuple[Any, ...] | None = None
+        self._plan: _ProductPlan | None = None
 
     def reduce(self, K: sp.csr_matrix, con: Any) -> sp.csr_matrix:
         """``con.reduce_matrix(K)`` (K_ff, or Tᵀ K_ff T with surface constraints).
@@ -470,17 +582,20 @@ class LinearSolver:
         stiffness of a run); for a new K on the same CSR pattern (knon assembles into a
         fixed pattern) K_ff is gathered from K's data by a map kept per pattern and free
         set, which is ~10x faster than slicing.  Surface constraints that each set one DOF
-        alone leave a T that only selects: gathered the same way; others coupling DOFs
-        go through the sparse products."""
+        alone leave a T that only selects: gathered the same way; constraints that couple
+        DOFs are reduced by a :class:`_ProductPlan` kept while K's pattern, the free set
+        and T are unchanged (the sparse products are the reference,
+        ``StepConstraints.reduce_matrix``)."""
         if not isinstance(K, sp.csr_matrix) or not K.has_sorted_indices:
             return con.reduce_matrix(K)  # type: ignore[no-any-return]
         free = con.free
+        key = free.tobytes()
         if con.T is not None:
             kept = _selection(con.T)
-            if kept is None:  # constraints that couple DOFs: the products
-                return con.reduce_matrix(K)  # type: ignore[no-any-return]
+            if kept is None:  # constraints that couple DOFs: by the plan kept for this T
+                return self._product(K, free, key, con.T)
             free = free[kept]  # each a DOF set alone: Tᵀ K_ff T = K[free'][:, free']
-        key = free.tobytes()
+            key = free.tobytes()
         if (
             self._reduced is not None
             and self._reduced[0]() is K
@@ -488,6 +603,15 @@ class LinearSolver:
             and self._reduced[2]() is not None
         ):
             return self._reduced[2]()  # type: ignore[no-any-return]
+        sel, indptr, indices = self._gather_map(K, free, key)
+        Kff = sp.csr_matrix((K.data[sel], indices, indptr), shape=(free.size,) * 2)
+        self._reduced = (weakref.ref(K), key, weakref.ref(Kff))
+        return Kff
+
+    def _gather_map(
+        self, K: sp.csr_matrix, free: IntArray, key: bytes
+    ) -> tuple[IntArray, IntArray, IntArray]:
+        """(selection, indptr, indices) of K[free][:, free], kept per pattern and free set."""
         m = self._map
         if not (
             m is not None
@@ -505,10 +629,22 @@ class LinearSolver:
                 ptr.astype(it),
                 idx.astype(it),
             )
-        sel, indptr, indices = m[3], m[4], m[5]  # int32 indices: scipy keeps them as given
-        Kff = sp.csr_matrix((K.data[sel], indices, indptr), shape=(free.size,) * 2)
-        self._reduced = (weakref.ref(K), key, weakref.ref(Kff))
-        return Kff
+        return m[3], m[4], m[5]  # int32 indices: scipy keeps them as given
+
+    def _product(
+        self,
+        K: sp.csr_matrix,
+        free: IntArray,
+        key: bytes,
+        T: sp.csr_matrix,
+    ) -> sp.csr_matrix:
+        """Tᵀ K_ff T by a :class:`_ProductPlan` kept while K's pattern, the free DOFs and T
+        are the same (a step's sliding markers: every Newton iteration of the step)."""
+        plan = self._plan
+        if plan is None or not plan.applies(K, key, T):
+            self._plan = None  # the old plan's arrays go before the new ones are built
+            plan = self._plan = _ProductPlan(K, key, T, self._gather_map(K, free, key))
+        return plan.apply(K)
 
     def factorize(
         self, K: sp.spmatrix, symmetric: bool = True, modes: FloatArray | None = None
@@ -552,6 +688,20 @@ class LinearSolver:
         fac._seconds = self._seconds
         self._last = fac
         return fac
+
+    def release_factor(self) -> None:
+        """Let the current factor go, keeping what a matrix of the same pattern reuses
+        (Pardiso's ordering and symbolic analysis, CHOLMOD's analysis, the reduction maps).
+
+        For a matrix that will not be solved with again: a knon step's stiffness, a
+        converged Newton increment's tangent.  Pardiso's numerical factor is the largest
+        array of a large run (~0.6 GB at 10⁶ points, twice the stiffness matrix); freed
+        before the points are updated, it is not held at the run's peak.  A
+        :class:`Factorization` still referenced elsewhere refactorises on its next solve.
+        """
+        self._last = None
+        if self._pardiso is not None:
+            self._pardiso.release_factor()
 
     def counters(self) -> dict[str, float]:
         """A copy of :attr:`stats` with the substitution time brought up to date."""

@@ -27,7 +27,7 @@ import scipy.sparse as sp
 from .._types import BoolArray, FloatArray, IntArray
 from ..assembly import gauss_internal_force, internal_force
 from ..basis.base import Interactions
-from ..constraints import StepConstraints, solve_constrained
+from ..constraints import StepConstraints, reduced_system, solve_reduced
 from ..errors import CmpmInputError, SolverError
 from ..loads import SurfaceTraction
 from ..locking import CellAverage, check_cell_node_sets
@@ -384,6 +384,8 @@ def newton_increment(
     kind = FiniteIncrementSystem if method.settings.strain == "finite" else IncrementSystem
     system = kind(grid, kin, method, points, inter, strain, f_ext, fixed_K, average, dt)
     eq = solve_increment(system, con, f"step {n}, load factor {lam:.6g}")
+    if fixed_K is None:  # the next increment assembles its own tangent
+        method.linear.release_factor()
     clock.lap("newton")
     for k, v in eq.timings.items():  # where the Newton time went
         clock.laps[f"newton_{k}"] = v
@@ -567,9 +569,11 @@ def paper_step(
     dofs, values = prescribed(stage, s)
     C, g, rows = surface_constraints(grid, setup.surfaces, active_cells, s)
     clock.lap("loads")
-    sol = solve_constrained(
-        K, f, dofs, values, active_nodes, C, g, method.linear, grid.nodes, settings.tolerance
-    )
+    con, A, rhs = reduced_system(K, f, dofs, values, active_nodes, C, g, method.linear)
+    del K  # knon: the full matrix goes before the factorisation (~70 MB at 10⁶ points)
+    sol = solve_reduced(con, A, rhs, method.linear, grid.nodes)
+    if method.stiffness.reassembled:  # not solved with again: not held at the update
+        method.linear.release_factor()
     clock.lap("solve")
     ctx = RecoveryContext(grid, kin, inter, points.position, points.volume, loc, sol.known, sol.du)
     dstrain = method.recovery.strain(ctx)
