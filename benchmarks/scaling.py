@@ -48,19 +48,9 @@ def one_case(n_points: int, case: str, solver: str, basis: str = "standard") -> 
     for res, _ in gen:  # the set-up (Method.prepare, kconst assembly) runs inside step 1
         if t_first is None:
             t_first = time.perf_counter()
-        keep = case == "kconst" or res.step == n_steps
-        if not keep:
-            continue
-        t = res.timings
-        lin = res.linear
-        for k in ("locate", "basis", "assembly", "loads", "recovery_update"):
-            out[k] += t.get(k, 0.0)
-        out["analyse"] += lin["analyse_s"]
-        out["factorize"] += lin["factorize_s"]
-        out["substitute"] += lin["substitute_s"]
-        out["constrain"] += (
-            t.get("solve", 0.0) - lin["analyse_s"] - lin["factorize_s"] - lin["substitute_s"]
-        )
+        if case == "kconst" or res.step == n_steps:
+            _add_phases(out, res.timings, res.linear)
+        del res  # as the CLI runner does: a step's result is not held into the next step
     total = time.perf_counter() - t0
     out["total"] = total if case == "kconst" else sum(out[k] for k in PHASES)
     rest = sum(out[k] for k in PHASES if k != "setup")
@@ -69,6 +59,18 @@ def one_case(n_points: int, case: str, solver: str, basis: str = "standard") -> 
     out["n_dofs"] = grid.n_dofs
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out
+
+
+def _add_phases(out: dict[str, float], t: dict[str, float], lin: dict[str, float]) -> None:
+    """Add one step's phases (``StepResult.timings``, ``.linear``) to ``out``."""
+    for k in ("locate", "basis", "assembly", "loads", "recovery_update"):
+        out[k] += t.get(k, 0.0)
+    out["analyse"] += lin["analyse_s"]
+    out["factorize"] += lin["factorize_s"]
+    out["substitute"] += lin["substitute_s"]
+    out["constrain"] += (
+        t.get("solve", 0.0) - lin["analyse_s"] - lin["factorize_s"] - lin["substitute_s"]
+    )
 
 
 def fit_exponent(n: list[float], t: list[float]) -> float:

@@ -11,13 +11,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange  # type: ignore[import-not-found]
 
-from ._compiled_blocks import add_block
 from ._compiled_finite import (  # noqa: F401  (re-exported kernels)
     finite_cell_stiffness,
     finite_internal_force,
 )
 from ._compiled_plastic import principal_update  # noqa: F401  (re-exported kernel)
-from ._types import FloatArray, IntArray
+from ._types import BoolArray, FloatArray, IntArray
 
 
 @njit(parallel=True, cache=True)
@@ -150,6 +149,14 @@ def _b_and_db(
             DB[i, c] = s
 
 
+@njit(cache=True, inline="always")
+def _flush(data: FloatArray, row: IntArray, acc: FloatArray) -> None:
+    """data[row] += acc, and acc back to zero: one cell's summed block scattered."""
+    for e in range(acc.size):
+        data[row[e]] += acc[e]
+        acc[e] = 0.0
+
+
 @njit(cache=True)
 def cell_stiffness(
     cell: IntArray,
@@ -164,16 +171,43 @@ def cell_stiffness(
 ) -> FloatArray:
     """CSR data of K = Σ_p B_pᵀ D_p B_p w_p for points whose k functions are their cell's
     nodes in cell order; ``slot[c]`` (n_cells, (2k)²) places cell c's block: the cell path
-    of ``assembly.stiffness``.  D is (1, 4, 4) shared or (n, 4, 4) per point."""
+    of ``assembly.stiffness``.  D is (1, 4, 4) shared or (n, 4, 4) per point.
+
+    B's columns have two or three non-zeros ([∂N/∂x, 0, N/r, ∂N/∂y] and [0, ∂N/∂y, 0,
+    ∂N/∂x]), so D B and Bᵀ(D B) are formed from those alone (240 multiply-adds a Q4
+    point instead of 384), and a run of points in one cell (points are generated cell by
+    cell and mostly stay so) is summed into one block before it is scattered: 2.7x the
+    speed of the dense per-point scatter at 10⁶ points (benchmarks/RESULTS.md)."""
     n, k = N.shape
     m = 2 * k
     data = np.zeros(nnz)
-    B = np.zeros((4, m))
-    DB = np.empty((4, m))
+    acc = np.zeros(m * m)  # the block of the current run of points in one cell
+    DB = np.empty((m, 4))  # row c: D times column c of B, times w
     shared = D.shape[0] == 1
+    current = -1
     for p in range(n):
-        _b_and_db(B, DB, N, dN, x, D, p, 0 if shared else p, axisym)
-        add_block(data, slot[cell[p]], B, DB, weight[p])
+        if cell[p] != current:
+            if current >= 0:
+                _flush(data, slot[current], acc)
+            current = cell[p]
+        q = 0 if shared else p
+        w = weight[p]
+        for b in range(k):
+            gx, gy = dN[p, b, 0], dN[p, b, 1]
+            hb = N[p, b] / x[p, 0] if axisym else 0.0
+            for i in range(4):
+                DB[2 * b, i] = (D[q, i, 0] * gx + D[q, i, 2] * hb + D[q, i, 3] * gy) * w
+                DB[2 * b + 1, i] = (D[q, i, 1] * gy + D[q, i, 3] * gx) * w
+        for a in range(k):
+            gx, gy = dN[p, a, 0], dN[p, a, 1]
+            ha = N[p, a] / x[p, 0] if axisym else 0.0
+            r0 = 2 * a * m
+            r1 = r0 + m
+            for cc in range(m):
+                acc[r0 + cc] += gx * DB[cc, 0] + ha * DB[cc, 2] + gy * DB[cc, 3]
+                acc[r1 + cc] += gy * DB[cc, 1] + gx * DB[cc, 3]
+    if current >= 0:
+        _flush(data, slot[current], acc)
     return data
 
 
@@ -195,7 +229,8 @@ def bbar_cell_stiffness(
     """CSR data of K = Σ_p B̄_pᵀ D_p B̄_p V_p with B̄_p = B_p + ⅓ m (b̄_e − mᵀ B_p), b̄_e the
     volume-weighted cell average of mᵀ B (``share`` = V_p / Σ_{q∈e} V_q, ``group`` the
     point's occupied cell): ``locking.bbar_stiffness`` on the cell path, the B̄ formed per
-    point instead of the point part plus the cells' rank-two blocks."""
+    point instead of the point part plus the cells' rank-two blocks, a run of points in
+    one cell summed into one block before it is scattered (as :func:`cell_stiffness`)."""
     n, k = N.shape
     m = 2 * k
     bbar = np.zeros((n_groups, m))
@@ -207,8 +242,14 @@ def bbar_cell_stiffness(
             bbar[group[p], 2 * a] += share[p] * vx
             bbar[group[p], 2 * a + 1] += share[p] * dN[p, a, 1]
     data = np.zeros(nnz)
+    acc = np.zeros(m * m)
     shared = D.shape[0] == 1
+    current = -1
     for p in range(n):
+        if cell[p] != current:
+            if current >= 0:
+                _flush(data, slot[current], acc)
+            current = cell[p]
         g = group[p]
         for a in range(k):
             hoop = N[p, a] / x[p, 0] if axisym else 0.0
@@ -223,14 +264,43 @@ def bbar_cell_stiffness(
             B[2, 2 * a + 1] = cy
             B[3, 2 * a + 1] = dN[p, a, 0]
         q = 0 if shared else p
+        w = volume[p]
         for i in range(4):
             for c in range(m):
                 s = 0.0
                 for j in range(4):
                     s += D[q, i, j] * B[j, c]
-                DB[i, c] = s
-        add_block(data, slot[cell[p]], B, DB, volume[p])
+                DB[i, c] = s * w
+        for r in range(m):
+            for c in range(m):
+                s = 0.0
+                for i in range(4):
+                    s += B[i, r] * DB[i, c]
+                acc[r * m + c] += s
+    if current >= 0:
+        _flush(data, slot[current], acc)
     return data
+
+
+@njit(cache=True)
+def touched_nodes(
+    node: IntArray, N: FloatArray, dN: FloatArray, n_nodes: int, floor: float
+) -> BoolArray:
+    """(n_nodes,) bool: ``Interactions.touched_nodes`` — the nodes whose function value or
+    gradient component at some point exceeds ``floor`` times that point's largest."""
+    n, k = N.shape
+    mask = np.zeros(n_nodes, dtype=np.bool_)
+    for p in range(n):
+        amax = 0.0
+        gmax = 0.0
+        for a in range(k):
+            amax = max(amax, abs(N[p, a]))
+            gmax = max(gmax, abs(dN[p, a, 0]), abs(dN[p, a, 1]))
+        for a in range(k):
+            g = max(abs(dN[p, a, 0]), abs(dN[p, a, 1]))
+            if abs(N[p, a]) > floor * amax or g > floor * gmax:
+                mask[node[p, a]] = True
+    return mask
 
 
 @njit(cache=True)

@@ -855,6 +855,7 @@ def _run_locked(
     try:
         for s, st in steps(problem, settings, state):  # streamed: nothing accumulates
             on_step(s, st)
+            del s  # written: its increments are not held while the next step runs
     except KeyboardInterrupt:
         bar.close()
         cp = last_state["state"]

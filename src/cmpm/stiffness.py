@@ -29,14 +29,9 @@ from .registry import Registry
 
 
 class Stiffness(Protocol):
-    """Gives the step's stiffness and which nodes / cells carry it.
-
-    ``reassembled``: whether every step's matrix is new (integrated at the moved points),
-    so that its factor is freed after the step's solve instead of being kept for reuse.
-    """
+    """Gives the step's stiffness and which nodes / cells carry it."""
 
     name: str
-    reassembled: bool
 
     def prepare(
         self,
@@ -118,7 +113,6 @@ class KConst:
     """FE stiffness at the Gauss points of the initially filled cells, built once."""
 
     name: str = "kconst"
-    reassembled: bool = False
     n_gauss: int = 2
     _K: sp.csr_matrix | None = field(default=None, repr=False)
     _nodes: BoolArray | None = field(default=None, repr=False)
@@ -164,7 +158,6 @@ class KNon:
     """Stiffness integrated at the current material points, re-assembled every step."""
 
     name: str = "knon"
-    reassembled: bool = True
 
     def prepare(
         self,
@@ -211,7 +204,6 @@ class KNonGauss:
     """
 
     name: str = "knon_gauss"
-    reassembled: bool = False  # while the cells' fill fractions stay, the matrix repeats
     n_gauss: int = 2
     _blocks: FloatArray | None = field(default=None, repr=False)
     _cell_volume: FloatArray | None = field(default=None, repr=False)

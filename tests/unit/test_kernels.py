@@ -15,12 +15,15 @@ from cmpm.solver.step import point_motion
 needs_numba = pytest.mark.skipif(not kernels.numba_available(), reason="numba not installed")
 
 
-def _setup(element, kin_name, basis="standard", seed=0):
+def _setup(element, kin_name, basis="standard", seed=0, shuffle=False):
     rng = np.random.default_rng(seed)
     g = StructuredGrid.rectangle(0.5, 2.5, 0.0, 2.0, 5, 4, element)
     kin = get_kinematics(kin_name)
     pts = MaterialPoints.fill(g, kin, per_cell=3)
     x = pts.position + rng.uniform(-0.05, 0.05, pts.position.shape)
+    if shuffle:  # no longer cell by cell: a cell's points in many separate runs
+        order = rng.permutation(pts.n)
+        x, pts = x[order], pts.evolve(position=pts.position[order], volume=pts.volume[order])
     loc = g.locate(x)
     inter = BASES.get(basis).interactions(g, x, loc.cell, loc.local, pts.domain)
     du = rng.normal(size=(g.n_nodes, 2)) * 1e-3
@@ -58,11 +61,13 @@ def test_point_kernels_equal_the_numpy_reference(element, kin_name):
 
 @needs_numba
 @pytest.mark.parametrize(("element", "kin_name"), CASES)
-@pytest.mark.parametrize("per_point", [False, True])
+@pytest.mark.parametrize(("per_point", "shuffle"), [(False, False), (True, False), (True, True)])
 def test_stiffness_and_internal_force_kernels_equal_the_numpy_reference(
-    element, kin_name, per_point
+    element, kin_name, per_point, shuffle
 ):
-    g, kin, pts, x, inter, _, rng = _setup(element, kin_name)
+    g, kin, pts, x, inter, _, rng = _setup(element, kin_name, shuffle=shuffle)
+    if shuffle:
+        assert np.count_nonzero(np.diff(inter.cell)) > 0.8 * x.shape[0]  # short runs
     n = x.shape[0]
     D0 = rng.normal(size=(4, 4))
     D0 = D0 @ D0.T + 4 * np.eye(4)
@@ -81,12 +86,14 @@ def test_stiffness_and_internal_force_kernels_equal_the_numpy_reference(
 
 @needs_numba
 @pytest.mark.parametrize(("element", "kin_name"), CASES)
-def test_the_fused_bbar_stiffness_equals_point_part_plus_cell_blocks(element, kin_name):
+@pytest.mark.parametrize("shuffle", [False, True])
+def test_the_fused_bbar_stiffness_equals_point_part_plus_cell_blocks(element, kin_name, shuffle):
     """Σ B̄ᵀ D B̄ V formed per point (compiled) = Σ Bᵀ PᵀDP B V + the cells' rank-two blocks
-    (numpy), and both equal B̄ formed by hand for one cell."""
+    (numpy), and both equal B̄ formed by hand for one cell (points cell by cell, or
+    shuffled: a cell's block summed from many separate runs)."""
     from cmpm.locking import CellAverage, bbar_stiffness
 
-    g, kin, pts, x, inter, _, rng = _setup(element, kin_name)
+    g, kin, pts, x, inter, _, rng = _setup(element, kin_name, shuffle=shuffle)
     n = x.shape[0]
     D = rng.normal(size=(n, 4, 4)) + 4 * np.eye(4)  # per point, non-symmetric
     w = pts.volume * kin.weight(x) * rng.uniform(0.5, 1.5, n)
@@ -120,6 +127,26 @@ def test_kernels_take_wide_node_windows():
     ref, got = _both(lambda: internal_force(inter, kin, x, np.ones((x.shape[0], 4)),
                                             pts.volume, g.n_nodes))  # fmt: skip
     assert np.allclose(got, ref, rtol=1e-12, atol=1e-14)
+
+
+@needs_numba
+@pytest.mark.parametrize("basis", ["standard", "gimp", "bspline"])
+def test_the_touched_nodes_kernel_equals_the_numpy_reference(basis):
+    """Nodes a point reaches only by round-off are dropped by both paths alike."""
+    g, *_, inter, _, _ = _setup("q4", "plane_strain", basis=basis)
+    ref, got = _both(lambda: inter.touched_nodes(g.n_nodes))
+    assert ref.dtype == got.dtype == bool and np.array_equal(ref, got) and ref.any()
+    # hand-made rows: a round-off tail (dropped), a zero point (touches nothing), a node
+    # reached by its gradient alone (kept)
+    node = np.array([[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10, 11]])
+    N = np.array([[1.0, 1e-17, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [0.5, 0.5, 0.0, 0.0]])
+    dN = np.zeros((3, 4, 2))
+    dN[0, 0] = [1.0, -1.0]
+    dN[2, :, 1] = [1.0, -1.0, 0.0, 0.3]
+    tail = Interactions(node, N, dN, np.zeros(3, dtype=np.intp))
+    ref, got = _both(lambda: tail.touched_nodes(12))
+    assert np.array_equal(ref, got)
+    assert np.array_equal(np.flatnonzero(got), [0, 8, 9, 11])
 
 
 def test_the_backend_switch_validates_and_restores(monkeypatch):

@@ -90,6 +90,11 @@ class Interactions:
         stiffness ~1e-30 of its neighbours' and leave the system singular in practice.
         A node dropped this way keeps Δu = 0, an error of at most that fraction.
         """
+        nb = kernels.compiled()
+        if nb is not None and self.N.size and self.dN.shape[:2] == self.N.shape:
+            return nb.touched_nodes(  # type: ignore[no-any-return]
+                self.node, self.N, self.dN, n_nodes, TOUCH
+            )
         a = np.abs(self.N)
         # the two gradient components compared directly: a max() over the length-2 axis
         # is numpy's slow short-axis reduction (~0.3 s at 10⁶ points)

@@ -312,16 +312,6 @@ class _Pardiso:
         """Forward and back substitution (phase 33) with the current factor."""
         return self._call(33, b)
 
-    def release_factor(self) -> None:
-        """Free the numerical factor (phase 0), keeping the ordering and symbolic analysis:
-        the next :meth:`factor` on the same pattern needs no new analysis, and a
-        factorisation still holding this handle refactorises before it solves again."""
-        if self.analysed and self.data.size:
-            with contextlib.suppress(PardisoError):
-                self._call(0)
-            self.data = np.zeros(0)
-            self.generation += 1
-
     def release(self) -> None:
         """Free Pardiso's internal memory (phase −1)."""
         if self.analysed:
@@ -688,20 +678,6 @@ class LinearSolver:
         fac._seconds = self._seconds
         self._last = fac
         return fac
-
-    def release_factor(self) -> None:
-        """Let the current factor go, keeping what a matrix of the same pattern reuses
-        (Pardiso's ordering and symbolic analysis, CHOLMOD's analysis, the reduction maps).
-
-        For a matrix that will not be solved with again: a knon step's stiffness, a
-        converged Newton increment's tangent.  Pardiso's numerical factor is the largest
-        array of a large run (~0.6 GB at 10⁶ points, twice the stiffness matrix); freed
-        before the points are updated, it is not held at the run's peak.  A
-        :class:`Factorization` still referenced elsewhere refactorises on its next solve.
-        """
-        self._last = None
-        if self._pardiso is not None:
-            self._pardiso.release_factor()
 
     def counters(self) -> dict[str, float]:
         """A copy of :attr:`stats` with the substitution time brought up to date."""

@@ -245,6 +245,7 @@ def steps(
             res.stage, res.time = k, state.time
             res.linear = {key: v - before[key] for key, v in method.linear.counters().items()}
             yield res, state
+            del res  # not held while the next step runs (its increments: ~60 MB at 10⁶)
         state = finish_stage(state)
 
 
@@ -384,8 +385,6 @@ def newton_increment(
     kind = FiniteIncrementSystem if method.settings.strain == "finite" else IncrementSystem
     system = kind(grid, kin, method, points, inter, strain, f_ext, fixed_K, average, dt)
     eq = solve_increment(system, con, f"step {n}, load factor {lam:.6g}")
-    if fixed_K is None:  # the next increment assembles its own tangent
-        method.linear.release_factor()
     clock.lap("newton")
     for k, v in eq.timings.items():  # where the Newton time went
         clock.laps[f"newton_{k}"] = v
@@ -572,8 +571,6 @@ def paper_step(
     con, A, rhs = reduced_system(K, f, dofs, values, active_nodes, C, g, method.linear)
     del K  # knon: the full matrix goes before the factorisation (~70 MB at 10⁶ points)
     sol = solve_reduced(con, A, rhs, method.linear, grid.nodes)
-    if method.stiffness.reassembled:  # not solved with again: not held at the update
-        method.linear.release_factor()
     clock.lap("solve")
     ctx = RecoveryContext(grid, kin, inter, points.position, points.volume, loc, sol.known, sol.du)
     dstrain = method.recovery.strain(ctx)
