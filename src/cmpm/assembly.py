@@ -35,6 +35,17 @@ def _index_dtype(nnz: int) -> type[np.signedinteger]:  # type: ignore[type-arg]
     return np.int32 if nnz < 2**31 - 1 else np.int64
 
 
+def csr_on_pattern(data: FloatArray, indices: IntArray, indptr: IntArray, n: int) -> sp.csr_matrix:
+    """The (n, n) CSR matrix of ``data`` on a kept pattern whose indices are sorted within
+    each row and free of duplicates (the cell, window and reduced patterns are built so):
+    flagged as such, so scipy and the solvers do not scan its indices again (~10 ms a
+    scan at 10⁶ points, several per step)."""
+    A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
+    A.has_sorted_indices = True
+    A.has_canonical_format = True
+    return A
+
+
 @dataclass(frozen=True)
 class CellPattern:
     """The CSR pattern of all grid cells and where each cell block lands in it.
@@ -205,7 +216,7 @@ def stiffness(
             pat.indices.size, kinematics.axisymmetric,
         )  # fmt: skip
         if ok:  # else a point's nodes span more than the window: the general path
-            return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(n_dofs, n_dofs))
+            return csr_on_pattern(data, pat.indices, pat.indptr, n_dofs)
     return _stiffness_coo(inter, kinematics, position, D, weight, n_dofs)
 
 
@@ -265,7 +276,7 @@ def _stiffness_cells(
             np.ascontiguousarray(weight, dtype=float), pat.slot, pat.indices.size,
             kinematics.axisymmetric,
         )  # fmt: skip
-        return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(pat.n_dofs, pat.n_dofs))
+        return csr_on_pattern(data, pat.indices, pat.indptr, pat.n_dofs)
     order = np.argsort(inter.cell, kind="stable")
     cell_sorted = inter.cell[order]
     starts = np.flatnonzero(np.r_[True, cell_sorted[1:] != cell_sorted[:-1]])
@@ -297,7 +308,7 @@ def assemble_cell_blocks(
     for c in range(4):  # cells of one colour share no DOF: no duplicate in the fancy add
         sel = colour == c
         data[pat.slot[cells[sel]]] += blocks[sel]
-    return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(pat.n_dofs, pat.n_dofs))
+    return csr_on_pattern(data, pat.indices, pat.indptr, pat.n_dofs)
 
 
 def internal_force(

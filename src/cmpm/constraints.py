@@ -241,21 +241,31 @@ class StepConstraints:
         return Kff if self.T is None else (self.T.T @ Kff @ self.T).tocsr()
 
     def reduce_vector(
-        self, r: FloatArray, K: sp.csr_matrix | None = None, first: bool = False
+        self,
+        r: FloatArray,
+        K: sp.csr_matrix | None = None,
+        first: bool = False,
+        symmetric: bool = False,
     ) -> FloatArray:
         """Reduced right-hand side of the residual ``r`` (n_dof,).
 
         ``first``: the inhomogeneous form Tᵀ (r_f − K_fp u_p − K_ff t₀), which needs K.
+        ``symmetric``: K is symmetric, so K u = K[s]ᵀ u[s] over the few DOFs s where u is
+        non-zero (the prescribed ones and the constrained masters): the rows of those
+        DOFs instead of a product with the whole matrix (~20 ms at 10⁶ points).
         """
         rf = r[self.free]
         if first and (np.any(self.fixed_values != 0) or np.any(self.t0 != 0)):
             assert K is not None
-            # K_fp u_p + K_ff t₀ as one product with the full matrix: slicing the rows of
-            # a large K costs several matrix-vector products
             u = np.zeros(self.n_dofs)
             u[self.fixed] = self.fixed_values
             u[self.free] = self.t0
-            rf = rf - (K @ u)[self.free]
+            if symmetric:
+                s = np.flatnonzero(u)
+                Ku = K[s].T @ u[s]
+            else:  # one product with the full matrix: slicing its columns costs more
+                Ku = K @ u
+            rf = rf - Ku[self.free]
         return rf if self.T is None else self.T.T @ rf
 
     def expand(self, v: FloatArray, first: bool = False) -> FloatArray:
@@ -344,12 +354,14 @@ def reduced_system(
     C: sp.csr_matrix | None,
     g: FloatArray | None,
     solver: LinearSolver,
+    symmetric: bool = False,
 ) -> tuple[StepConstraints, sp.csr_matrix, FloatArray]:
     """The first half of :func:`solve_constrained`: the step's constraints, the reduced
-    matrix Tᵀ K_ff T and right-hand side (with the prescribed values).  Nothing after
-    needs K, so a caller that drops it frees the full matrix before the factorisation."""
+    matrix Tᵀ K_ff T and right-hand side (with the prescribed values; ``symmetric``: K is,
+    see :meth:`StepConstraints.reduce_vector`).  Nothing after needs K, so a caller that
+    drops it frees the full matrix before the factorisation."""
     con = StepConstraints(K.shape[0], fixed_dofs, fixed_values, active_nodes, C, g)
-    return con, solver.reduce(K, con), con.reduce_vector(f, K, first=True)
+    return con, solver.reduce(K, con), con.reduce_vector(f, K, first=True, symmetric=symmetric)
 
 
 def solve_reduced(

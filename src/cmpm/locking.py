@@ -202,7 +202,7 @@ def bbar_stiffness(
     straight into the grid's cell pattern instead.
     """
     from . import kernels
-    from .assembly import cell_pattern, petrov_galerkin_stiffness, stiffness
+    from .assembly import cell_pattern, csr_on_pattern, petrov_galerkin_stiffness, stiffness
 
     nb = kernels.compiled()
     if nb is not None and grid is not None and trial is test and test.cell_nodes:
@@ -214,7 +214,7 @@ def bbar_stiffness(
             np.ascontiguousarray(volume, dtype=float), pat.slot, pat.indices.size,
             kin.axisymmetric,
         )  # fmt: skip
-        return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(pat.n_dofs, pat.n_dofs))
+        return csr_on_pattern(data, pat.indices, pat.indptr, pat.n_dofs)
     D_point = deviatoric_projection(D)
     if trial is not test:
         K = petrov_galerkin_stiffness(test, trial, kin, x, D_point, volume, n_dofs)

@@ -199,3 +199,31 @@ def test_dependent_consistent_marker_rows_are_dropped_and_still_hold(rng):
     with pytest.raises(SolverError, match="contradict"):
         StepConstraints(g.n_dofs, fixed, np.zeros(fixed.size), nodes, C,
                         np.array([0.01, 0.02, 0.01]))  # fmt: skip
+
+
+@pytest.mark.parametrize("element", ["q4", "q8"])
+def test_the_symmetric_right_hand_side_equals_the_full_product(element, rng):
+    """K_fp u_p + K_ff t₀ through the rows of the non-zero DOFs of a symmetric K equals
+    the product with the whole matrix (prescribed values and constrained masters)."""
+    from cmpm.constraints import StepConstraints
+
+    g, K, nodes = _system(element)
+    fixed = np.concatenate([2 * g.nodes_on("bottom"), 2 * g.nodes_on("top") + 1])
+    values = rng.normal(size=fixed.size) * 1e-3
+    xm = np.array([[0.7, 1.3], [2.2, 0.4]])
+    loc = g.locate(xm)
+    inter = get_basis("standard").interactions(g, xm, loc.cell, loc.local)
+    k = inter.node.shape[1]
+    C = sp.csr_matrix(
+        (inter.N.ravel(), (np.repeat(np.arange(2), k), (2 * inter.node).ravel())),
+        shape=(2, g.n_dofs),
+    )
+    f = rng.normal(size=g.n_dofs)
+    for con in (
+        StepConstraints(g.n_dofs, fixed, values, nodes),
+        StepConstraints(g.n_dofs, fixed, values, nodes, C, np.array([0.01, -0.02])),
+    ):
+        assert con.inhomogeneous
+        full = con.reduce_vector(f, K, first=True)
+        rows = con.reduce_vector(f, K, first=True, symmetric=True)
+        assert np.allclose(rows, full, rtol=1e-13, atol=1e-13 * np.abs(full).max())

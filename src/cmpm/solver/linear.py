@@ -35,6 +35,7 @@ import scipy.sparse.linalg as spla
 
 from .. import kernels
 from .._types import BoolArray, FloatArray, IntArray
+from ..assembly import csr_on_pattern
 from ..errors import CmpmInputError, SolverError, did_you_mean
 
 log = logging.getLogger(__name__)
@@ -276,8 +277,8 @@ class _Pardiso:
         return (
             self.analysed
             and mtype == self.mtype
-            and np.array_equal(indptr, self.indptr)
-            and np.array_equal(indices, self.indices)
+            and _same_array(indptr, self.indptr)
+            and _same_array(indices, self.indices)
         )
 
     def analyse(self, mtype: int, indptr: IntArray, indices: IntArray, data: FloatArray) -> None:
@@ -446,18 +447,18 @@ class _ProductPlan:
         self.b_dst = np.searchsorted(keys, b_key)
         self.dense = self.a_dst.size == keys.size  # every entry has a plain part: a gather
         it = np.int32 if keys.size < 2**31 - 1 else np.int64
-        self.indices = out_cols.astype(it)
-        self.indptr = np.zeros(nk + 1, dtype=it)
+        self.indices: IntArray = out_cols.astype(it)
+        self.indptr: IntArray = np.zeros(nk + 1, dtype=it)
         np.cumsum(np.bincount(out_rows, minlength=nk), out=self.indptr[1:])
 
     def applies(self, K: sp.csr_matrix, key: bytes, T: sp.csr_matrix) -> bool:
         """Whether this plan is the one for K's pattern, this free set and this T."""
         return (
             self.key == key
-            and (self.indptr_ref is K.indptr or np.array_equal(self.indptr_ref, K.indptr))
-            and (self.indices_ref is K.indices or np.array_equal(self.indices_ref, K.indices))
+            and _same_array(self.indptr_ref, K.indptr)
+            and _same_array(self.indices_ref, K.indices)
             and all(
-                np.array_equal(a, b)
+                _same_array(a, b)
                 for a, b in zip(self.T, (T.indptr, T.indices, T.data), strict=True)
             )
         )
@@ -470,7 +471,7 @@ class _ProductPlan:
             data = np.zeros(self.indices.size)
             data[self.a_dst] = K.data[self.a_src]
         np.add.at(data, self.b_dst, self.b_weight * K.data[self.b_src])
-        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+        return csr_on_pattern(data, self.indices, self.indptr, self.n)
 
 
 def _same_matrix(A: sp.csr_matrix, B: sp.csr_matrix) -> bool:
@@ -478,18 +479,33 @@ def _same_matrix(A: sp.csr_matrix, B: sp.csr_matrix) -> bool:
     return A is B or (
         A.shape == B.shape
         and A.nnz == B.nnz
-        and np.array_equal(A.indptr, B.indptr)
-        and np.array_equal(A.indices, B.indices)
-        and np.array_equal(A.data, B.data)
+        and _same_array(A.indptr, B.indptr)
+        and _same_array(A.indices, B.indices)
+        and _same_array(A.data, B.data)
     )
 
 
 def _same_pattern(A: sp.csr_matrix, pattern: tuple[IntArray, IntArray] | None) -> bool:
     return (
         pattern is not None
-        and np.array_equal(A.indptr, pattern[0])
-        and np.array_equal(A.indices, pattern[1])
+        and _same_array(A.indptr, pattern[0])
+        and _same_array(A.indices, pattern[1])
     )
+
+
+def _same_array(a: np.ndarray, b: np.ndarray) -> bool:
+    """``np.array_equal`` that answers at once for one array (a kept pattern hands the
+    same index arrays to every matrix on it) and, for arrays that differ, mostly from a
+    sample of ~4000 entries: a knon step's new values differ nearly everywhere, and a
+    full comparison of 10⁷ entries costs ~10 ms each time."""
+    if a is b:
+        return True
+    if a.shape != b.shape:
+        return False
+    stride = max(1, a.size // 4096)
+    if not np.array_equal(a.ravel()[::stride], b.ravel()[::stride]):
+        return False
+    return bool(np.array_equal(a, b))
 
 
 _MODULE = {"superlu": "scipy", "cholmod": "sksparse", "pardiso": "pypardiso", "pyamg": "pyamg"}
@@ -594,7 +610,7 @@ class LinearSolver:
         ):
             return self._reduced[2]()  # type: ignore[no-any-return]
         sel, indptr, indices = self._gather_map(K, free, key)
-        Kff = sp.csr_matrix((K.data[sel], indices, indptr), shape=(free.size,) * 2)
+        Kff = csr_on_pattern(K.data[sel], indices, indptr, free.size)
         self._reduced = (weakref.ref(K), key, weakref.ref(Kff))
         return Kff
 
@@ -606,8 +622,8 @@ class LinearSolver:
         if not (
             m is not None
             and m[0] == key
-            and (m[1] is K.indptr or np.array_equal(m[1], K.indptr))
-            and (m[2] is K.indices or np.array_equal(m[2], K.indices))
+            and _same_array(m[1], K.indptr)
+            and _same_array(m[2], K.indices)
         ):
             sel, ptr, idx = _reduction_map(K, free)
             it = np.int32 if sel.size < 2**31 - 1 else np.int64

@@ -568,7 +568,8 @@ def paper_step(
     dofs, values = prescribed(stage, s)
     C, g, rows = surface_constraints(grid, setup.surfaces, active_cells, s)
     clock.lap("loads")
-    con, A, rhs = reduced_system(K, f, dofs, values, active_nodes, C, g, method.linear)
+    # the elastic stiffness Σ Bᵀ D B V is symmetric
+    con, A, rhs = reduced_system(K, f, dofs, values, active_nodes, C, g, method.linear, True)
     del K  # knon: the full matrix goes before the factorisation (~70 MB at 10⁶ points)
     sol = solve_reduced(con, A, rhs, method.linear, grid.nodes)
     clock.lap("solve")
