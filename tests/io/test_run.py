@@ -211,8 +211,10 @@ def test_checkpoint_round_trips_every_point_field(tmp_path):
     save_checkpoint(tmp_path / "c.npz", st)
     back = load_checkpoint(tmp_path / "c.npz")
     assert back.step == 3 and np.array_equal(back.surface_markers[0], np.ones((2, 2)))
-    for name in ("position", "volume", "stress", "strain", "material", "mass", "domain", "corners"):
+    for name in ("position", "volume", "stress", "strain", "material", "mass", "domain"):
         assert np.array_equal(getattr(back.points, name), getattr(pts, name)), name
+    # corners not stored (derived from the domains) are written as the derived ones
+    assert np.array_equal(back.points.corner_positions(), pts.corner_positions())
     assert np.array_equal(back.points.state["kappa"], pts.state["kappa"])
 
 

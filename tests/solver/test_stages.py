@@ -111,3 +111,32 @@ def test_stage_input_is_validated():
         Stage(0)  # only a K0 stage may have no steps
     with pytest.raises(CmpmInputError, match="K0"):
         GeostaticStress(1.0, -0.5)
+
+
+def test_a_cpdi2_stage_after_a_standard_one_moves_the_points_once():
+    """Entering CPDI2 from a stage on another basis, whose corners are derived: the first
+    CPDI2 step moves the corners of the step's start, as a run restarted there with the
+    corners stored does (before the fix the switch step moved the points twice, 0.04 m
+    off for a 0.05 m push)."""
+    from cmpm.points import domain_corners
+
+    kin = get_kinematics("plane_strain")
+    grid = StructuredGrid.rectangle(0.0, 2.0, 0.0, 2.0, 4, 4, "q4")
+    pts = MaterialPoints.fill(grid, kin)
+    bcs = [
+        PrescribedDisplacement(grid.nodes_on("bottom"), 0),
+        PrescribedDisplacement(grid.nodes_on("bottom"), 1),
+        PrescribedDisplacement(grid.nodes_on("top"), 1, -0.05),
+    ]
+    mat = LinearElastic(1e3, 0.3)
+    paper = Settings("knon", solution="paper")
+    cpdi2 = Settings("knon", basis="cpdi2", solution="paper")
+    later = Stage(2, displacements=bcs, settings=cpdi2)
+    res = run(Problem(grid, pts, kin, mat, bcs, n_steps=2, stages=[later]), paper)
+    p = run(Problem(grid, pts, kin, mat, bcs, n_steps=2), paper).points
+    restart = MaterialPoints(
+        p.position, p.volume, stress=p.stress, strain=p.strain, domain=p.domain,
+        corners=domain_corners(p.position, p.domain),
+    )  # fmt: skip
+    ref = run(Problem(grid, restart, kin, mat, bcs, n_steps=2), cpdi2)
+    assert np.abs(res.points.position - ref.points.position).max() < 1e-12

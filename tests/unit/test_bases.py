@@ -304,3 +304,25 @@ def test_contiguous_gimp_domains_follow_the_stretch_and_ugimp_domains_do_not():
     assert np.allclose(cp[:, 0, 0], 0.3 * 1.01) and np.allclose(cp[:, 1, 1], 0.2 * 0.98)
     assert np.array_equal(get_basis("gimp").update_domain(dom, grad), dom)
     assert get_basis("cpgimp").name == "cpgimp"
+
+
+def test_cpdi2_moves_the_corners_of_the_step_start_when_none_are_stored(rng):
+    """Points whose corners are derived (built without them, or after a stage on another
+    basis) enter a CPDI2 step with the corners x_p ± r1 ± r2 of the step's *start*: the
+    updated points (already moved, domains deformed) are not moved a second time."""
+    from cmpm.basis import CPDI2
+    from cmpm.points import domain_corners
+
+    g = _grid()
+    x, _ = _quads(rng, n=20)
+    dom = np.zeros((len(x), 2, 2))
+    dom[:, 0, 0], dom[:, 1, 1] = 0.05, 0.04
+    start = MaterialPoints(x, np.ones(len(x)), domain=dom)
+    assert start.corners.shape == (0, 4, 2)  # not given: derived when asked
+    G = np.array([[1e-2, 3e-3], [-2e-3, 5e-3]])
+    du = g.nodes @ G.T
+    moved = start.evolve(position=x + x @ G.T, domain=dom + dom @ G.T)
+    new = CPDI2().advect(g, moved, du, start)
+    cor = domain_corners(x, dom)
+    assert np.allclose(new.corners, cor + cor @ G.T, atol=1e-14)
+    assert np.allclose(new.position, x + x @ G.T, atol=1e-14)

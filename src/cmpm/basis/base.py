@@ -154,9 +154,14 @@ class Basis(Protocol):
         ...
 
     def advect(
-        self, grid: StructuredGrid, points: MaterialPoints, du: FloatArray
+        self,
+        grid: StructuredGrid,
+        points: MaterialPoints,
+        du: FloatArray,
+        start: MaterialPoints | None = None,
     ) -> MaterialPoints:
-        """Final say on the updated points (CPDI2 moves its corners and re-centres)."""
+        """Final say on the updated ``points`` (CPDI2 moves the corners of ``start``, the
+        points at the start of the step, default ``points``, and re-centres)."""
         ...
 
 
@@ -177,7 +182,11 @@ class DomainMixin:
         return points.domain
 
     def advect(
-        self, grid: StructuredGrid, points: MaterialPoints, du: FloatArray
+        self,
+        grid: StructuredGrid,
+        points: MaterialPoints,
+        du: FloatArray,
+        start: MaterialPoints | None = None,
     ) -> MaterialPoints:
         """The points with their corners left to be derived from the domain, x_p ± r1 ± r2
         (:meth:`~cmpm.points.MaterialPoints.corner_positions`; 64 MB a step at 10⁶ points

@@ -186,13 +186,19 @@ class CPDI2(DomainMixin):
         return deform(domain, grad)
 
     def advect(
-        self, grid: StructuredGrid, points: MaterialPoints, du: FloatArray
+        self,
+        grid: StructuredGrid,
+        points: MaterialPoints,
+        du: FloatArray,
+        start: MaterialPoints | None = None,
     ) -> "MaterialPoints":  # noqa: UP037
-        """Corners move with the FE interpolation of Δu; x_p becomes their centroid."""
+        """The corners of ``start`` (the points at the start of the step; their stored
+        corners, or x_p ± r1 ± r2 where none are stored: the first CPDI2 step of a run or
+        stage) move with the FE interpolation of Δu; x_p becomes their centroid."""
         from dataclasses import replace
 
-        start = points.corner_positions()
-        nodes, Nc = _corner_functions(grid, start)
-        corners = start + np.einsum("pcn,pcnk->pck", Nc, du[nodes])
+        before = (points if start is None else start).corner_positions()
+        nodes, Nc = _corner_functions(grid, before)
+        corners = before + np.einsum("pcn,pcnk->pck", Nc, du[nodes])
         wf, _, _ = quad_weights(corners)
         return replace(points, corners=corners, position=np.einsum("pc,pck->pk", wf, corners))

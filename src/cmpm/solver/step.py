@@ -184,7 +184,7 @@ def new_points(
         state=state,
         domain=method.basis.update_domain(points.domain, grad),
     )
-    return method.basis.advect(grid, new, du)  # CPDI2: corners move, x_p is their centroid
+    return method.basis.advect(grid, new, du, points)  # CPDI2: corners move, x_p re-centred
 
 
 def move_markers(
