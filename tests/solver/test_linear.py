@@ -329,8 +329,13 @@ def test_the_product_plan_handles_any_numbering_of_t_and_its_exact_zeros():
     T = sp.csr_matrix((vals, (rows, cols)), shape=(nf, nk))
     T.sort_indices()
     Kff = K[free][:, free]
-    plan = _ProductPlan(K, free.tobytes(), T, _reduction_map(K, free))
-    R = plan.apply(K)
-    ref = (T.T @ Kff @ T).tocsr()
-    assert R.has_sorted_indices
-    assert abs(R - ref).max() <= 1e-13 * abs(ref).max()
+    tied = T.tolil()
+    tied[1, :] = 0.0
+    tied[1, T.indices[T.indptr[0]]] = 1.0  # two unit rows on one column: DOFs tied equal
+    for A in (T, sp.csr_matrix(tied)):
+        A.sort_indices()
+        plan = _ProductPlan(K, free.tobytes(), A, _reduction_map(K, free))
+        R = plan.apply(K)
+        ref = (A.T @ Kff @ A).tocsr()
+        assert R.has_sorted_indices
+        assert abs(R - ref).max() <= 1e-13 * abs(ref).max()

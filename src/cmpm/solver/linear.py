@@ -440,10 +440,13 @@ class _ProductPlan:
                 np.arange(a_key.size)
                 + np.cumsum(np.bincount(ins, minlength=a_key.size + 1))[: a_key.size]
             )
-        else:  # another numbering of T: the general way
-            keys = np.unique(np.concatenate([a_key, b_key]))
+        else:  # another numbering of T (perhaps two rows on one column): all scatter-added
+            b_key = np.concatenate([a_key, b_key])
+            self.b_weight = np.concatenate([np.ones(a_key.size), self.b_weight])
+            self.b_src = np.concatenate([self.a_src, self.b_src])
+            self.a_src = self.a_dst = np.zeros(0, dtype=np.int64)
+            keys = np.unique(b_key)
             out_rows, out_cols = keys // nk, keys % nk
-            self.a_dst = np.searchsorted(keys, a_key)
         self.b_dst = np.searchsorted(keys, b_key)
         self.dense = self.a_dst.size == keys.size  # every entry has a plain part: a gather
         it = np.int32 if keys.size < 2**31 - 1 else np.int64
