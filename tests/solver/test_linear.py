@@ -339,3 +339,24 @@ def test_the_product_plan_handles_any_numbering_of_t_and_its_exact_zeros():
         ref = (A.T @ Kff @ A).tocsr()
         assert R.has_sorted_indices
         assert abs(R - ref).max() <= 1e-13 * abs(ref).max()
+
+
+def test_the_upper_triangle_knows_a_missing_diagonal():
+    """Pardiso's symmetric storage needs every diagonal entry: a symmetric matrix that
+    does not store one (a saddle-point block) is solved through the general type."""
+    from cmpm.solver.linear import _has_diagonal, _upper
+
+    K, f = _stiffness()
+    assert _has_diagonal(*_upper(K)[:2])
+    n = K.shape[0]
+    # [[K, e], [eᵀ, 0]]: symmetric, indefinite, no stored (n, n) entry
+    e = sp.csr_matrix((np.ones(1), ([0], [0])), shape=(n, 1))
+    A = sp.bmat([[K, e], [e.T, None]], format="csr")
+    A.sort_indices()
+    assert not _has_diagonal(*_upper(A)[:2])
+    empty_row = sp.csr_matrix((np.ones(2), ([0, 0], [0, 1])), shape=(2, 2))
+    assert not _has_diagonal(*_upper(empty_row)[:2])
+    g = np.append(f, 0.0)
+    for name in DIRECT:
+        u, _ = LinearSolver(name).factorize(A).solve(g)
+        assert _relerr(u, np.linalg.solve(A.toarray(), g)) < 1e-10, name

@@ -336,10 +336,17 @@ def _upper(A: sp.csr_matrix) -> tuple[IntArray, IntArray, BoolArray]:
     return indptr, A.indices[mask].astype(np.int32), mask
 
 
-def _has_diagonal(A: sp.csr_matrix) -> bool:
-    """Whether every row stores its diagonal entry (Pardiso's symmetric storage needs it)."""
-    rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
-    return bool(np.count_nonzero(A.indices == rows) == A.shape[0])
+def _has_diagonal(indptr: IntArray, indices: IntArray) -> bool:
+    """Whether every row of an upper triangle (sorted indices, :func:`_upper`) stores its
+    diagonal entry, which Pardiso's symmetric storage needs: the first entry of row i is
+    then column i."""
+    n = indptr.size - 1
+    if n == 0:
+        return True
+    starts = indptr[:-1]
+    if np.any(indptr[1:] == starts):  # an empty row has no diagonal
+        return False
+    return bool(np.array_equal(indices[starts], np.arange(n)))
 
 
 def _selection(T: sp.csr_matrix) -> IntArray | None:
@@ -711,7 +718,8 @@ class LinearSolver:
         spd = symmetric and h.mtype != PARDISO_SYM  # an indefinite pattern stays indefinite
         if symmetric and not _same_pattern(A, self._upper_key):
             self._upper_key = (A.indptr, A.indices)
-            self._upper = _upper(A) if _has_diagonal(A) else None
+            up = _upper(A)
+            self._upper = up if _has_diagonal(up[0], up[1]) else None
         # this matrix's upper triangle, kept by the closure; None: stored whole, general
         # type (non-symmetric, or a missing diagonal entry that symmetric storage needs)
         upper = self._upper if symmetric else None
