@@ -432,23 +432,31 @@ def cell_functions(
 
 
 @njit(cache=True)
-def reduction_map(
-    indptr: IntArray, indices: IntArray, new: IntArray, n_free: int
-) -> tuple[IntArray, IntArray, IntArray]:
-    """(data selection, indptr, indices) of K[free][:, free] for a CSR pattern with sorted
-    indices; ``new[i]`` is DOF i's reduced index or −1: ``solver.linear._reduction_map``."""
-    n = indptr.size - 1
+def reduction_count(indptr: IntArray, indices: IntArray, new: IntArray) -> int:
+    """The number of entries of K[free][:, free] for a CSR pattern; ``new[i]`` is DOF i's
+    reduced index or −1 (the first pass of ``solver.linear._reduction_map``)."""
     total = 0
-    for i in range(n):
+    for i in range(indptr.size - 1):
         if new[i] >= 0:
             for e in range(indptr[i], indptr[i + 1]):
                 if new[indices[e]] >= 0:
                     total += 1
-    sel = np.empty(total, dtype=np.int64)
-    out_ptr = np.zeros(n_free + 1, dtype=np.int64)
-    out_idx = np.empty(total, dtype=np.int64)
+    return total
+
+
+@njit(cache=True)
+def reduction_fill(
+    indptr: IntArray,
+    indices: IntArray,
+    new: IntArray,
+    sel: IntArray,
+    out_ptr: IntArray,
+    out_idx: IntArray,
+) -> None:
+    """(data selection, indptr, indices) of K[free][:, free] into arrays sized by
+    :func:`reduction_count` (32-bit while the entries fit: no conversion afterwards)."""
     q = 0
-    for i in range(n):
+    for i in range(indptr.size - 1):
         r = new[i]
         if r < 0:
             continue
@@ -459,7 +467,6 @@ def reduction_map(
                 out_idx[q] = c
                 q += 1
         out_ptr[r + 1] = q
-    return sel, out_ptr, out_idx
 
 
 @njit(cache=True)

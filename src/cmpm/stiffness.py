@@ -127,15 +127,15 @@ class KConst:
         basis: Basis,
     ) -> None:
         """Assemble K_e = Σ_g Bᵀ D B w_g det J_g [r_g] over the cells holding points at t = 0."""
-        filled = np.unique(grid.locate(points.position).cell)
+        cells = np.zeros(grid.n_cells, dtype=bool)
+        cells[grid.locate(points.position).cell] = True  # a mask, not np.unique's sort/hash
+        filled = np.flatnonzero(cells)
         inter, pos, weight = gauss_interactions(grid, filled, kinematics, self.n_gauss)
         D = cell_elastic_tangents(grid, filled, points, materials)
         if D.ndim == 3:
             D = np.repeat(D, self.n_gauss**2, axis=0)
         self._K = assemble_stiffness(inter, kinematics, pos, D, weight, grid.n_dofs, grid)
         self._nodes = inter.touched_nodes(grid.n_nodes)
-        cells = np.zeros(grid.n_cells, dtype=bool)
-        cells[filled] = True
         self._cells = cells
 
     def matrix(

@@ -371,7 +371,12 @@ def _reduction_map(K: sp.csr_matrix, free: IntArray) -> tuple[IntArray, IntArray
     new[free] = np.arange(free.size)
     nb = kernels.compiled()
     if nb is not None:
-        return nb.reduction_map(K.indptr, K.indices, new, free.size)  # type: ignore[no-any-return]
+        total = nb.reduction_count(K.indptr, K.indices, new)
+        it = np.int32 if total < 2**31 - 1 else np.int64
+        sel, ptr = np.empty(total, dtype=it), np.zeros(free.size + 1, dtype=it)
+        idx = np.empty(total, dtype=it)
+        nb.reduction_fill(K.indptr, K.indices, new, sel, ptr, idx)
+        return sel, ptr, idx
     rows = np.repeat(np.arange(n), np.diff(K.indptr))
     r, c = new[rows], new[K.indices]
     sel = np.flatnonzero((r >= 0) & (c >= 0))
@@ -641,9 +646,9 @@ class LinearSolver:
                 key,
                 K.indptr,
                 K.indices,
-                sel.astype(it),
-                ptr.astype(it),
-                idx.astype(it),
+                sel.astype(it, copy=False),
+                ptr.astype(it, copy=False),
+                idx.astype(it, copy=False),
             )
         return m[3], m[4], m[5]  # int32 indices: scipy keeps them as given
 
