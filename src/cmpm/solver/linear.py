@@ -373,8 +373,9 @@ def _reduction_map(K: sp.csr_matrix, free: IntArray) -> tuple[IntArray, IntArray
     if nb is not None:
         total = nb.reduction_count(K.indptr, K.indices, new)
         it = np.int32 if total < 2**31 - 1 else np.int64
-        sel, ptr = np.empty(total, dtype=it), np.zeros(free.size + 1, dtype=it)
-        idx = np.empty(total, dtype=it)
+        sel: IntArray = np.empty(total, dtype=it)
+        ptr: IntArray = np.zeros(free.size + 1, dtype=it)
+        idx: IntArray = np.empty(total, dtype=it)
         nb.reduction_fill(K.indptr, K.indices, new, sel, ptr, idx)
         return sel, ptr, idx
     rows = np.repeat(np.arange(n), np.diff(K.indptr))
