@@ -127,19 +127,9 @@ class MaterialPoints:
         return new
 
     def copy(self) -> MaterialPoints:
-        """Deep copy (arrays and state)."""
-        return replace(
-            self,
-            position=self.position.copy(),
-            volume=self.volume.copy(),
-            stress=self.stress.copy(),
-            strain=self.strain.copy(),
-            material=self.material.copy(),
-            state={k: v.copy() for k, v in self.state.items()},
-            mass=self.mass.copy(),
-            domain=self.domain.copy(),
-            corners=self.corners.copy(),
-        )
+        """Deep copy (arrays and state), checked again as the constructor checks; the
+        constructor copies every array itself, so each is copied once."""
+        return replace(self, state={k: v.copy() for k, v in self.state.items()})
 
     @classmethod
     def fill(
