@@ -611,13 +611,12 @@ class LinearSolver:
         if not isinstance(K, sp.csr_matrix) or not K.has_sorted_indices:
             return con.reduce_matrix(K)  # type: ignore[no-any-return]
         free = con.free
-        key = free.tobytes()
         if con.T is not None:
             kept = _selection(con.T)
             if kept is None:  # constraints that couple DOFs: by the plan kept for this T
-                return self._product(K, free, key, con.T)
+                return self._product(K, free, free.tobytes(), con.T)
             free = free[kept]  # each a DOF set alone: Tᵀ K_ff T = K[free'][:, free']
-            key = free.tobytes()
+        key = free.tobytes()
         if (
             self._reduced is not None
             and self._reduced[0]() is K
