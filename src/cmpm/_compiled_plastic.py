@@ -418,6 +418,35 @@ def _load_parameters(prm: FloatArray, rows: FloatArray, p: int) -> None:
     prm[16], prm[17] = np.sin(rows[p, 2]), np.cos(rows[p, 2])
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _elastic(V: FloatArray, kappa: float, model: int, prm: FloatArray, tol_rel: float) -> bool:
+    """Whether the trial V[_TR] is inside the surface, by the test each return opens
+    with (the same values and tolerance), in scalars: an elastic point then skips the
+    sorting and the scratch traffic of the return, ~4x faster.  False for NaN."""
+    a, b, t = V[_TR, 0], V[_TR, 1], V[_TR, 3]
+    mean, half = 0.5 * (a + b), 0.5 * (a - b)
+    radius = np.hypot(half, t)
+    v0, v1, v2 = mean + radius, mean - radius, V[_TR, 2]  # v0 >= v1
+    vmax = max(max(abs(v0), abs(v1)), abs(v2))
+    if model == DRUCKER_PRAGER:
+        c = prm[0]
+        pm = (v0 + v1 + v2) / 3.0
+        q = np.sqrt(0.5 * ((v0 - pm) ** 2 + (v1 - pm) ** 2 + (v2 - pm) ** 2))
+        return q + prm[11] * pm - prm[12] * c <= tol_rel * (max(vmax, c) + 1e-300)
+    if prm[8] == 0.0:  # constant strength: the trigonometry of the entry point
+        c, sp, cp = prm[0], prm[14], prm[15]
+    else:
+        c, phi, _, _, _, _ = _strength(kappa, prm)
+        sp, cp = np.sin(phi), np.cos(phi)
+    hi, lo = max(v0, v2), min(v1, v2)
+    f_main = (1.0 + sp) * hi - (1.0 - sp) * lo - 2.0 * c * cp
+    if prm[10] == 0.0:
+        return f_main <= tol_rel * (max(vmax, c) + 1e-300)
+    ts = prm[9]
+    tol = tol_rel * (max(vmax, max(c, abs(ts))) + 1e-300)
+    return f_main <= tol and hi <= ts + tol
+
+
 #: points per chunk of the parallel loop (scratch arrays are allocated once per chunk)
 CHUNK = 512
 
@@ -466,6 +495,14 @@ def principal_update(
                 for j in range(4):
                     s_ += dstrain[p, j] * De[i, j]
                 V[_TR, i] = s_
+            if _elastic(V, eps_q[p], model, prm, tol_rel):  # most points: the predictor
+                for i in range(4):
+                    out[p, i] = V[_TR, i]
+                    ep[p, i] = eps_p[p, i]
+                    for j in range(4):
+                        D[p, i, j] = De[i, j]
+                eq[p] = eps_q[p]
+                continue
             # in-plane spectral decomposition (``principal.decompose``)
             mean, half = 0.5 * (V[_TR, 0] + V[_TR, 1]), 0.5 * (V[_TR, 0] - V[_TR, 1])
             radius = np.hypot(half, V[_TR, 3])

@@ -372,6 +372,47 @@ def test_principal_return_kernel_equals_the_numpy_return(name):
 
 
 @needs_numba
+@pytest.mark.parametrize("name", list(_principal_models()))
+def test_principal_kernel_tells_elastic_from_plastic_at_the_surface_as_numpy(name):
+    """Trial stresses a tenth of the return tolerance inside and outside the numpy
+    reference's elastic limit (found by bisection along rays from a hydrostatic state,
+    softening strains included): the compiled kernel's early elastic test gives the same
+    answer at every point, and exactly the predictor and the elastic D inside."""
+    mat = _principal_models()[name]
+    rng = np.random.default_rng(5)
+    n = 400
+    start = np.array([-10.0, -10.0, -10.0, 0.0])
+    ray = rng.normal(size=(n, 4)) * 20
+    state = {"eps_p": rng.normal(size=(n, 4)) * 1e-3, "eps_q": rng.uniform(0, 3e-2, n)}
+    De = mat.elastic_tangent()
+
+    def update(lam, backend):
+        with kernels.use(backend):
+            out = mat.update(start + lam[:, None] * ray, np.zeros((lam.size, 4)), state)
+        return np.any(out[2] != De, axis=(1, 2)), out
+
+    exits = update(np.full(n, 50.0), "numpy")[0]  # rays that leave the surface
+    ray, state = ray[exits], {k: v[exits] for k, v in state.items()}
+    n = int(exits.sum())
+    assert n > 200
+    lo, hi = np.zeros(n), np.full(n, 50.0)
+    for _ in range(200):  # to adjacent doubles
+        mid = 0.5 * (lo + hi)
+        out = update(mid, "numpy")[0]
+        hi, lo = np.where(out, mid, hi), np.where(out, lo, mid)
+    for lam, expect in ((lo * (1 - 1e-13), False), (hi * (1 + 1e-13), True)):
+        ref_plastic, ref = update(lam, "numpy")
+        got_plastic, got = update(lam, "numba")
+        assert np.all(ref_plastic == expect)
+        assert np.array_equal(got_plastic, ref_plastic)
+    ref, got = update(lo * (1 - 1e-13), "numpy")[1], update(lo * (1 - 1e-13), "numba")[1]
+    for a, b in zip(
+        (ref[0], *ref[1].values(), ref[2]), (got[0], *got[1].values(), got[2]), strict=True
+    ):
+        assert np.array_equal(a, b)
+
+
+@needs_numba
 @pytest.mark.parametrize("renormalise", [True, False])
 def test_gimp_functions_kernel_equals_the_numpy_reference(renormalise):
     from cmpm.basis.gimp import GIMP
