@@ -246,6 +246,34 @@ def _plane_return(
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _main_plane(
+    W: FloatArray, V: FloatArray, kappa_n: float, Dp: FloatArray, f: float, sp: float,
+    ss: float,
+) -> float:  # fmt: skip
+    """The return of V[_RANK] to the main plane at constant strength (what the Newton of
+    :func:`_plane_return` converges to in one step): Δγ = f / (a·Dp·n),
+    σ = σ^tr − Δγ Dp n, ∂σ/∂σ^tr = I − (Dp n) aᵀ / (a·Dp·n) and
+    κ = κ_n + √(⅔)|dev Δγ n|, with a, n the gradients of the yield and potential planes
+    (angles of sine ``sp``, ``ss``).  Fills V[_SR], V[_DR], V[_DGAM], W[_JR]; returns κ."""
+    a0, a2 = 1.0 + sp, -(1.0 - sp)
+    n0, n2 = 1.0 + ss, -(1.0 - ss)
+    for i in range(3):  # Dp n (symmetric Dp)
+        V[_UNIT, i] = Dp[i, 0] * n0 + Dp[i, 2] * n2
+    h = a0 * V[_UNIT, 0] + a2 * V[_UNIT, 2]
+    dg = f / h
+    V[_DGAM, 0] = dg
+    for i in range(3):
+        V[_SR, i] = V[_RANK, i] - dg * V[_UNIT, i]
+        W[_JR, i, 0] = (1.0 if i == 0 else 0.0) - V[_UNIT, i] * a0 / h
+        W[_JR, i, 1] = 1.0 if i == 1 else 0.0
+        W[_JR, i, 2] = (1.0 if i == 2 else 0.0) - V[_UNIT, i] * a2 / h
+    V[_DR, 0], V[_DR, 1], V[_DR, 2] = dg * n0, 0.0, dg * n2
+    mean = (V[_DR, 0] + V[_DR, 2]) / 3.0
+    norm = np.sqrt((V[_DR, 0] - mean) ** 2 + mean**2 + (V[_DR, 2] - mean) ** 2)
+    return kappa_n + _SQ23 * norm
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _reset(W: FloatArray, V: FloatArray) -> None:
     """σ = σ^tr, J = I, Δε_p = 0 (an elastic point)."""
     for a in range(3):
@@ -277,10 +305,13 @@ def _mc_return(
     if not f_main > tol:
         return kappa_n, False
     planes[0] = 0
-    kappa, ok = _plane_return(W, V, kappa_n, Dp, prm, planes, 1, iterations, tol_rel)
-    if not ok:
-        _nan(V)
-        return kappa, True
+    if prm[8] == 0.0:  # constant strength: the main-plane return is linear, in closed form
+        kappa = _main_plane(W, V, kappa_n, Dp, f_main, sp, prm[16])
+    else:
+        kappa, ok = _plane_return(W, V, kappa_n, Dp, prm, planes, 1, iterations, tol_rel)
+        if not ok:
+            _nan(V)
+            return kappa, True
     if V[_SR, 0] - V[_SR, 1] >= -tol and V[_SR, 1] - V[_SR, 2] >= -tol:
         return kappa, True
     # an edge: the main plane with the plane the first return crossed
