@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from . import kernels
 from ._types import FloatArray, IntArray
 from .basis.base import Interactions
 from .errors import CmpmInputError
@@ -95,6 +96,10 @@ def check_cell_node_sets(
 
 def bbar_strain(strain: FloatArray, avg: CellAverage) -> FloatArray:
     """ε̄ (n, 4): each point's volumetric strain replaced by its cell's average."""
+    nb = kernels.compiled()
+    if nb is not None:
+        return nb.cell_trace_average(np.ascontiguousarray(strain, dtype=float), avg.group,
+                                     avg.weight, avg.n_groups)  # fmt: skip
     vol = strain[:, 0] + strain[:, 1] + strain[:, 2]  # not numpy's slow short-axis sum
     out = strain.copy()
     out[:, :3] += ((avg.mean(vol) - vol) / 3.0)[:, None]
@@ -103,6 +108,10 @@ def bbar_strain(strain: FloatArray, avg: CellAverage) -> FloatArray:
 
 def bbar_stress(stress: FloatArray, avg: CellAverage) -> FloatArray:
     """σ with its mean stress replaced by the cell average: Σ Bᵀ (this) V = Σ B̄ᵀ σ V."""
+    nb = kernels.compiled()
+    if nb is not None:  # the average of tr σ over 3: the same shift
+        return nb.cell_trace_average(np.ascontiguousarray(stress, dtype=float), avg.group,
+                                     avg.weight, avg.n_groups)  # fmt: skip
     p = (stress[:, 0] + stress[:, 1] + stress[:, 2]) / 3.0
     out = stress.copy()
     out[:, :3] += (avg.mean(p) - p)[:, None]
@@ -201,7 +210,6 @@ def bbar_stiffness(
     one cell node set (the standard basis) and B* = B, B̄_p is formed per point and summed
     straight into the grid's cell pattern instead.
     """
-    from . import kernels
     from .assembly import cell_pattern, csr_on_pattern, petrov_galerkin_stiffness, stiffness
 
     nb = kernels.compiled()

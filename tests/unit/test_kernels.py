@@ -118,6 +118,31 @@ def test_the_fused_bbar_stiffness_equals_point_part_plus_cell_blocks(element, ki
 
 
 @needs_numba
+def test_the_bbar_trace_average_kernel_equals_the_numpy_reference():
+    """ε̄ and σ̄ of B-bar: each point's trace replaced by its cell's volume-weighted mean
+    (cells in any order, one point alone in its cell), the shear and the deviatoric part
+    untouched."""
+    from cmpm.locking import CellAverage, bbar_strain, bbar_stress
+
+    rng = np.random.default_rng(3)
+    n = 500
+    cell = rng.integers(0, 40, n)
+    cell[0] = 99  # a cell of one point
+    avg = CellAverage.of(cell, rng.uniform(0.5, 2.0, n))
+    rows = rng.normal(size=(n, 4))
+    for fn in (bbar_strain, bbar_stress):
+        ref, got = _both(lambda: fn(rows, avg))  # noqa: B023
+        assert np.allclose(got, ref, rtol=0, atol=1e-14)
+        tr = got[:, :3].sum(axis=1)
+        assert np.allclose(tr, avg.mean(rows[:, :3].sum(axis=1)), rtol=0, atol=1e-14)
+        assert np.array_equal(got[:, 3], rows[:, 3])
+        dev = got[:, :3] - tr[:, None] / 3
+        assert np.allclose(dev, rows[:, :3] - rows[:, :3].mean(axis=1, keepdims=True),
+                           rtol=0, atol=1e-14)  # fmt: skip
+        assert np.isclose(got[0, :3].sum(), rows[0, :3].sum(), rtol=0, atol=1e-14)
+
+
+@needs_numba
 def test_kernels_take_wide_node_windows():
     """GIMP points carry 16 slots (padded): the point kernels do not assume a cell's nodes."""
     g, kin, pts, x, inter, du, _ = _setup("q4", "plane_strain", basis="gimp")
