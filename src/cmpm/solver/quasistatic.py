@@ -34,6 +34,7 @@ from ..locking import CellAverage, check_cell_node_sets
 from ..points import MaterialPoints
 from ..problem import Problem, Settings, Stage
 from ..recovery.base import RecoveryContext
+from ..threads import vector_blas
 from .finite import FiniteIncrementSystem
 from .newton import IncrementSystem, NotConverged, solve_increment
 from .step import (
@@ -232,13 +233,14 @@ def steps(
             s = float(stage.scale[n - 1])  # type: ignore[index]
             step = state.step + 1
             before = method.linear.counters()
-            if method.settings.solution == "paper":
-                res, state = paper_step(problem, stage, method, state, step, s)
-            else:
-                res, state = newton_step(
-                    problem, stage, method, state, step, s, method.settings.max_cutbacks,
-                    stage.time_step,
-                )  # fmt: skip
+            with vector_blas():  # its spinning threads would take Pardiso's and numba's cores
+                if method.settings.solution == "paper":
+                    res, state = paper_step(problem, stage, method, state, step, s)
+                else:
+                    res, state = newton_step(
+                        problem, stage, method, state, step, s, method.settings.max_cutbacks,
+                        stage.time_step,
+                    )  # fmt: skip
             state = replace(
                 state, step=step, stage_step=n, time=state.time + (stage.time_step or 0.0)
             )
