@@ -149,6 +149,40 @@ def _b_and_db(
             DB[i, c] = s
 
 
+#: row bands of the parallel cell scatters: fixed, so that the order of every sum, and so
+#: the result, does not depend on the number of threads
+BANDS = 8
+
+
+@njit(cache=True)
+def row_bands(cell: IntArray, n_cols: int, n_rows: int, bands: int) -> IntArray:
+    """The band (n_rows,) of each row of cells: ``bands`` runs of consecutive rows holding
+    about equal numbers of points, each at least one row wide, so that two bands of one
+    parity (both even or both odd) are a row apart and share no node of a cell; all rows
+    in band 0 when there are fewer rows than bands."""
+    band = np.zeros(n_rows, dtype=np.int64)
+    if n_rows < bands or bands < 2:
+        return band
+    counts = np.zeros(n_rows + 1, dtype=np.int64)
+    for p in range(cell.size):
+        counts[cell[p] // n_cols + 1] += 1
+    for r in range(n_rows):
+        counts[r + 1] += counts[r]  # points in the rows before row r + 1
+    edge = np.zeros(bands + 1, dtype=np.int64)
+    edge[bands] = n_rows
+    r = 0
+    for b in range(1, bands):  # the first row with b/bands of the points before it
+        while r < n_rows and counts[r] * bands < b * cell.size:
+            r += 1
+        edge[b] = max(r, edge[b - 1] + 1)
+    for b in range(bands - 1, 0, -1):
+        edge[b] = min(edge[b], n_rows - (bands - b))
+    for b in range(bands):
+        for r in range(edge[b], edge[b + 1]):
+            band[r] = b
+    return band
+
+
 @njit(cache=True, inline="always")
 def _flush(data: FloatArray, row: IntArray, acc: FloatArray) -> None:
     """data[row] += acc, and acc back to zero: one cell's summed block scattered."""
@@ -158,46 +192,33 @@ def _flush(data: FloatArray, row: IntArray, acc: FloatArray) -> None:
 
 
 @njit(cache=True)
-def cell_stiffness(
-    cell: IntArray,
-    N: FloatArray,
-    dN: FloatArray,
-    x: FloatArray,
-    D: FloatArray,
-    weight: FloatArray,
-    slot: IntArray,
-    nnz: int,
+def _cell_band(
+    data: FloatArray, b: int, band: IntArray, n_cols: int, cell: IntArray, N: FloatArray,
+    dN: FloatArray, x: FloatArray, D: FloatArray, weight: FloatArray, slot: IntArray,
     axisym: bool,
-) -> FloatArray:
-    """CSR data of K = Σ_p B_pᵀ D_p B_p w_p for points whose k functions are their cell's
-    nodes in cell order; ``slot[c]`` (n_cells, (2k)²) places cell c's block: the cell path
-    of ``assembly.stiffness``.  D is (1, 4, 4) shared or (n, 4, 4) per point.
-
-    B's columns have two or three non-zeros ([∂N/∂x, 0, N/r, ∂N/∂y] and [0, ∂N/∂y, 0,
-    ∂N/∂x]), so D B and Bᵀ(D B) are formed from those alone (240 multiply-adds a Q4
-    point instead of 384), and a run of points in one cell (points are generated cell by
-    cell and mostly stay so) is summed into one block before it is scattered: 2.7x the
-    speed of the dense per-point scatter at 10⁶ points (benchmarks/RESULTS.md)."""
+) -> None:  # fmt: skip
+    """:func:`cell_stiffness` of the points whose cell row is in band ``b``."""
     n, k = N.shape
     m = 2 * k
-    data = np.zeros(nnz)
     acc = np.zeros(m * m)  # the block of the current run of points in one cell
     DB = np.empty((m, 4))  # row c: D times column c of B, times w
     shared = D.shape[0] == 1
     current = -1
     for p in range(n):
+        if band[cell[p] // n_cols] != b:
+            continue
         if cell[p] != current:
             if current >= 0:
                 _flush(data, slot[current], acc)
             current = cell[p]
         q = 0 if shared else p
         w = weight[p]
-        for b in range(k):
-            gx, gy = dN[p, b, 0], dN[p, b, 1]
-            hb = N[p, b] / x[p, 0] if axisym else 0.0
+        for c in range(k):
+            gx, gy = dN[p, c, 0], dN[p, c, 1]
+            hb = N[p, c] / x[p, 0] if axisym else 0.0
             for i in range(4):
-                DB[2 * b, i] = (D[q, i, 0] * gx + D[q, i, 2] * hb + D[q, i, 3] * gy) * w
-                DB[2 * b + 1, i] = (D[q, i, 1] * gy + D[q, i, 3] * gx) * w
+                DB[2 * c, i] = (D[q, i, 0] * gx + D[q, i, 2] * hb + D[q, i, 3] * gy) * w
+                DB[2 * c + 1, i] = (D[q, i, 1] * gy + D[q, i, 3] * gx) * w
         for a in range(k):
             gx, gy = dN[p, a, 0], dN[p, a, 1]
             ha = N[p, a] / x[p, 0] if axisym else 0.0
@@ -208,44 +229,61 @@ def cell_stiffness(
                 acc[r1 + cc] += gy * DB[cc, 1] + gx * DB[cc, 3]
     if current >= 0:
         _flush(data, slot[current], acc)
-    return data
 
 
-@njit(cache=True)
-def bbar_cell_stiffness(
+@njit(parallel=True, cache=True)
+def cell_stiffness(
     cell: IntArray,
-    group: IntArray,
-    share: FloatArray,
-    n_groups: int,
     N: FloatArray,
     dN: FloatArray,
     x: FloatArray,
     D: FloatArray,
-    volume: FloatArray,
+    weight: FloatArray,
     slot: IntArray,
     nnz: int,
     axisym: bool,
+    n_cols: int,
+    n_rows: int,
 ) -> FloatArray:
-    """CSR data of K = Σ_p B̄_pᵀ D_p B̄_p V_p with B̄_p = B_p + ⅓ m (b̄_e − mᵀ B_p), b̄_e the
-    volume-weighted cell average of mᵀ B (``share`` = V_p / Σ_{q∈e} V_q, ``group`` the
-    point's occupied cell): ``locking.bbar_stiffness`` on the cell path, the B̄ formed per
-    point instead of the point part plus the cells' rank-two blocks, a run of points in
-    one cell summed into one block before it is scattered (as :func:`cell_stiffness`)."""
+    """CSR data of K = Σ_p B_pᵀ D_p B_p w_p for points whose k functions are their cell's
+    nodes in cell order; ``slot[c]`` (n_cells, (2k)²) places cell c's block: the cell path
+    of ``assembly.stiffness``.  D is (1, 4, 4) shared or (n, 4, 4) per point; the grid
+    has ``n_rows`` rows of ``n_cols`` cells, numbered row by row.
+
+    B's columns have two or three non-zeros ([∂N/∂x, 0, N/r, ∂N/∂y] and [0, ∂N/∂y, 0,
+    ∂N/∂x]), so D B and Bᵀ(D B) are formed from those alone (240 multiply-adds a Q4
+    point instead of 384), and a run of points in one cell (points are generated cell by
+    cell and mostly stay so) is summed into one block before it is scattered: 2.7x the
+    speed of the dense per-point scatter at 10⁶ points (benchmarks/RESULTS.md).  The
+    points are scattered by :func:`row_bands` in two passes, the even bands in parallel,
+    then the odd ones: no two threads write one entry at a time."""
+    band = row_bands(cell, n_cols, n_rows, BANDS)
+    nb = band.max() + 1 if n_rows > 0 else 1
+    data = np.zeros(nnz)
+    for parity in range(2):
+        for h in prange((nb + 1 - parity) // 2):
+            _cell_band(data, parity + 2 * h, band, n_cols, cell, N, dN, x, D, weight, slot,
+                       axisym)  # fmt: skip
+    return data
+
+
+@njit(cache=True)
+def _bbar_band(
+    data: FloatArray, b: int, band: IntArray, n_cols: int, cell: IntArray, group: IntArray,
+    bbar: FloatArray, N: FloatArray, dN: FloatArray, x: FloatArray, D: FloatArray,
+    volume: FloatArray, slot: IntArray, axisym: bool,
+) -> None:  # fmt: skip
+    """:func:`bbar_cell_stiffness` of the points whose cell row is in band ``b``."""
     n, k = N.shape
     m = 2 * k
-    bbar = np.zeros((n_groups, m))
     B = np.zeros((4, m))
     DB = np.empty((4, m))
-    for p in range(n):
-        for a in range(k):
-            vx = dN[p, a, 0] + (N[p, a] / x[p, 0] if axisym else 0.0)
-            bbar[group[p], 2 * a] += share[p] * vx
-            bbar[group[p], 2 * a + 1] += share[p] * dN[p, a, 1]
-    data = np.zeros(nnz)
     acc = np.zeros(m * m)
     shared = D.shape[0] == 1
     current = -1
     for p in range(n):
+        if band[cell[p] // n_cols] != b:
+            continue
         if cell[p] != current:
             if current >= 0:
                 _flush(data, slot[current], acc)
@@ -279,6 +317,46 @@ def bbar_cell_stiffness(
                 acc[r * m + c] += s
     if current >= 0:
         _flush(data, slot[current], acc)
+
+
+@njit(parallel=True, cache=True)
+def bbar_cell_stiffness(
+    cell: IntArray,
+    group: IntArray,
+    share: FloatArray,
+    n_groups: int,
+    N: FloatArray,
+    dN: FloatArray,
+    x: FloatArray,
+    D: FloatArray,
+    volume: FloatArray,
+    slot: IntArray,
+    nnz: int,
+    axisym: bool,
+    n_cols: int,
+    n_rows: int,
+) -> FloatArray:
+    """CSR data of K = Σ_p B̄_pᵀ D_p B̄_p V_p with B̄_p = B_p + ⅓ m (b̄_e − mᵀ B_p), b̄_e the
+    volume-weighted cell average of mᵀ B (``share`` = V_p / Σ_{q∈e} V_q, ``group`` the
+    point's occupied cell): ``locking.bbar_stiffness`` on the cell path, the B̄ formed per
+    point instead of the point part plus the cells' rank-two blocks, a run of points in
+    one cell summed into one block before it is scattered, by row bands in two parallel
+    passes (as :func:`cell_stiffness`)."""
+    n, k = N.shape
+    m = 2 * k
+    bbar = np.zeros((n_groups, m))
+    for p in range(n):
+        for a in range(k):
+            vx = dN[p, a, 0] + (N[p, a] / x[p, 0] if axisym else 0.0)
+            bbar[group[p], 2 * a] += share[p] * vx
+            bbar[group[p], 2 * a + 1] += share[p] * dN[p, a, 1]
+    band = row_bands(cell, n_cols, n_rows, BANDS)
+    nb = band.max() + 1 if n_rows > 0 else 1
+    data = np.zeros(nnz)
+    for parity in range(2):
+        for h in prange((nb + 1 - parity) // 2):
+            _bbar_band(data, parity + 2 * h, band, n_cols, cell, group, bbar, N, dN, x, D,
+                       volume, slot, axisym)  # fmt: skip
     return data
 
 

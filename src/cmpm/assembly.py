@@ -274,7 +274,7 @@ def _stiffness_cells(
             inter.cell, inter.N, inter.dN, np.ascontiguousarray(position, dtype=float),
             np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
             np.ascontiguousarray(weight, dtype=float), pat.slot, pat.indices.size,
-            kinematics.axisymmetric,
+            kinematics.axisymmetric, grid.nx, grid.ny,
         )  # fmt: skip
         return csr_on_pattern(data, pat.indices, pat.indptr, pat.n_dofs)
     order = np.argsort(inter.cell, kind="stable")

@@ -220,7 +220,7 @@ def bbar_stiffness(
             np.ascontiguousarray(x, dtype=float),
             np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
             np.ascontiguousarray(volume, dtype=float), pat.slot, pat.indices.size,
-            kin.axisymmetric,
+            kin.axisymmetric, grid.nx, grid.ny,
         )  # fmt: skip
         return csr_on_pattern(data, pat.indices, pat.indptr, pat.n_dofs)
     D_point = deviatoric_projection(D)

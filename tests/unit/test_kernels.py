@@ -15,12 +15,15 @@ from cmpm.solver.step import point_motion
 needs_numba = pytest.mark.skipif(not kernels.numba_available(), reason="numba not installed")
 
 
-def _setup(element, kin_name, basis="standard", seed=0, shuffle=False):
+def _setup(element, kin_name, basis="standard", seed=0, shuffle=False, tall=False):
     rng = np.random.default_rng(seed)
-    g = StructuredGrid.rectangle(0.5, 2.5, 0.0, 2.0, 5, 4, element)
+    # tall: more rows of cells than the parallel scatters' bands (4 rows: one band)
+    nx, ny = (3, 27) if tall else (5, 4)
+    g = StructuredGrid.rectangle(0.5, 2.5, 0.0, 2.0, nx, ny, element)
     kin = get_kinematics(kin_name)
     pts = MaterialPoints.fill(g, kin, per_cell=3)
-    x = pts.position + rng.uniform(-0.05, 0.05, pts.position.shape)
+    jog = 0.006 if tall else 0.05  # inside the cell sides from 3x3 Gauss positions
+    x = pts.position + rng.uniform(-jog, jog, pts.position.shape)
     if shuffle:  # no longer cell by cell: a cell's points in many separate runs
         order = rng.permutation(pts.n)
         x, pts = x[order], pts.evolve(position=pts.position[order], volume=pts.volume[order])
@@ -61,11 +64,13 @@ def test_point_kernels_equal_the_numpy_reference(element, kin_name):
 
 @needs_numba
 @pytest.mark.parametrize(("element", "kin_name"), CASES)
-@pytest.mark.parametrize(("per_point", "shuffle"), [(False, False), (True, False), (True, True)])
+@pytest.mark.parametrize(("per_point", "shuffle", "tall"),
+                         [(False, False, False), (True, False, False), (True, True, False),
+                          (True, False, True), (False, True, True)])  # fmt: skip
 def test_stiffness_and_internal_force_kernels_equal_the_numpy_reference(
-    element, kin_name, per_point, shuffle
+    element, kin_name, per_point, shuffle, tall
 ):
-    g, kin, pts, x, inter, _, rng = _setup(element, kin_name, shuffle=shuffle)
+    g, kin, pts, x, inter, _, rng = _setup(element, kin_name, shuffle=shuffle, tall=tall)
     if shuffle:
         assert np.count_nonzero(np.diff(inter.cell)) > 0.8 * x.shape[0]  # short runs
     n = x.shape[0]
@@ -86,14 +91,17 @@ def test_stiffness_and_internal_force_kernels_equal_the_numpy_reference(
 
 @needs_numba
 @pytest.mark.parametrize(("element", "kin_name"), CASES)
-@pytest.mark.parametrize("shuffle", [False, True])
-def test_the_fused_bbar_stiffness_equals_point_part_plus_cell_blocks(element, kin_name, shuffle):
+@pytest.mark.parametrize(("shuffle", "tall"), [(False, False), (True, False), (True, True)])
+def test_the_fused_bbar_stiffness_equals_point_part_plus_cell_blocks(
+    element, kin_name, shuffle, tall
+):
     """Σ B̄ᵀ D B̄ V formed per point (compiled) = Σ Bᵀ PᵀDP B V + the cells' rank-two blocks
     (numpy), and both equal B̄ formed by hand for one cell (points cell by cell, or
-    shuffled: a cell's block summed from many separate runs)."""
+    shuffled: a cell's block summed from many separate runs; a tall grid: scattered by
+    row bands in parallel)."""
     from cmpm.locking import CellAverage, bbar_stiffness
 
-    g, kin, pts, x, inter, _, rng = _setup(element, kin_name, shuffle=shuffle)
+    g, kin, pts, x, inter, _, rng = _setup(element, kin_name, shuffle=shuffle, tall=tall)
     n = x.shape[0]
     D = rng.normal(size=(n, 4, 4)) + 4 * np.eye(4)  # per point, non-symmetric
     w = pts.volume * kin.weight(x) * rng.uniform(0.5, 1.5, n)
@@ -140,6 +148,30 @@ def test_the_bbar_trace_average_kernel_equals_the_numpy_reference():
         assert np.allclose(dev, rows[:, :3] - rows[:, :3].mean(axis=1, keepdims=True),
                            rtol=0, atol=1e-14)  # fmt: skip
         assert np.isclose(got[0, :3].sum(), rows[0, :3].sum(), rtol=0, atol=1e-14)
+
+
+@needs_numba
+@pytest.mark.parametrize("rows", [1, 7, 8, 9, 40])
+def test_row_bands_are_contiguous_balanced_and_a_row_apart(rows):
+    """Bands of the parallel scatters: consecutive rows, every band at least one row (so
+    that two bands of one parity share no cell node), about equal numbers of points even
+    when most points sit in a few rows; one band when there are fewer rows than bands."""
+    from cmpm import _compiled
+
+    rng = np.random.default_rng(rows)
+    cols, bands = 5, _compiled.BANDS
+    weights = np.exp(3 * rng.normal(size=rows))  # uneven rows
+    row = rng.choice(rows, size=20000, p=weights / weights.sum())
+    cell = row * cols + rng.integers(0, cols, row.size)
+    band = _compiled.row_bands(cell, cols, rows, bands)
+    if rows < bands:
+        assert np.all(band == 0)
+        return
+    assert band[0] == 0 and band[-1] == bands - 1
+    assert set(np.diff(band)) <= {0, 1}  # contiguous, none skipped: each >= one row
+    counts = np.bincount(band[row], minlength=bands)
+    heavy = np.bincount(row, minlength=rows).max()  # a band cannot split a row
+    assert counts.max() <= row.size / bands + heavy
 
 
 @needs_numba
