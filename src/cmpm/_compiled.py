@@ -183,6 +183,25 @@ def row_bands(cell: IntArray, n_cols: int, n_rows: int, bands: int) -> IntArray:
     return band
 
 
+@njit(cache=True)
+def _band_order(cell: IntArray, band: IntArray, n_cols: int) -> tuple[IntArray, IntArray]:
+    """The points grouped by band, in their own order within each (a counting sort):
+    ``order`` (n,) and ``start`` (bands + 1,), band b's points order[start[b]:start[b+1]]."""
+    nb = band.max() + 1 if band.size else 1
+    start = np.zeros(nb + 1, dtype=np.int64)
+    for p in range(cell.size):
+        start[band[cell[p] // n_cols] + 1] += 1
+    for b in range(nb):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    order = np.empty(cell.size, dtype=np.int32)
+    for p in range(cell.size):
+        b = band[cell[p] // n_cols]
+        order[fill[b]] = p
+        fill[b] += 1
+    return order, start
+
+
 @njit(cache=True, inline="always")
 def _flush(data: FloatArray, row: IntArray, acc: FloatArray) -> None:
     """data[row] += acc, and acc back to zero: one cell's summed block scattered."""
@@ -193,20 +212,18 @@ def _flush(data: FloatArray, row: IntArray, acc: FloatArray) -> None:
 
 @njit(cache=True)
 def _cell_band(
-    data: FloatArray, b: int, band: IntArray, n_cols: int, cell: IntArray, N: FloatArray,
-    dN: FloatArray, x: FloatArray, D: FloatArray, weight: FloatArray, slot: IntArray,
-    axisym: bool,
+    data: FloatArray, points: IntArray, cell: IntArray, N: FloatArray, dN: FloatArray,
+    x: FloatArray, D: FloatArray, weight: FloatArray, slot: IntArray, axisym: bool,
 ) -> None:  # fmt: skip
-    """:func:`cell_stiffness` of the points whose cell row is in band ``b``."""
-    n, k = N.shape
+    """:func:`cell_stiffness` of the points ``points`` (one band's, in order)."""
+    k = N.shape[1]
     m = 2 * k
     acc = np.zeros(m * m)  # the block of the current run of points in one cell
     DB = np.empty((m, 4))  # row c: D times column c of B, times w
     shared = D.shape[0] == 1
     current = -1
-    for p in range(n):
-        if band[cell[p] // n_cols] != b:
-            continue
+    for t in range(points.size):
+        p = points[t]
         if cell[p] != current:
             if current >= 0:
                 _flush(data, slot[current], acc)
@@ -257,33 +274,33 @@ def cell_stiffness(
     speed of the dense per-point scatter at 10⁶ points (benchmarks/RESULTS.md).  The
     points are scattered by :func:`row_bands` in two passes, the even bands in parallel,
     then the odd ones: no two threads write one entry at a time."""
-    band = row_bands(cell, n_cols, n_rows, BANDS)
-    nb = band.max() + 1 if n_rows > 0 else 1
+    order, start = _band_order(cell, row_bands(cell, n_cols, n_rows, BANDS), n_cols)
+    nb = start.size - 1
     data = np.zeros(nnz)
     for parity in range(2):
         for h in prange((nb + 1 - parity) // 2):
-            _cell_band(data, parity + 2 * h, band, n_cols, cell, N, dN, x, D, weight, slot,
+            b = parity + 2 * h
+            _cell_band(data, order[start[b]:start[b + 1]], cell, N, dN, x, D, weight, slot,
                        axisym)  # fmt: skip
     return data
 
 
 @njit(cache=True)
 def _bbar_band(
-    data: FloatArray, b: int, band: IntArray, n_cols: int, cell: IntArray, group: IntArray,
-    bbar: FloatArray, N: FloatArray, dN: FloatArray, x: FloatArray, D: FloatArray,
-    volume: FloatArray, slot: IntArray, axisym: bool,
+    data: FloatArray, points: IntArray, cell: IntArray, group: IntArray, bbar: FloatArray,
+    N: FloatArray, dN: FloatArray, x: FloatArray, D: FloatArray, volume: FloatArray,
+    slot: IntArray, axisym: bool,
 ) -> None:  # fmt: skip
-    """:func:`bbar_cell_stiffness` of the points whose cell row is in band ``b``."""
-    n, k = N.shape
+    """:func:`bbar_cell_stiffness` of the points ``points`` (one band's, in order)."""
+    k = N.shape[1]
     m = 2 * k
     B = np.zeros((4, m))
     DB = np.empty((4, m))
     acc = np.zeros(m * m)
     shared = D.shape[0] == 1
     current = -1
-    for p in range(n):
-        if band[cell[p] // n_cols] != b:
-            continue
+    for t in range(points.size):
+        p = points[t]
         if cell[p] != current:
             if current >= 0:
                 _flush(data, slot[current], acc)
@@ -350,12 +367,13 @@ def bbar_cell_stiffness(
             vx = dN[p, a, 0] + (N[p, a] / x[p, 0] if axisym else 0.0)
             bbar[group[p], 2 * a] += share[p] * vx
             bbar[group[p], 2 * a + 1] += share[p] * dN[p, a, 1]
-    band = row_bands(cell, n_cols, n_rows, BANDS)
-    nb = band.max() + 1 if n_rows > 0 else 1
+    order, start = _band_order(cell, row_bands(cell, n_cols, n_rows, BANDS), n_cols)
+    nb = start.size - 1
     data = np.zeros(nnz)
     for parity in range(2):
         for h in prange((nb + 1 - parity) // 2):
-            _bbar_band(data, parity + 2 * h, band, n_cols, cell, group, bbar, N, dN, x, D,
+            b = parity + 2 * h
+            _bbar_band(data, order[start[b]:start[b + 1]], cell, group, bbar, N, dN, x, D,
                        volume, slot, axisym)  # fmt: skip
     return data
 
