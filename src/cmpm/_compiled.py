@@ -194,7 +194,7 @@ def _band_order(cell: IntArray, band: IntArray, n_cols: int) -> tuple[IntArray, 
     for b in range(nb):
         start[b + 1] += start[b]
     fill = start[:-1].copy()
-    order = np.empty(cell.size, dtype=np.int32)
+    order: IntArray = np.empty(cell.size, dtype=np.int32)
     for p in range(cell.size):
         b = band[cell[p] // n_cols]
         order[fill[b]] = p
