@@ -20,6 +20,7 @@ with the ``fast``, ``numba`` and ``pardiso`` extras) or when the user has set
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -37,7 +38,9 @@ def _bundled_blas() -> Any:
         except ImportError:
             _cache["blas"] = None
         else:
-            sel = ThreadpoolController().select(prefix=BUNDLED_BLAS)
+            with warnings.catch_warnings():  # its notes on OpenMP runtimes are not ours
+                warnings.simplefilter("ignore")
+                sel = ThreadpoolController().select(prefix=BUNDLED_BLAS)
             _cache["blas"] = sel if len(sel.lib_controllers) else None
     return _cache["blas"]
 
