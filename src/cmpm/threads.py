@@ -14,12 +14,15 @@ Only the OpenBLAS copies of the numpy and scipy wheels are limited (library pref
 ``libscipy_openblas``): MKL keeps its threads, as does a BLAS that a solver extension
 links (CHOLMOD's).  Nothing is changed when ``threadpoolctl`` is not installed (it comes
 with the ``fast``, ``numba`` and ``pardiso`` extras) or when the user has set
-``OPENBLAS_NUM_THREADS``, which is then theirs to choose.
+``OPENBLAS_NUM_THREADS``, which is then theirs to choose, nor for steps run outside the
+main thread (a Dask worker's tasks): OpenBLAS takes a larger thread count back only from
+the thread that made its pool.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -47,8 +50,12 @@ def _bundled_blas() -> Any:
 
 @contextmanager
 def vector_blas() -> Iterator[None]:
-    """Run a block with the bundled OpenBLAS on one thread (restored after it)."""
-    sel = None if "OPENBLAS_NUM_THREADS" in os.environ else _bundled_blas()
+    """Run a block of the main thread with the bundled OpenBLAS on one thread, restored
+    after it.  In other threads (a Dask worker's task, say) nothing changes: OpenBLAS
+    takes a larger thread count only from the thread that made its pool, so a limit set
+    there could not be given back."""
+    main = threading.current_thread() is threading.main_thread()
+    sel = None if not main or "OPENBLAS_NUM_THREADS" in os.environ else _bundled_blas()
     if sel is None:
         yield
         return

@@ -45,6 +45,23 @@ def test_vector_blas_limits_the_bundled_blas_and_restores_it(two_threads):
     assert _bundled() == before
 
 
+def test_a_block_outside_the_main_thread_changes_nothing(two_threads):
+    """OpenBLAS takes a larger thread count only from the thread that made its pool, so
+    a limit set in another thread could not be given back: none is set there."""
+    import threading
+
+    seen = {}
+
+    def other():
+        with threads.vector_blas():
+            seen["inside"] = _bundled()
+
+    t = threading.Thread(target=other)
+    t.start()
+    t.join(10)
+    assert max(seen["inside"]) == 2 and max(_bundled()) == 2
+
+
 def test_vector_blas_leaves_a_users_setting_alone(two_threads, monkeypatch):
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
     with threads.vector_blas():
