@@ -184,9 +184,11 @@ def row_bands(cell: IntArray, n_cols: int, n_rows: int, bands: int) -> IntArray:
 
 
 @njit(cache=True)
-def _band_order(cell: IntArray, band: IntArray, n_cols: int) -> tuple[IntArray, IntArray]:
-    """The points grouped by band, in their own order within each (a counting sort):
-    ``order`` (n,) and ``start`` (bands + 1,), band b's points order[start[b]:start[b+1]]."""
+def _band_order(cell: IntArray, n_cols: int, n_rows: int) -> tuple[IntArray, IntArray]:
+    """The points grouped by their :func:`row_bands` band, in their own order within each
+    (a counting sort): ``order`` (n,) and ``start`` (bands + 1,), band b's points
+    order[start[b]:start[b+1]]."""
+    band = row_bands(cell, n_cols, n_rows, BANDS)
     nb = band.max() + 1 if band.size else 1
     start = np.zeros(nb + 1, dtype=np.int64)
     for p in range(cell.size):
@@ -274,7 +276,7 @@ def cell_stiffness(
     speed of the dense per-point scatter at 10⁶ points (benchmarks/RESULTS.md).  The
     points are scattered by :func:`row_bands` in two passes, the even bands in parallel,
     then the odd ones: no two threads write one entry at a time."""
-    order, start = _band_order(cell, row_bands(cell, n_cols, n_rows, BANDS), n_cols)
+    order, start = _band_order(cell, n_cols, n_rows)
     nb = start.size - 1
     data = np.zeros(nnz)
     for parity in range(2):
@@ -367,7 +369,7 @@ def bbar_cell_stiffness(
             vx = dN[p, a, 0] + (N[p, a] / x[p, 0] if axisym else 0.0)
             bbar[group[p], 2 * a] += share[p] * vx
             bbar[group[p], 2 * a + 1] += share[p] * dN[p, a, 1]
-    order, start = _band_order(cell, row_bands(cell, n_cols, n_rows, BANDS), n_cols)
+    order, start = _band_order(cell, n_cols, n_rows)
     nb = start.size - 1
     data = np.zeros(nnz)
     for parity in range(2):
