@@ -322,18 +322,17 @@ def _bbar_band(
             B[3, 2 * a + 1] = dN[p, a, 0]
         q = 0 if shared else p
         w = volume[p]
+        # the four-term sums written out, so that the loops over c carry no reduction and
+        # compile to vector code (1.6x the speed of the j and i loops innermost)
         for i in range(4):
+            d0, d1, d2, d3 = D[q, i, 0] * w, D[q, i, 1] * w, D[q, i, 2] * w, D[q, i, 3] * w
             for c in range(m):
-                s = 0.0
-                for j in range(4):
-                    s += D[q, i, j] * B[j, c]
-                DB[i, c] = s * w
+                DB[i, c] = d0 * B[0, c] + d1 * B[1, c] + d2 * B[2, c] + d3 * B[3, c]
         for r in range(m):
+            b0, b1, b2, b3 = B[0, r], B[1, r], B[2, r], B[3, r]
+            o = r * m
             for c in range(m):
-                s = 0.0
-                for i in range(4):
-                    s += B[i, r] * DB[i, c]
-                acc[r * m + c] += s
+                acc[o + c] += b0 * DB[0, c] + b1 * DB[1, c] + b2 * DB[2, c] + b3 * DB[3, c]
     if current >= 0:
         _flush(data, slot[current], acc)
 
