@@ -341,6 +341,67 @@ def test_the_product_plan_handles_any_numbering_of_t_and_its_exact_zeros():
         assert abs(R - ref).max() <= 1e-13 * abs(ref).max()
 
 
+@pytest.mark.parametrize("numbering", ["ascending", "permuted"])
+def test_a_t_of_the_same_structure_reweights_the_plan_and_any_other_rebuilds_it(numbering):
+    """A new T with the pattern and unit rows of the plan's (the next step's markers on
+    the same cells) is planned by its weights alone; a weight that becomes an exact zero,
+    or a single weight that becomes 1 (a unit row), changes the structure: a new plan.
+    Every reduction equals the sparse products."""
+    from cmpm.solver.linear import _ProductPlan, _reduction_map
+
+    K, _ = _stiffness(n=4)
+    n = K.shape[0]
+    rng = np.random.default_rng(8)
+    free = np.arange(2, n)
+    nf = free.size
+    nk = nf - 2
+    kept = np.arange(nk) if numbering == "ascending" else rng.permutation(nk)
+    # the last two rows are masters: one spread over three kept DOFs, one on a single
+    # kept DOF with a weight that is not 1
+    rows = np.concatenate([np.arange(nk), [nk, nk, nk, nk + 1]])
+    cols = np.concatenate([kept, [0, 3, 5, 2]])
+    Kff = K[free][:, free]
+
+    def t_of(w: list[float]) -> sp.csr_matrix:
+        T = sp.csr_matrix((np.concatenate([np.ones(nk), w]), (rows, cols)), shape=(nf, nk))
+        T.sort_indices()
+        return T
+
+    plan = _ProductPlan(K, free.tobytes(), t_of([0.3, -0.2, 0.6, 0.5]), _reduction_map(K, free))
+    for w, same in [([0.4, -0.1, 0.7, 0.8], True), ([0.4, 0.0, 0.7, 0.8], False),
+                    ([0.4, -0.1, 0.7, 1.0], False)]:  # fmt: skip
+        T = t_of(w)
+        new = plan.reweighted(T)
+        assert (new is not None) == same
+        if new is None:
+            new = _ProductPlan(K, free.tobytes(), T, _reduction_map(K, free))
+        else:
+            assert new.b_src is plan.b_src and new.applies(K, free.tobytes(), T)
+        ref = (T.T @ Kff @ T).tocsr()
+        assert abs(new.apply(K) - ref).max() <= 1e-13 * abs(ref).max()
+
+
+def test_the_linear_solver_reweights_its_plan_for_a_t_of_the_same_structure():
+    """Through ``LinearSolver.reduce``: the second T (other weights, same structure) keeps
+    the plan's index arrays, and the reduction equals the products."""
+    from cmpm.constraints import StepConstraints
+
+    K, _ = _stiffness(n=6)
+    n = K.shape[0]
+    active = np.ones(n // 2, dtype=bool)
+    cols = np.array([9, 14, 21, 30])
+    ls = LinearSolver("superlu")
+    plans = []
+    for w in ([0.3, 0.5, 0.2, 0.9], [0.35, 0.45, 0.25, 0.8]):
+        C = sp.csr_matrix((np.array(w), (np.zeros(4, int), cols)), shape=(1, n))
+        con = StepConstraints(n, np.array([0, 1]), np.zeros(2), active, C, np.ones(1))
+        R = ls.reduce(K, con)
+        ref = con.reduce_matrix(K)
+        assert abs(R - ref).max() <= 1e-13 * abs(ref).max()
+        plans.append(ls._plan)
+    assert plans[1] is not plans[0] and plans[1].b_src is plans[0].b_src
+
+
 def test_the_upper_triangle_knows_a_missing_diagonal():
     """Pardiso's symmetric storage needs every diagonal entry: a symmetric matrix that
     does not store one (a saddle-point block) is solved through the general type."""

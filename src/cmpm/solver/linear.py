@@ -21,6 +21,7 @@ non-associated material) never reaches Cholesky or CG: CHOLMOD falls back to Sup
 from __future__ import annotations
 
 import contextlib
+import copy
 import functools
 import importlib.util
 import logging
@@ -363,6 +364,14 @@ def _selection(T: sp.csr_matrix) -> IntArray | None:
     return rows
 
 
+def _structural(T: sp.csr_matrix) -> sp.csr_matrix:
+    """A copy of T without its exact zeros, indices sorted."""
+    Tc = sp.csr_matrix(T, copy=True)
+    Tc.eliminate_zeros()
+    Tc.sort_indices()
+    return Tc
+
+
 def _reduction_map(K: sp.csr_matrix, free: IntArray) -> tuple[IntArray, IntArray, IntArray]:
     """(data selection, indptr, indices) of K[free][:, free] for a CSR K with sorted
     indices and ascending ``free``: the reduced data is ``K.data[selection]``."""
@@ -397,7 +406,10 @@ class _ProductPlan:
     gather and a small scatter-add instead of two sparse products (~10x faster for the
     sliding footing), on a pattern that does not change from iteration to iteration.
     Exact zeros of T (the solved constraint weights of nodes a marker does not see) are
-    dropped: they add nothing but structural entries.
+    dropped: they add nothing but structural entries.  Everything but the products of T's
+    weights depends only on K's pattern, the free set, T's pattern and which of its rows
+    are unit rows, so a new T of the same structure (the next step's markers, moved along
+    the same cells) gets its plan by :meth:`reweighted` in a few milliseconds.
     """
 
     def __init__(
@@ -410,9 +422,7 @@ class _ProductPlan:
         self.indptr_ref, self.indices_ref, self.key = K.indptr, K.indices, key
         self.T = (T.indptr.copy(), T.indices.copy(), T.data.copy())
         sel, ptr, idx = (np.asarray(a, dtype=np.int64) for a in gather)
-        Tc = sp.csr_matrix(T, copy=True)
-        Tc.eliminate_zeros()
-        Tc.sort_indices()
+        Tc = _structural(T)
         nf, nk = Tc.shape
         self.n = nk
         tlen = np.diff(Tc.indptr)
@@ -437,6 +447,9 @@ class _ProductPlan:
         b_key = Tc.indices[ti].astype(np.int64) * nk + Tc.indices[tj]
         self.b_weight = Tc.data[ti] * Tc.data[tj]
         self.b_src = sel[eb[rep]]
+        # what a T of the same structure needs to be planned by new weights alone
+        self.t_pattern, self.simple, self.ti, self.tj = (Tc.indptr, Tc.indices), simple, ti, tj
+        self.units = 0  # leading unit weights of b_weight (the general path below)
         if a_key.size < 2 or np.all(a_key[1:] > a_key[:-1]):
             # the plain entries already in CSR order (T numbers the kept DOFs ascending):
             # merge in the few keys only the spread entries create, without a global sort
@@ -455,6 +468,7 @@ class _ProductPlan:
             )
         else:  # another numbering of T (perhaps two rows on one column): all scatter-added
             b_key = np.concatenate([a_key, b_key])
+            self.units = a_key.size
             self.b_weight = np.concatenate([np.ones(a_key.size), self.b_weight])
             self.b_src = np.concatenate([self.a_src, self.b_src])
             self.a_src = self.a_dst = np.zeros(0, dtype=np.int64)
@@ -469,15 +483,39 @@ class _ProductPlan:
 
     def applies(self, K: sp.csr_matrix, key: bytes, T: sp.csr_matrix) -> bool:
         """Whether this plan is the one for K's pattern, this free set and this T."""
+        return self.fits(K, key) and all(
+            _same_array(a, b) for a, b in zip(self.T, (T.indptr, T.indices, T.data), strict=True)
+        )
+
+    def fits(self, K: sp.csr_matrix, key: bytes) -> bool:
+        """Whether this plan is for K's pattern and this free set (whatever T)."""
         return (
             self.key == key
             and _same_array(self.indptr_ref, K.indptr)
             and _same_array(self.indices_ref, K.indices)
-            and all(
-                _same_array(a, b)
-                for a, b in zip(self.T, (T.indptr, T.indices, T.data), strict=True)
-            )
         )
+
+    def reweighted(self, T: sp.csr_matrix) -> _ProductPlan | None:
+        """The plan for a new T on this plan's K pattern and free set, from T's weights
+        alone when T has the same structure (the same pattern once exact zeros are
+        dropped, the same unit rows); None when it has not (a new plan must be built)."""
+        Tc = _structural(T)
+        if not (
+            Tc.shape == (self.simple.size, self.n)
+            and np.array_equal(Tc.indptr, self.t_pattern[0])
+            and np.array_equal(Tc.indices, self.t_pattern[1])
+        ):
+            return None
+        tlen = np.diff(Tc.indptr)
+        first = Tc.indptr[:-1].clip(max=max(Tc.nnz - 1, 0))
+        simple = (tlen == 1) & (Tc.data[first] == 1.0) if Tc.nnz else np.zeros(tlen.size, bool)
+        if not np.array_equal(simple, self.simple):
+            return None
+        new = copy.copy(self)  # the index arrays are shared, never written
+        new.T = (T.indptr.copy(), T.indices.copy(), T.data.copy())
+        w = Tc.data[self.ti] * Tc.data[self.tj]
+        new.b_weight = np.concatenate([np.ones(self.units), w]) if self.units else w
+        return new
 
     def apply(self, K: sp.csr_matrix) -> sp.csr_matrix:
         """Tᵀ K_ff T (n_k, n_k), CSR with sorted indices, for K on the plan's pattern."""
@@ -663,8 +701,14 @@ class LinearSolver:
         are the same (a step's sliding markers: every Newton iteration of the step)."""
         plan = self._plan
         if plan is None or not plan.applies(K, key, T):
+            same = plan.reweighted(T) if plan is not None and plan.fits(K, key) else None
             self._plan = None  # the old plan's arrays go before the new ones are built
-            plan = self._plan = _ProductPlan(K, key, T, self._gather_map(K, free, key))
+            plan = (
+                same
+                if same is not None
+                else _ProductPlan(K, key, T, self._gather_map(K, free, key))
+            )
+            self._plan = plan
         return plan.apply(K)
 
     def factorize(
