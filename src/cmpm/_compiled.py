@@ -400,18 +400,19 @@ def touched_nodes(
     return mask
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def cell_trace_average(rows: FloatArray, group: IntArray, weight: FloatArray,
                        n_groups: int) -> FloatArray:  # fmt: skip
     """``rows`` (n, 4) with the trace of each point replaced by its cell's weighted
     average, spread over the three normal components (``locking.bbar_strain`` and
-    ``bbar_stress``: tr ε̄ = mean of tr ε, p̄ = mean of p)."""
+    ``bbar_stress``: tr ε̄ = mean of tr ε, p̄ = mean of p).  The sums in point order (one
+    thread), the points' new rows in parallel."""
     n = rows.shape[0]
     sums = np.zeros(n_groups)
     for p in range(n):
         sums[group[p]] += weight[p] * (rows[p, 0] + rows[p, 1] + rows[p, 2])
     out = np.empty((n, 4))
-    for p in range(n):
+    for p in prange(n):
         shift = (sums[group[p]] - (rows[p, 0] + rows[p, 1] + rows[p, 2])) / 3.0
         out[p, 0] = rows[p, 0] + shift
         out[p, 1] = rows[p, 1] + shift
