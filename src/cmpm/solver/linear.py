@@ -35,7 +35,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .. import kernels
-from .._types import FloatArray, IntArray
+from .._types import BoolArray, FloatArray, IntArray
 from ..assembly import csr_on_pattern
 from ..errors import CmpmInputError, SolverError, did_you_mean
 
@@ -326,16 +326,15 @@ class _Pardiso:
             self.release()
 
 
-def _upper(A: sp.csr_matrix) -> tuple[IntArray, IntArray, IntArray]:
-    """(indptr, indices, entries) of the upper triangle of a CSR matrix with sorted
-    indices; ``A.data[entries]`` are its values (an index array: taking by it is ~10x
-    faster than by the boolean mask, once a factorisation)."""
+def _upper(A: sp.csr_matrix) -> tuple[IntArray, IntArray, BoolArray]:
+    """(indptr, indices, mask) of the upper triangle of a CSR matrix with sorted indices;
+    ``A.data[mask]`` are its values."""
     rows = np.repeat(np.arange(A.shape[0], dtype=np.int32), np.diff(A.indptr))
     mask = A.indices >= rows
     counts = np.bincount(rows[mask], minlength=A.shape[0])
     indptr = np.zeros(A.shape[0] + 1, dtype=np.int32)
     np.cumsum(counts, out=indptr[1:])
-    return indptr, A.indices[mask].astype(np.int32), np.flatnonzero(mask)
+    return indptr, A.indices[mask].astype(np.int32), mask
 
 
 def _has_diagonal(indptr: IntArray, indices: IntArray) -> bool:
@@ -627,7 +626,7 @@ class LinearSolver:
         self._last: Factorization | None = None
         self._pardiso: _Pardiso | None = None
         self._upper_key: tuple[IntArray, IntArray] | None = None
-        self._upper: tuple[IntArray, IntArray, IntArray] | None = None
+        self._upper: tuple[IntArray, IntArray, BoolArray] | None = None
         self._chol: Any = None
         self._chol_pattern: tuple[IntArray, IntArray] | None = None
         # (K, free DOFs, K_ff) by weak reference: kept while the caller keeps K (kconst),
@@ -778,8 +777,8 @@ class LinearSolver:
         def load() -> Callable[..., Any]:
             mtype = (PARDISO_SPD if spd else PARDISO_SYM) if upper is not None else PARDISO_GEN
             if upper is not None:
-                indptr, indices, entries = upper
-                data = A.data.take(entries)
+                indptr, indices, mask = upper
+                data = A.data[mask]
             else:
                 indptr, indices, data = A.indptr, A.indices, A.data
             try:
