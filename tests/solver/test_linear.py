@@ -207,6 +207,49 @@ def test_a_kconst_run_factorises_once_and_matches_fresh_solves(name, monkeypatch
         assert sum(c["analyses"] for c in counts) == 1
 
 
+@pytest.mark.parametrize(("stiffness", "solution"), [("knon", "paper"), ("knon", "newton"),
+                                                   ("kconst", "paper")])  # fmt: skip
+def test_a_re_assembled_stiffness_is_not_held_into_the_next_step(stiffness, solution, monkeypatch):
+    """knon: once a step is solved its reduced matrix is never factorised again, so the
+    run lets it go before the new points are made (~110 MB at 10⁶ points); kconst keeps
+    its one matrix (and factor) for every step."""
+    import gc
+    import weakref
+
+    from cmpm import (
+        LinearElastic,
+        MaterialPoints,
+        PrescribedDisplacement,
+        Problem,
+        Settings,
+        StructuredGrid,
+        get_kinematics,
+    )
+    from cmpm.solver.quasistatic import steps
+
+    g = StructuredGrid.rectangle(0.0, 1.0, 0.0, 2.0, 4, 8, "q4")
+    kin = get_kinematics("plane_strain")
+    bcs = [
+        PrescribedDisplacement(g.nodes_on("bottom"), 0, 0.0),
+        PrescribedDisplacement(g.nodes_on("bottom"), 1, 0.0),
+        PrescribedDisplacement(g.nodes_on("top"), 1, -1e-3),
+    ]
+    problem = Problem(g, MaterialPoints.fill(g, kin), kin, LinearElastic(1e4, 0.3), bcs, n_steps=3)
+    seen: list[weakref.ref[sp.csr_matrix]] = []
+    original = LinearSolver.factorize
+
+    def spy(self, K, *args, **kwargs):  # type: ignore[no-untyped-def]
+        seen.append(weakref.ref(K))
+        return original(self, K, *args, **kwargs)
+
+    monkeypatch.setattr(LinearSolver, "factorize", spy)
+    for res, _ in steps(problem, Settings(stiffness=stiffness, solution=solution)):
+        del res
+        gc.collect()
+        alive = [r() is not None for r in seen]
+        assert any(alive) == (stiffness == "kconst"), alive
+
+
 def test_the_kept_reduced_matrix_follows_the_free_dofs():
     """A kconst stiffness reduced for one set of free DOFs is not reused for another."""
     from cmpm.constraints import StepConstraints

@@ -754,6 +754,14 @@ class LinearSolver:
         self._last = fac
         return fac
 
+    def forget(self) -> None:
+        """Let the last factorised matrix go (a re-assembled stiffness, never factorised
+        again): its reduced copy, ~110 MB at 10⁶ points, is no longer held into the next
+        step.  The orderings, maps and Pardiso's factor stay; the factorisation objects
+        handed out stay valid."""
+        self._last = None
+        self._reduced = None
+
     def counters(self) -> dict[str, float]:
         """A copy of :attr:`stats` with the substitution time brought up to date."""
         self.stats["substitute_s"] = self._seconds["substitute"]

@@ -49,6 +49,7 @@ from .step import (
     move_markers,
     move_tractions,
     new_points,
+    point_motion,
     prescribed,
     surface_constraints,
 )
@@ -392,12 +393,17 @@ def newton_increment(
         clock.laps[f"newton_{k}"] = v
     t = eq.trial
     du = t.du.reshape(-1, 2)
-    new = new_points(method, grid, kin, points, inter, du, t.dstrain, t.stress, t.state, n)
-    start, incr = move_markers(setup.surfaces, rows, du)
+    motion = point_motion(inter, kin, du, points.position)
+    surfaces, cell = setup.surfaces, loc.cell
+    del setup, inter, loc, strain, system, average  # the step's functions, before the new points
+    if fixed_K is None:
+        method.linear.forget()  # the last tangent's reduced matrix: never factorised again
+    new = new_points(method, grid, points, motion, du, t.dstrain, t.stress, t.state, n)
+    start, incr = move_markers(surfaces, rows, du)
     clock.lap("update")
     split = np.cumsum([m.shape[0] for m in start])[:-1]
     res = StepResult(
-        n, points.position, loc.cell, t.dstrain, t.stress - points.stress, t.stress, du,
+        n, points.position, cell, t.dstrain, t.stress - points.stress, t.stress, du,
         active_nodes.copy(), con.n_unknowns, eq.history[-1], con.ignored_prescribed, start,
         incr, clock.laps, lam, eq.iterations, eq.history, 1, eq.reactions,
         np.split(eq.multipliers, split) if start else [], dropped_motion=con.dropped_motion,
@@ -580,12 +586,20 @@ def paper_step(
     stress, mat_state, _ = method.materials.update(
         points.stress, dstrain, points.state, points.material
     )
-    new = new_points(method, grid, kin, points, inter, sol.du, dstrain, stress, mat_state, n)
-    start, incr = move_markers(setup.surfaces, rows, sol.du)
+    motion = point_motion(inter, kin, sol.du, points.position)
+    # the step's basis functions and location (~170 MB at 10⁶ points) and, when the
+    # stiffness is re-assembled, its reduced matrix go before the new points are made
+    # (the peak of a run's memory: the factor is still held for the next step)
+    surfaces, cell = setup.surfaces, loc.cell
+    del setup, inter, loc, ctx, A
+    if method.stiffness.name != "kconst":
+        method.linear.forget()
+    new = new_points(method, grid, points, motion, sol.du, dstrain, stress, mat_state, n)
+    start, incr = move_markers(surfaces, rows, sol.du)
     clock.lap("recovery_update")
     lam = state.load_factor + s if stage.ramped else state.load_factor
     res = StepResult(
-        n, points.position, loc.cell, dstrain, stress - points.stress, stress, sol.du, sol.known,
+        n, points.position, cell, dstrain, stress - points.stress, stress, sol.du, sol.known,
         sol.n_unknowns, sol.residual, sol.ignored_prescribed, start, incr, clock.laps, lam,
         dropped_motion=sol.dropped_motion,
     )  # fmt: skip

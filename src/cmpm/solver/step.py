@@ -157,21 +157,22 @@ def begin_step(
 def new_points(
     method: Method,
     grid: StructuredGrid,
-    kinematics: Kinematics,
     points: MaterialPoints,
-    inter: Interactions,
+    motion: tuple[FloatArray, FloatArray, FloatArray],
     du: FloatArray,
     dstrain: FloatArray,
     stress: FloatArray,
     state: dict[str, FloatArray],
     step: int,
 ) -> MaterialPoints:
-    """The points after a step with nodal increments ``du`` (n_node, 2) (steps 7-9).
+    """The points after a step with nodal increments ``du`` (n_node, 2) (steps 7-9), whose
+    ``motion`` at the points is :func:`point_motion`'s.
 
     Positions move with the basis functions (docs/algorithm.md), volumes by det ΔF or 1 + tr Δε,
-    domains with ΔF, CPDI2 corners with the nodal motion.
+    domains with ΔF, CPDI2 corners with the nodal motion.  The caller computes the motion
+    and can let the step's basis functions go first: this is where a run's memory peaks.
     """
-    disp, grad, det = point_motion(inter, kinematics, du, points.position)
+    disp, grad, det = motion
     if method.settings.strain == "finite":  # V = det F V0 with the stress's own F
         F_n = finite.deformation_gradient(points.state, points.n)
         det = finite.det5(state[finite.DEFORMATION]) / finite.det5(F_n)
