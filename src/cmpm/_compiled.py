@@ -97,6 +97,44 @@ def point_motion(
 
 
 @njit(parallel=True, cache=True)
+def moved_points(
+    node: IntArray, N: FloatArray, dN: FloatArray, du: FloatArray, x: FloatArray,
+    domain: FloatArray, axisym: bool,
+) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    """(x + Σ N Δu (n, 2), det ΔF (n,), ΔF r_k (n, 2, 2)): :func:`point_motion`'s three
+    with the position, and the domains deformed by ``basis.base.deform``, in the same
+    pass; the gradient is never stored (48 MB and a pass over it less at 10⁶ points)."""
+    n, k = N.shape
+    pos = np.empty((n, 2))
+    det = np.empty(n)
+    out = np.empty((n, 2, 2))
+    for p in prange(n):
+        dx = dy = gxx = gxy = gyx = gyy = 0.0
+        for a in range(k):
+            j = node[p, a]
+            ux = du[j, 0]
+            uy = du[j, 1]
+            dx += N[p, a] * ux
+            dy += N[p, a] * uy
+            gxx += ux * dN[p, a, 0]
+            gxy += ux * dN[p, a, 1]
+            gyx += uy * dN[p, a, 0]
+            gyy += uy * dN[p, a, 1]
+        pos[p, 0] = x[p, 0] + dx
+        pos[p, 1] = x[p, 1] + dy
+        d = (1.0 + gxx) * (1.0 + gyy) - gxy * gyx
+        if axisym:
+            d *= 1.0 + dx / x[p, 0]
+        det[p] = d
+        for q in range(2):
+            rx = domain[p, q, 0]
+            ry = domain[p, q, 1]
+            out[p, q, 0] = (1.0 + gxx) * rx + gxy * ry
+            out[p, q, 1] = gyx * rx + (1.0 + gyy) * ry
+    return pos, det, out
+
+
+@njit(parallel=True, cache=True)
 def deform(domain: FloatArray, grad: FloatArray) -> FloatArray:
     """r_k ← (I + ∇Δu) r_k for domains (n, 2, 2): ``basis.base.deform``."""
     n = domain.shape[0]
@@ -377,6 +415,17 @@ def bbar_cell_stiffness(
             _bbar_band(data, order[start[b]:start[b + 1]], cell, group, bbar, N, dN, x, D,
                        volume, slot, axisym)  # fmt: skip
     return data
+
+
+@njit(cache=True)
+def compact(data: FloatArray, sel: IntArray) -> FloatArray:
+    """data[sel] written over the front of ``data`` itself, returned as data[:m], for an
+    ascending ``sel`` (m,) (then sel[i] >= i: each value is read before it is
+    overwritten): the gather of K_ff from a matrix that is not used again."""
+    m = sel.size
+    for i in range(m):
+        data[i] = data[sel[i]]
+    return data[:m]
 
 
 @njit(cache=True)

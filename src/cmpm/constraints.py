@@ -355,13 +355,16 @@ def reduced_system(
     g: FloatArray | None,
     solver: LinearSolver,
     symmetric: bool = False,
+    consume: bool = False,
 ) -> tuple[StepConstraints, sp.csr_matrix, FloatArray]:
     """The first half of :func:`solve_constrained`: the step's constraints, the reduced
     matrix Tᵀ K_ff T and right-hand side (with the prescribed values; ``symmetric``: K is,
     see :meth:`StepConstraints.reduce_vector`).  Nothing after needs K, so a caller that
-    drops it frees the full matrix before the factorisation."""
+    drops it frees the full matrix before the factorisation; ``consume``: the caller will
+    not use K again, so its storage may hold the reduced matrix (``LinearSolver.reduce``)."""
     con = StepConstraints(K.shape[0], fixed_dofs, fixed_values, active_nodes, C, g)
-    return con, solver.reduce(K, con), con.reduce_vector(f, K, first=True, symmetric=symmetric)
+    rhs = con.reduce_vector(f, K, first=True, symmetric=symmetric)  # before K is spent
+    return con, solver.reduce(K, con, consume), rhs
 
 
 def solve_reduced(

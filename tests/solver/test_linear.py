@@ -291,6 +291,31 @@ def test_the_reduction_map_follows_the_pattern_and_the_free_dofs():
         assert abs(R - con.reduce_matrix(A)).max() == 0.0
 
 
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_a_spent_stiffness_holds_its_reduced_matrix_in_its_own_storage(backend):
+    """``consume``: K_ff is compacted into the data of a K that is not used again
+    (compiled kernels), equal to the gather; without numba it is the gather itself."""
+    from cmpm import kernels
+    from cmpm.constraints import StepConstraints
+
+    if backend == "numba" and not kernels.numba_available():
+        pytest.skip("numba not installed")
+    K, _ = _stiffness(n=6)
+    n = K.shape[0]
+    active = np.ones(n // 2, dtype=bool)
+    con = StepConstraints(n, np.array([0, 1, 5, 6, 17]), np.zeros(5), active)
+    ref = con.reduce_matrix(K)
+    with kernels.use(backend):
+        ls = LinearSolver("superlu")
+        for _ in range(2):  # a new map, then the kept one
+            spent = K.copy()
+            R = ls.reduce(spent, con, consume=True)
+            assert R.has_sorted_indices and abs(R - ref).max() == 0.0
+            assert np.shares_memory(R.data, spent.data) == (backend == "numba")
+        kept = ls.reduce(K, con)  # not consumed: K untouched, a gathered copy
+        assert abs(kept - ref).max() == 0.0 and not np.shares_memory(kept.data, K.data)
+
+
 def test_surface_constraints_reduce_to_the_products_and_selections_are_gathered():
     """With surface constraints the reduction equals Tᵀ K_ff T: by the products when the
     constraints couple DOFs, by the kept gather map when each sets one DOF alone."""

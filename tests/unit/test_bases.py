@@ -306,6 +306,19 @@ def test_contiguous_gimp_domains_follow_the_stretch_and_ugimp_domains_do_not():
     assert get_basis("cpgimp").name == "cpgimp"
 
 
+@pytest.mark.parametrize("name", sorted(BASES.names()))
+def test_a_basis_that_says_it_deforms_domains_by_df_does(name, rng):
+    """``deforms_domain`` lets the step form ΔF r in its motion pass instead of calling
+    ``update_domain``: it must be said only where the two agree (GIMP's do not)."""
+    from cmpm.basis.base import deform
+
+    dom = rng.normal(size=(6, 2, 2))
+    grad = rng.normal(size=(6, 2, 2)) * 0.05
+    basis = get_basis(name)
+    same = np.allclose(basis.update_domain(dom, grad), deform(dom, grad), rtol=1e-14, atol=0)
+    assert basis.deforms_domain == same
+
+
 def test_cpdi2_moves_the_corners_of_the_step_start_when_none_are_stored(rng):
     """Points whose corners are derived (built without them, or after a stage on another
     basis) enter a CPDI2 step with the corners x_p ± r1 ± r2 of the step's *start*: the

@@ -52,12 +52,23 @@ def test_point_kernels_equal_the_numpy_reference(element, kin_name):
     ref, got = _both(lambda: kin.strain_at(inter, du, x))
     assert np.allclose(got, ref, rtol=1e-12, atol=1e-15 * np.abs(ref).max())
     ref, got = _both(lambda: point_motion(inter, kin, du, x))
-    for a, b in zip(ref, got, strict=True):
+    assert ref.domain is None and got.domain is None
+    for a, b in [(ref.position, got.position), (ref.det, got.det), (ref.grad, got.grad)]:
+        assert a is not None and b is not None
         assert a.shape == b.shape and np.allclose(b, a, rtol=1e-12, atol=1e-15)
-    grad = ref[1]
+    grad = ref.grad
+    assert grad is not None
     dom = rng.normal(size=(x.shape[0], 2, 2))
     ref, got = _both(lambda: deform(dom, grad))
     assert np.allclose(got, ref, rtol=1e-13, atol=1e-15)
+    # the domains deformed in the motion's own pass: the same positions, det and ΔF r
+    plain = point_motion(inter, kin, du, x)
+    ref, got = _both(lambda: point_motion(inter, kin, du, x, dom))
+    assert ref.grad is None and got.grad is None
+    assert np.allclose(got.position, plain.position, rtol=1e-14, atol=1e-15)
+    assert np.allclose(got.det, plain.det, rtol=1e-14, atol=1e-15)
+    for a in (ref.domain, got.domain):
+        assert a is not None and np.allclose(a, deform(dom, grad), rtol=1e-13, atol=1e-15)
     ref, got = _both(lambda: domain_corners(x, dom))
     assert np.allclose(got, ref, rtol=1e-14, atol=1e-15)
 

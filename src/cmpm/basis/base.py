@@ -149,6 +149,12 @@ class Basis(Protocol):
         """Domains after a step with displacement-increment gradients grad (n, 2, 2)."""
         ...
 
+    @property
+    def deforms_domain(self) -> bool:
+        """Whether :meth:`update_domain` is ΔF r (:func:`deform`), which the step then
+        forms in the same pass as the points' motion (``solver.step.point_motion``)."""
+        ...
+
     def geometry(self, points: MaterialPoints) -> FloatArray:
         """The point data passed as ``domain`` to :meth:`interactions`."""
         ...

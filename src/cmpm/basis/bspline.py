@@ -21,6 +21,7 @@ through it, e.g. the compacting column of docs/finite-strain.md).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -69,6 +70,7 @@ class BSpline(DomainMixin):
     boundary: str = "extrapolate"
     name: str = "bspline"
     requires: tuple[str, ...] = ()  # point data the basis needs
+    deforms_domain: ClassVar[bool] = True  # update_domain is deform(domain, grad)
 
     def __post_init__(self) -> None:
         if self.boundary not in BOUNDARIES:

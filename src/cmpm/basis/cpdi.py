@@ -21,7 +21,7 @@ domain inside one cell, CPDI equals GIMP and the standard functions.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -43,6 +43,7 @@ class CPDI(DomainMixin):
 
     name: str = "cpdi"
     requires: tuple[str, ...] = ("domain",)  # point data the basis needs
+    deforms_domain: ClassVar[bool] = True  # update_domain is deform(domain, grad)
 
     def supports(self, grid: StructuredGrid) -> None:
         """Q4 grids (graded allowed)."""
@@ -147,6 +148,7 @@ class CPDI2(DomainMixin):
 
     name: str = "cpdi2"
     requires: tuple[str, ...] = ("corners",)  # point data the basis needs
+    deforms_domain: ClassVar[bool] = True  # update_domain is deform(domain, grad)
 
     def supports(self, grid: StructuredGrid) -> None:
         """Q4 grids (graded allowed)."""

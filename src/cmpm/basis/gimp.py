@@ -19,6 +19,7 @@ l ← l (1 + Δε_xx) and likewise in y; uGIMP keeps them constant.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -112,6 +113,7 @@ class GIMP(DomainMixin):
     renormalise: bool = True
     name: str = "gimp"
     requires: tuple[str, ...] = ("domain",)  # point data the basis needs
+    deforms_domain: ClassVar[bool] = False  # update_domain stretches or keeps them
 
     def supports(self, grid: StructuredGrid) -> None:
         """Q4 grids with uniform spacing."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -23,6 +24,7 @@ class StandardBasis(DomainMixin):
 
     name: str = "standard"
     requires: tuple[str, ...] = ()  # point data the basis needs
+    deforms_domain: ClassVar[bool] = True  # update_domain is deform(domain, grad)
 
     def supports(self, grid: StructuredGrid) -> None:
         """Every structured Q4/Q8 grid is supported."""

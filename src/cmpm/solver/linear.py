@@ -633,10 +633,16 @@ class LinearSolver:
         # never keeping a knon step's matrices alive into the next step
         self._reduced: tuple[weakref.ref[Any], bytes, weakref.ref[Any]] | None = None
         self._map: tuple[Any, ...] | None = None
+        self._map_increasing = False
         self._plan: _ProductPlan | None = None
 
-    def reduce(self, K: sp.csr_matrix, con: Any) -> sp.csr_matrix:
+    def reduce(self, K: sp.csr_matrix, con: Any, consume: bool = False) -> sp.csr_matrix:
         """``con.reduce_matrix(K)`` (K_ff, or Tᵀ K_ff T with surface constraints).
+
+        ``consume``: K is not used again (a re-assembled stiffness once its right-hand
+        side is formed), so a gathered K_ff may be compacted into K's own data (compiled
+        kernels): no second 72 MB array at 10⁶ points, and none of the fresh memory that
+        costs this machine ~0.1 s to touch.  K's values are then garbage.
 
         Kept whole while K is the same object and the free DOFs are the same (the kconst
         stiffness of a run); for a new K on the same CSR pattern (knon assembles into a
@@ -663,8 +669,15 @@ class LinearSolver:
         ):
             return self._reduced[2]()  # type: ignore[no-any-return]
         sel, indptr, indices = self._gather_map(K, free, key)
-        Kff = csr_on_pattern(K.data[sel], indices, indptr, free.size)
-        self._reduced = (weakref.ref(K), key, weakref.ref(Kff))
+        nb = kernels.compiled()
+        if consume and nb is not None and self._map_increasing:
+            data = nb.compact(K.data, sel)  # K.data[sel] in place: K is spent
+            self._reduced = None
+        else:
+            data = K.data[sel]
+        Kff = csr_on_pattern(data, indices, indptr, free.size)
+        if data.base is None:
+            self._reduced = (weakref.ref(K), key, weakref.ref(Kff))
         return Kff
 
     def _gather_map(
@@ -679,6 +692,9 @@ class LinearSolver:
             and _same_array(m[2], K.indices)
         ):
             sel, ptr, idx = _reduction_map(K, free)
+            # ascending (free is, and rows and columns are walked in order): what lets a
+            # spent K be compacted in place; checked once a map
+            self._map_increasing = bool(np.all(sel[1:] > sel[:-1]))
             it = np.int32 if sel.size < 2**31 - 1 else np.int64
             m = self._map = (
                 key,

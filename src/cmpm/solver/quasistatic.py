@@ -393,7 +393,7 @@ def newton_increment(
         clock.laps[f"newton_{k}"] = v
     t = eq.trial
     du = t.du.reshape(-1, 2)
-    motion = point_motion(inter, kin, du, points.position)
+    motion = point_motion(inter, kin, du, points.position, _deformed(method, points))
     surfaces, cell = setup.surfaces, loc.cell
     del setup, inter, loc, strain, system, average  # the step's functions, before the new points
     if fixed_K is None:
@@ -412,6 +412,12 @@ def newton_increment(
                    if weak.any() else 0.0),
     )  # fmt: skip
     return res, _end_state(state, new, start, incr, trac, held_pairs, du, lam)
+
+
+def _deformed(method: Method, points: MaterialPoints) -> FloatArray | None:
+    """The domains for :func:`point_motion` to deform with the motion, when the basis
+    deforms them by ΔF (its ``update_domain`` is then not called)."""
+    return points.domain if getattr(method.basis, "deforms_domain", False) else None
 
 
 class _NothingToLeaveOut(NotConverged):
@@ -577,23 +583,25 @@ def paper_step(
     C, g, rows = surface_constraints(grid, setup.surfaces, active_cells, s)
     clock.lap("loads")
     # the elastic stiffness Σ Bᵀ D B V is symmetric
-    con, A, rhs = reduced_system(K, f, dofs, values, active_nodes, C, g, method.linear, True)
-    del K  # knon: the full matrix goes before the factorisation (~70 MB at 10⁶ points)
+    # knon: the full matrix is spent on the reduced one, and goes before the factorisation
+    spent = method.stiffness.name != "kconst"
+    con, A, rhs = reduced_system(K, f, dofs, values, active_nodes, C, g, method.linear, True, spent)
+    del K
     sol = solve_reduced(con, A, rhs, method.linear, grid.nodes)
+    del A  # a re-assembled stiffness is never factorised again: its reduced matrix goes
+    if spent:  # before the point update's new arrays
+        method.linear.forget()
     clock.lap("solve")
     ctx = RecoveryContext(grid, kin, inter, points.position, points.volume, loc, sol.known, sol.du)
     dstrain = method.recovery.strain(ctx)
     stress, mat_state, _ = method.materials.update(
         points.stress, dstrain, points.state, points.material
     )
-    motion = point_motion(inter, kin, sol.du, points.position)
-    # the step's basis functions and location (~170 MB at 10⁶ points) and, when the
-    # stiffness is re-assembled, its reduced matrix go before the new points are made
-    # (the peak of a run's memory: the factor is still held for the next step)
+    motion = point_motion(inter, kin, sol.du, points.position, _deformed(method, points))
+    # the step's basis functions and location (~170 MB at 10⁶ points) go before the new
+    # points are made (the peak of a run's memory: the factor is held for the next step)
     surfaces, cell = setup.surfaces, loc.cell
-    del setup, inter, loc, ctx, A
-    if method.stiffness.name != "kconst":
-        method.linear.forget()
+    del setup, inter, loc, ctx
     new = new_points(method, grid, points, motion, sol.du, dstrain, stress, mat_state, n)
     start, incr = move_markers(surfaces, rows, sol.du)
     clock.lap("recovery_update")

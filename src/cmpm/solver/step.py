@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -13,7 +14,7 @@ import scipy.sparse as sp
 from .. import finite, kernels
 from .._types import BoolArray, FloatArray, IntArray
 from ..assembly import body_force
-from ..basis.base import BASES, Basis, Interactions
+from ..basis.base import BASES, Basis, Interactions, deform
 from ..basis.standard import StandardBasis
 from ..constraints import SurfaceDisplacement
 from ..errors import CmpmInputError, SolverError
@@ -158,7 +159,7 @@ def new_points(
     method: Method,
     grid: StructuredGrid,
     points: MaterialPoints,
-    motion: tuple[FloatArray, FloatArray, FloatArray],
+    motion: Motion,
     du: FloatArray,
     dstrain: FloatArray,
     stress: FloatArray,
@@ -172,18 +173,23 @@ def new_points(
     domains with ΔF, CPDI2 corners with the nodal motion.  The caller computes the motion
     and can let the step's basis functions go first: this is where a run's memory peaks.
     """
-    disp, grad, det = motion
+    det = motion.det
     if method.settings.strain == "finite":  # V = det F V0 with the stress's own F
         F_n = finite.deformation_gradient(points.state, points.n)
         det = finite.det5(state[finite.DEFORMATION]) / finite.det5(F_n)
     ratio = volume_ratio(method.settings, dstrain, step, det)
+    if motion.domain is not None:
+        domain = motion.domain
+    else:
+        assert motion.grad is not None
+        domain = method.basis.update_domain(points.domain, motion.grad)
     new = points.evolve(
-        position=points.position + disp,
+        position=motion.position,
         volume=points.volume * ratio,
         stress=np.asarray(stress, dtype=float),
         strain=points.strain + dstrain,
         state=state,
-        domain=method.basis.update_domain(points.domain, grad),
+        domain=domain,
     )
     return method.basis.advect(grid, new, du, points)  # CPDI2: corners move, x_p re-centred
 
@@ -211,21 +217,45 @@ def move_tractions(
     ]
 
 
+class Motion(NamedTuple):
+    """What a step's nodal increments do at the points (:func:`point_motion`)."""
+
+    position: FloatArray  #: (n, 2) x + Σ_a N_a Δu_a
+    det: FloatArray  #: (n,) det ΔF, with the hoop stretch 1 + Δu_r / r in axisymmetry
+    grad: FloatArray | None  #: (n, 2, 2) ∂Δu_i/∂x_j; None when ``domain`` is given
+    domain: FloatArray | None  #: (n, 2, 2) ΔF r_k of the domains asked for, else None
+
+
 def point_motion(
-    inter: Interactions, kin: Kinematics, du: FloatArray, position: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """What the basis carries to the points from nodal increments du (n_node, 2): the
-    displacement Σ N_a Δu_a (n, 2), its gradient ∂Δu_i/∂x_j (n, 2, 2) and det ΔF (n,)
-    with the hoop stretch 1 + Δu_r / r in axisymmetry (compiled when numba is in use)."""
+    inter: Interactions,
+    kin: Kinematics,
+    du: FloatArray,
+    position: FloatArray,
+    domain: FloatArray | None = None,
+) -> Motion:
+    """What the basis carries to the points from nodal increments du (n_node, 2): the new
+    positions, det ΔF and either the gradient of Δu or, for ``domain`` (n, 2, 2) given,
+    the domains deformed by ΔF = I + ∇Δu (``basis.base.deform``; compiled in one pass,
+    without storing the gradient, when numba is in use)."""
     nb = kernels.compiled()
+    x = np.ascontiguousarray(position, dtype=float)
     if nb is not None:
-        return nb.point_motion(  # type: ignore[no-any-return]
-            inter.node, inter.N, inter.dN, np.ascontiguousarray(du, dtype=float),
-            np.ascontiguousarray(position, dtype=float), kin.axisymmetric,
-        )  # fmt: skip
+        dun = np.ascontiguousarray(du, dtype=float)
+        if domain is not None:
+            pos, det, dom = nb.moved_points(
+                inter.node, inter.N, inter.dN, dun, x, np.ascontiguousarray(domain, dtype=float),
+                kin.axisymmetric,
+            )  # fmt: skip
+            return Motion(pos, det, None, dom)
+        disp, grad, det = nb.point_motion(inter.node, inter.N, inter.dN, dun, x, kin.axisymmetric)
+        return Motion(x + disp, det, grad, None)
     du_p = inter.gather(du)
     grad = inter.gradient(du_p)
-    return inter.interpolate(du), grad, kin.det_from_gradient(grad, inter.N, du_p, position)
+    det = kin.det_from_gradient(grad, inter.N, du_p, position)
+    pos = position + inter.interpolate(du)
+    if domain is not None:
+        return Motion(pos, det, None, deform(domain, grad))
+    return Motion(pos, det, grad, None)
 
 
 def volume_ratio(settings: Settings, dstrain: FloatArray, step: int, det: FloatArray) -> FloatArray:
