@@ -2,8 +2,15 @@
 
 Every function here has a numpy reference elsewhere that defines it; the docstrings name
 it.  Array shapes: n points, k function slots per point, m nodes.  Point-wise kernels run
-in parallel over points; the scatters (stiffness, internal force) are sequential, since
-points of neighbouring cells add into the same entries.
+in parallel over points; points of neighbouring cells add into the same entries, so the
+stiffness scatters run by bands of cell rows that share no node (:func:`row_bands`) and
+the internal force is sequential.
+
+The largest outputs (the basis gradients, the stiffness data, the return map's tangents)
+are allocated by the numpy callers and written here: numpy marks its allocations of 4 MB
+and more for transparent huge pages and numba's allocator does not, and fresh 4 KB pages
+are slow to touch on a virtual machine (a fresh 64 MB array filled in 41 ms from numba,
+13 ms from numpy, on the 2-core machine of benchmarks/RESULTS.md).
 """
 
 from __future__ import annotations
@@ -297,12 +304,13 @@ def cell_stiffness(
     D: FloatArray,
     weight: FloatArray,
     slot: IntArray,
-    nnz: int,
+    data: FloatArray,
     axisym: bool,
     n_cols: int,
     n_rows: int,
 ) -> FloatArray:
-    """CSR data of K = Σ_p B_pᵀ D_p B_p w_p for points whose k functions are their cell's
+    """CSR data of K = Σ_p B_pᵀ D_p B_p w_p, added to ``data`` (nnz,) (zeros from the
+    caller: see the module docstring), for points whose k functions are their cell's
     nodes in cell order; ``slot[c]`` (n_cells, (2k)²) places cell c's block: the cell path
     of ``assembly.stiffness``.  D is (1, 4, 4) shared or (n, 4, 4) per point; the grid
     has ``n_rows`` rows of ``n_cols`` cells, numbered row by row.
@@ -316,7 +324,6 @@ def cell_stiffness(
     then the odd ones: no two threads write one entry at a time."""
     order, start = _band_order(cell, n_cols, n_rows)
     nb = start.size - 1
-    data = np.zeros(nnz)
     for parity in range(2):
         for h in prange((nb + 1 - parity) // 2):
             b = parity + 2 * h
@@ -387,12 +394,13 @@ def bbar_cell_stiffness(
     D: FloatArray,
     volume: FloatArray,
     slot: IntArray,
-    nnz: int,
+    data: FloatArray,
     axisym: bool,
     n_cols: int,
     n_rows: int,
 ) -> FloatArray:
-    """CSR data of K = Σ_p B̄_pᵀ D_p B̄_p V_p with B̄_p = B_p + ⅓ m (b̄_e − mᵀ B_p), b̄_e the
+    """CSR data, added to ``data`` (nnz,) (zeros from the caller), of
+    K = Σ_p B̄_pᵀ D_p B̄_p V_p with B̄_p = B_p + ⅓ m (b̄_e − mᵀ B_p), b̄_e the
     volume-weighted cell average of mᵀ B (``share`` = V_p / Σ_{q∈e} V_q, ``group`` the
     point's occupied cell): ``locking.bbar_stiffness`` on the cell path, the B̄ formed per
     point instead of the point part plus the cells' rank-two blocks, a run of points in
@@ -408,7 +416,6 @@ def bbar_cell_stiffness(
             bbar[group[p], 2 * a + 1] += share[p] * dN[p, a, 1]
     order, start = _band_order(cell, n_cols, n_rows)
     nb = start.size - 1
-    data = np.zeros(nnz)
     for parity in range(2):
         for h in prange((nb + 1 - parity) // 2):
             b = parity + 2 * h
@@ -554,17 +561,16 @@ def locate(
 
 @njit(parallel=True, cache=True)
 def cell_functions(
-    local: FloatArray, cell: IntArray, xs: FloatArray, ys: FloatArray, q8: bool
-) -> tuple[FloatArray, FloatArray]:
+    local: FloatArray, cell: IntArray, xs: FloatArray, ys: FloatArray, q8: bool,
+    N: FloatArray, dN: FloatArray,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
     """Q4 (bilinear) or Q8 (serendipity) N (n, k) and physical ∇N (n, k, 2) at local
-    coordinates in their cells: ``StandardBasis.interactions`` (node order of
-    ``grid.elements``: corners counter-clockwise from (−1, −1), then mid-sides
-    (0, −1), (1, 0), (0, 1), (−1, 0))."""
+    coordinates in their cells, written into ``N`` and ``dN`` (from the caller: see
+    the module docstring): ``StandardBasis.interactions`` (node order of ``grid.elements``:
+    corners counter-clockwise from (−1, −1), then mid-sides (0, −1), (1, 0), (0, 1),
+    (−1, 0))."""
     n = local.shape[0]
     nx = xs.size - 1
-    k = 8 if q8 else 4
-    N = np.empty((n, k))
-    dN = np.empty((n, k, 2))
     xa = np.array([-1.0, 1.0, 1.0, -1.0, 0.0, 1.0, 0.0, -1.0])
     ea = np.array([-1.0, -1.0, 1.0, 1.0, -1.0, 0.0, 1.0, 0.0])
     for p in prange(n):

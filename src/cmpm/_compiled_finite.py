@@ -83,15 +83,15 @@ def finite_cell_stiffness(
     D: FloatArray,
     V0: FloatArray,
     slot: IntArray,
-    nnz: int,
+    data: FloatArray,
     axisym: bool,
 ) -> FloatArray:
-    """CSR data of K = Σ_p G_pᵀ a_p G_p V0_p for points whose k functions are their cell's
-    nodes in cell order (``slot[c]`` places cell c's block); D is (1, 4, 4) shared or
-    (n, 4, 4) per point."""
+    """CSR data of K = Σ_p G_pᵀ a_p G_p V0_p, added to ``data`` (nnz,) (zeros from the
+    caller: numpy's huge pages, see :mod:`cmpm._compiled`), for points whose k functions
+    are their cell's nodes in cell order (``slot[c]`` places cell c's block); D is
+    (1, 4, 4) shared or (n, 4, 4) per point."""
     n, k = N.shape
     m = 2 * k
-    data = np.zeros(nnz)
     G = np.zeros((5, m))
     aG = np.empty((5, m))
     M = np.empty((4, 5))

@@ -496,16 +496,18 @@ def principal_update(
     iterations: int,
     tol_rel: float,
     equal_tol: float,
+    out: FloatArray,
+    ep: FloatArray,
+    eq: FloatArray,
+    D: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """``_PrincipalReturn.update`` per point: (stress (n, 4), eps_p (n, 4), eps_q (n,),
-    D_alg (n, 4, 4)); ``model`` is :data:`MOHR_COULOMB` (Tresca included) or
-    :data:`DRUCKER_PRAGER`; ``prm_rows`` (1, 14) the material's :data:`PARAMETERS` or
-    (n, 14) each point's (its own friction)."""
+    D_alg (n, 4, 4)), written into ``out``, ``ep``, ``eq``, ``D`` (allocated by the
+    caller: numpy's huge pages, see :mod:`cmpm._compiled`); ``model`` is
+    :data:`MOHR_COULOMB` (Tresca included) or :data:`DRUCKER_PRAGER`; ``prm_rows``
+    (1, 14) the material's :data:`PARAMETERS` or (n, 14) each point's (its own
+    friction)."""
     n = stress.shape[0]
-    out = np.empty((n, 4))
-    ep = np.empty((n, 4))
-    eq = np.empty(n)
-    D = np.empty((n, 4, 4))
     lam = K - 2.0 * G / 3.0
     Dp = np.full((3, 3), lam)
     for a in range(3):

@@ -270,10 +270,11 @@ def _stiffness_cells(
     pat = cell_pattern(grid)  # build (and cache) the pattern before the timed scatter
     nb = kernels.compiled()
     if nb is not None:  # blocks summed straight into the CSR data, no per-point blocks
+        # (the data allocated by numpy, for its huge pages: see cmpm._compiled)
         data = nb.cell_stiffness(
             inter.cell, inter.N, inter.dN, np.ascontiguousarray(position, dtype=float),
             np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
-            np.ascontiguousarray(weight, dtype=float), pat.slot, pat.indices.size,
+            np.ascontiguousarray(weight, dtype=float), pat.slot, np.zeros(pat.indices.size),
             kinematics.axisymmetric, grid.nx, grid.ny,
         )  # fmt: skip
         return csr_on_pattern(data, pat.indices, pat.indptr, pat.n_dofs)

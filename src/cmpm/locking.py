@@ -214,12 +214,12 @@ def bbar_stiffness(
 
     nb = kernels.compiled()
     if nb is not None and grid is not None and trial is test and test.cell_nodes:
-        pat = cell_pattern(grid)
+        pat = cell_pattern(grid)  # the data from numpy (huge pages: see cmpm._compiled)
         data = nb.bbar_cell_stiffness(
             test.cell, avg.group, avg.weight, avg.n_groups, test.N, test.dN,
             np.ascontiguousarray(x, dtype=float),
             np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
-            np.ascontiguousarray(volume, dtype=float), pat.slot, pat.indices.size,
+            np.ascontiguousarray(volume, dtype=float), pat.slot, np.zeros(pat.indices.size),
             kin.axisymmetric, grid.nx, grid.ny,
         )  # fmt: skip
         return csr_on_pattern(data, pat.indices, pat.indptr, pat.n_dofs)

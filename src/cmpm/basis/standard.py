@@ -49,9 +49,13 @@ class StandardBasis(DomainMixin):
         """
         nb = kernels.compiled()
         if nb is not None:
+            k = grid.element.n_nodes
+            n = len(cell)
+            # allocated by numpy (huge pages), filled by the kernel: see cmpm._compiled
             N, dN = nb.cell_functions(
                 np.ascontiguousarray(local, dtype=float), np.asarray(cell, dtype=np.intp),
-                grid.xs, grid.ys, grid.element.name == "q8",
+                grid.xs, grid.ys, grid.element.name == "q8", np.empty((n, k)),
+                np.empty((n, k, 2)),
             )  # fmt: skip
             return Interactions(np.take(grid.cells, cell, axis=0), N, dN, cell, cell_nodes=True)
         el = grid.element

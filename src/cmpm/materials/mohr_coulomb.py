@@ -444,6 +444,7 @@ class _PrincipalReturn:
                 np.ascontiguousarray(eps_p, dtype=float),
                 np.ascontiguousarray(eps_q, dtype=float), el.D, lam + 2.0 * G / 3.0, G,
                 model, prm, LOCAL_ITERATIONS, TOLERANCE, principal.EQUAL_TOLERANCE,
+                np.empty((n, 4)), np.empty((n, 4)), np.empty(n), np.empty((n, 4, 4)),
             )  # fmt: skip
             return new, {"eps_p": ep, "eps_q": eq}, D
         K, G, De, trial = LinearElastic(self.E, self.nu).predictor(stress, dstrain)
