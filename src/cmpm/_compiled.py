@@ -6,8 +6,8 @@ in parallel over points; points of neighbouring cells add into the same entries,
 stiffness scatters run by bands of cell rows that share no node (:func:`row_bands`) and
 the internal force is sequential.
 
-The largest outputs (the basis gradients, the stiffness data, the return map's tangents)
-are allocated by the numpy callers and written here: numpy marks its allocations of 4 MB
+The outputs of the point-wise kernels and scatters are allocated by the numpy callers
+and written here: numpy marks its allocations of 4 MB
 and more for transparent huge pages and numba's allocator does not, and fresh 4 KB pages
 are slow to touch on a virtual machine (a fresh 64 MB array filled in 41 ms from numba,
 13 ms from numpy, on the 2-core machine of benchmarks/RESULTS.md).
@@ -28,12 +28,12 @@ from ._types import BoolArray, FloatArray, IntArray
 
 @njit(parallel=True, cache=True)
 def strain_at(
-    node: IntArray, N: FloatArray, dN: FloatArray, du: FloatArray, x: FloatArray, axisym: bool
-) -> FloatArray:
-    """Δε (n, 4) = B Δu from nodal increments du (m, 2): ``Kinematics.strain`` of the
-    gathered values."""
+    node: IntArray, N: FloatArray, dN: FloatArray, du: FloatArray, x: FloatArray, axisym: bool,
+    eps: FloatArray,
+) -> FloatArray:  # fmt: skip
+    """Δε (n, 4) = B Δu from nodal increments du (m, 2), into ``eps``: ``Kinematics.strain``
+    of the gathered values."""
     n, k = N.shape
-    eps = np.empty((n, 4))
     for p in prange(n):
         gxx = gxy = gyx = gyy = ur = 0.0
         for a in range(k):
@@ -53,12 +53,13 @@ def strain_at(
 
 
 @njit(parallel=True, cache=True)
-def elastic_update(stress: FloatArray, dstrain: FloatArray, D: FloatArray) -> FloatArray:
-    """σ + Δε Dᵀ (n, 4) for one (4, 4) D: ``LinearElastic.update``.  numpy's matmul of a
-    (n, 4) by a (4, 4) goes to a threaded BLAS that, next to numba's and MKL's thread
-    pools, ran 4-5x slower than one thread (0.25 s at 10⁶ points)."""
+def elastic_update(
+    stress: FloatArray, dstrain: FloatArray, D: FloatArray, out: FloatArray
+) -> FloatArray:
+    """σ + Δε Dᵀ (n, 4) for one (4, 4) D, into ``out``: ``LinearElastic.update``.  numpy's
+    matmul of a (n, 4) by a (4, 4) goes to a threaded BLAS that, next to numba's and
+    MKL's thread pools, ran 4-5x slower than one thread (0.25 s at 10⁶ points)."""
     n = stress.shape[0]
-    out = np.empty((n, 4))
     for p in prange(n):
         for i in range(4):
             acc = stress[p, i]
@@ -70,14 +71,13 @@ def elastic_update(stress: FloatArray, dstrain: FloatArray, D: FloatArray) -> Fl
 
 @njit(parallel=True, cache=True)
 def point_motion(
-    node: IntArray, N: FloatArray, dN: FloatArray, du: FloatArray, x: FloatArray, axisym: bool
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(Σ N Δu (n, 2), ∂Δu_i/∂x_j (n, 2, 2), det ΔF (n,)): ``Interactions.interpolate``,
-    ``Interactions.gradient`` and ``Kinematics.det_from_gradient`` in one pass."""
+    node: IntArray, N: FloatArray, dN: FloatArray, du: FloatArray, x: FloatArray, axisym: bool,
+    disp: FloatArray, grad: FloatArray, det: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    """(Σ N Δu (n, 2), ∂Δu_i/∂x_j (n, 2, 2), det ΔF (n,)) into ``disp``, ``grad``, ``det``:
+    ``Interactions.interpolate``, ``Interactions.gradient`` and
+    ``Kinematics.det_from_gradient`` in one pass."""
     n, k = N.shape
-    disp = np.empty((n, 2))
-    grad = np.empty((n, 2, 2))
-    det = np.empty(n)
     for p in prange(n):
         dx = dy = gxx = gxy = gyx = gyy = 0.0
         for a in range(k):
@@ -106,15 +106,13 @@ def point_motion(
 @njit(parallel=True, cache=True)
 def moved_points(
     node: IntArray, N: FloatArray, dN: FloatArray, du: FloatArray, x: FloatArray,
-    domain: FloatArray, axisym: bool,
+    domain: FloatArray, axisym: bool, pos: FloatArray, det: FloatArray, out: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
-    """(x + Σ N Δu (n, 2), det ΔF (n,), ΔF r_k (n, 2, 2)): :func:`point_motion`'s three
-    with the position, and the domains deformed by ``basis.base.deform``, in the same
-    pass; the gradient is never stored (48 MB and a pass over it less at 10⁶ points)."""
+    """(x + Σ N Δu (n, 2), det ΔF (n,), ΔF r_k (n, 2, 2)) into ``pos``, ``det``, ``out``:
+    :func:`point_motion`'s three with the position, and the domains deformed by
+    ``basis.base.deform``, in the same pass; the gradient is never stored (48 MB and a
+    pass over it less at 10⁶ points)."""
     n, k = N.shape
-    pos = np.empty((n, 2))
-    det = np.empty(n)
-    out = np.empty((n, 2, 2))
     for p in prange(n):
         dx = dy = gxx = gxy = gyx = gyy = 0.0
         for a in range(k):
@@ -142,10 +140,9 @@ def moved_points(
 
 
 @njit(parallel=True, cache=True)
-def deform(domain: FloatArray, grad: FloatArray) -> FloatArray:
-    """r_k ← (I + ∇Δu) r_k for domains (n, 2, 2): ``basis.base.deform``."""
+def deform(domain: FloatArray, grad: FloatArray, out: FloatArray) -> FloatArray:
+    """r_k ← (I + ∇Δu) r_k for domains (n, 2, 2), into ``out``: ``basis.base.deform``."""
     n = domain.shape[0]
-    out = np.empty((n, 2, 2))
     for p in prange(n):
         for q in range(2):
             rx = domain[p, q, 0]
@@ -156,10 +153,9 @@ def deform(domain: FloatArray, grad: FloatArray) -> FloatArray:
 
 
 @njit(parallel=True, cache=True)
-def corners(position: FloatArray, domain: FloatArray) -> FloatArray:
-    """(n, 4, 2) corners x ± r1 ± r2: ``points.domain_corners``."""
+def corners(position: FloatArray, domain: FloatArray, out: FloatArray) -> FloatArray:
+    """(n, 4, 2) corners x ± r1 ± r2, into ``out``: ``points.domain_corners``."""
     n = position.shape[0]
-    out = np.empty((n, 4, 2))
     for p in prange(n):
         for c in range(2):
             x = position[p, c]
@@ -532,16 +528,13 @@ def _line_index(xs: FloatArray, v: float, even: bool) -> int:
 
 @njit(parallel=True, cache=True)
 def locate(
-    xs: FloatArray, ys: FloatArray, x: FloatArray
-) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
-    """(cell, ex, ey, local (n, 2)) of points inside the grid lines xs, ys:
-    ``StructuredGrid.locate`` after its outside check."""
+    xs: FloatArray, ys: FloatArray, x: FloatArray, cell: IntArray, exs: IntArray,
+    eys: IntArray, local: FloatArray,
+) -> tuple[IntArray, IntArray, IntArray, FloatArray]:  # fmt: skip
+    """(cell, ex, ey, local (n, 2)) of points inside the grid lines xs, ys, into the given
+    arrays (intp, intp, intp, float): ``StructuredGrid.locate`` after its outside check."""
     n = x.shape[0]
     nx = xs.size - 1
-    cell = np.empty(n, dtype=np.intp)
-    exs = np.empty(n, dtype=np.intp)
-    eys = np.empty(n, dtype=np.intp)
-    local = np.empty((n, 2))
     # evenly spaced lines (a rectangle grid): the cell from the spacing and a one-step
     # correction for round-off, the same index as the binary search (70 ns a point)
     ux = _evenly_spaced(xs)

@@ -115,6 +115,7 @@ class Kinematics:
             return nb.strain_at(  # type: ignore[no-any-return]
                 inter.node, inter.N, inter.dN, np.ascontiguousarray(du, dtype=float),
                 np.ascontiguousarray(x, dtype=float), self.axisymmetric,
+                np.empty((inter.n_points, 4)),
             )  # fmt: skip
         return self.strain(inter.N, inter.dN, inter.gather(du), x)
 

@@ -22,7 +22,9 @@ def domain_corners(position: FloatArray, domain: FloatArray) -> FloatArray:
     nb = kernels.compiled()
     if nb is not None:
         return nb.corners(  # type: ignore[no-any-return]
-            np.ascontiguousarray(position, dtype=float), np.ascontiguousarray(domain, dtype=float)
+            np.ascontiguousarray(position, dtype=float),
+            np.ascontiguousarray(domain, dtype=float),
+            np.empty((position.shape[0], 4, 2)),
         )
     r1, r2 = domain[:, 0], domain[:, 1]
     out = np.empty((position.shape[0], 4, 2))

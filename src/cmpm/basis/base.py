@@ -175,7 +175,9 @@ def deform(domain: FloatArray, grad: FloatArray) -> FloatArray:
     """Domain vectors after ΔF = I + ∇Δu: r_k ← ΔF r_k for (n, 2, 2) ``domain[p, k]``."""
     nb = kernels.compiled()
     if nb is not None:
-        return nb.deform(np.ascontiguousarray(domain), np.ascontiguousarray(grad))  # type: ignore[no-any-return]
+        return nb.deform(  # type: ignore[no-any-return]
+            np.ascontiguousarray(domain), np.ascontiguousarray(grad), np.empty(domain.shape)
+        )
     F = np.eye(2)[None] + grad
     return np.matmul(domain, F.transpose(0, 2, 1))
 

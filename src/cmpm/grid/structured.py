@@ -235,7 +235,10 @@ class StructuredGrid:
             raise PointsOutsideGridError(idx, x[idx], self.bounds)
         nb = kernels.compiled()
         if nb is not None:
-            return Location(*nb.locate(self.xs, self.ys, np.ascontiguousarray(x)))
+            n = x.shape[0]  # the outputs from numpy (huge pages: see cmpm._compiled)
+            ints = [np.empty(n, dtype=np.intp) for _ in range(3)]
+            return Location(*nb.locate(self.xs, self.ys, np.ascontiguousarray(x), *ints,
+                                       np.empty((n, 2))))  # fmt: skip
         ex = np.clip(np.searchsorted(self.xs, x[:, 0], side="right") - 1, 0, self.nx - 1)
         ey = np.clip(np.searchsorted(self.ys, x[:, 1], side="right") - 1, 0, self.ny - 1)
         return Location(ey * self.nx + ex, ex, ey, self.local_coordinates(x, ex, ey))

@@ -82,7 +82,7 @@ class LinearElastic:
         if nb is not None and stress.ndim == 2 and stress.shape[0] > 0:
             s = nb.elastic_update(
                 np.ascontiguousarray(stress, dtype=float),
-                np.ascontiguousarray(dstrain, dtype=float), D,
+                np.ascontiguousarray(dstrain, dtype=float), D, np.empty(stress.shape),
             )  # fmt: skip
             return s, state, D
         # D is symmetric: Δε Dᵀ = Δε D (the C-ordered D is faster for numpy's matmul)

@@ -239,15 +239,19 @@ def point_motion(
     without storing the gradient, when numba is in use)."""
     nb = kernels.compiled()
     x = np.ascontiguousarray(position, dtype=float)
+    n = x.shape[0]  # the kernels' outputs from numpy (huge pages: see cmpm._compiled)
     if nb is not None:
         dun = np.ascontiguousarray(du, dtype=float)
         if domain is not None:
             pos, det, dom = nb.moved_points(
                 inter.node, inter.N, inter.dN, dun, x, np.ascontiguousarray(domain, dtype=float),
-                kin.axisymmetric,
+                kin.axisymmetric, np.empty((n, 2)), np.empty(n), np.empty((n, 2, 2)),
             )  # fmt: skip
             return Motion(pos, det, None, dom)
-        disp, grad, det = nb.point_motion(inter.node, inter.N, inter.dN, dun, x, kin.axisymmetric)
+        disp, grad, det = nb.point_motion(
+            inter.node, inter.N, inter.dN, dun, x, kin.axisymmetric, np.empty((n, 2)),
+            np.empty((n, 2, 2)), np.empty(n),
+        )  # fmt: skip
         return Motion(x + disp, det, grad, None)
     du_p = inter.gather(du)
     grad = inter.gradient(du_p)
