@@ -470,6 +470,23 @@ def test_the_linear_solver_reweights_its_plan_for_a_t_of_the_same_structure():
     assert plans[1] is not plans[0] and plans[1].b_src is plans[0].b_src
 
 
+def test_same_array_answers_for_views_of_one_memory_and_compares_the_rest(monkeypatch):
+    """Two views of one memory (a matrix on a kept pattern) are the same without a
+    comparison; equal copies, other strides or other values are compared."""
+    from cmpm.solver.linear import _same_array
+
+    a = np.arange(10_000, dtype=np.int32)
+    b = a.copy()
+    calls = []
+    original = np.array_equal
+    monkeypatch.setattr(np, "array_equal", lambda x, y: calls.append(1) or original(x, y))
+    assert _same_array(a[:], a) and not calls
+    assert _same_array(b, a) and calls
+    assert not _same_array(a[::2], a[:5000])  # the same address, other strides
+    b[-1] += 1
+    assert not _same_array(b, a)
+
+
 def test_the_upper_triangle_knows_a_missing_diagonal():
     """Pardiso's symmetric storage needs every diagonal entry: a symmetric matrix that
     does not store one (a saddle-point block) is solved through the general type."""

@@ -547,6 +547,11 @@ def _same_pattern(A: sp.csr_matrix, pattern: tuple[IntArray, IntArray] | None) -
     )
 
 
+def _address(a: np.ndarray) -> int:
+    """The address of an array's first element."""
+    return int(a.__array_interface__["data"][0])
+
+
 def _same_array(a: np.ndarray, b: np.ndarray) -> bool:
     """``np.array_equal`` that answers at once for one array (a kept pattern hands the
     same index arrays to every matrix on it) and, for arrays that differ, mostly from a
@@ -556,6 +561,8 @@ def _same_array(a: np.ndarray, b: np.ndarray) -> bool:
         return True
     if a.shape != b.shape:
         return False
+    if a.dtype == b.dtype and a.strides == b.strides and _address(a) == _address(b):
+        return True  # two views of one memory (a matrix on a kept pattern): no comparison
     stride = max(1, a.size // 4096)
     if not np.array_equal(a.ravel()[::stride], b.ravel()[::stride]):
         return False
