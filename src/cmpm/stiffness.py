@@ -10,7 +10,7 @@ Both always use the *basis* functions, never the recovery's.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import ClassVar, Protocol
 
 import numpy as np
 import scipy.sparse as sp
@@ -32,6 +32,14 @@ class Stiffness(Protocol):
     """Gives the step's stiffness and which nodes / cells carry it."""
 
     name: str
+
+    @property
+    def fresh(self) -> bool:
+        """Whether :meth:`matrix` builds a new matrix every step that nothing else holds,
+        so that the step may spend its storage on the reduced matrix and let it go after
+        the solve (knon); False for a matrix kept across steps (kconst).  A strategy that
+        does not say is taken as keeping its matrix."""
+        ...
 
     def prepare(
         self,
@@ -113,6 +121,7 @@ class KConst:
     """FE stiffness at the Gauss points of the initially filled cells, built once."""
 
     name: str = "kconst"
+    fresh: ClassVar[bool] = False  # one matrix for the run
     n_gauss: int = 2
     _K: sp.csr_matrix | None = field(default=None, repr=False)
     _nodes: BoolArray | None = field(default=None, repr=False)
@@ -158,6 +167,7 @@ class KNon:
     """Stiffness integrated at the current material points, re-assembled every step."""
 
     name: str = "knon"
+    fresh: ClassVar[bool] = True  # re-assembled every step
 
     def prepare(
         self,
@@ -204,6 +214,7 @@ class KNonGauss:
     """
 
     name: str = "knon_gauss"
+    fresh: ClassVar[bool] = True  # Σ α_e K_e summed anew every step
     n_gauss: int = 2
     _blocks: FloatArray | None = field(default=None, repr=False)
     _cell_volume: FloatArray | None = field(default=None, repr=False)

@@ -163,7 +163,7 @@ def test_pardiso_uses_cholesky_for_spd_and_the_indefinite_type_otherwise():
     assert ls.factorize(A, symmetric=False).name == "pardiso"
 
 
-def _column_run(solver, stiffness, steps=4):
+def _column_run(solver, stiffness, steps=4, solution=None):
     from cmpm import (
         LinearElastic,
         MaterialPoints,
@@ -184,7 +184,8 @@ def _column_run(solver, stiffness, steps=4):
         PrescribedDisplacement(g.nodes_on("top"), 1, -1e-3),
     ]
     problem = Problem(g, pts, kin, LinearElastic(1e4, 0.3), bcs, n_steps=steps)
-    return run(problem, Settings(stiffness=stiffness, solver=solver))
+    extra = {} if solution is None else {"solution": solution}
+    return run(problem, Settings(stiffness=stiffness, solver=solver, **extra))
 
 
 @pytest.mark.parametrize("name", DIRECT)
@@ -248,6 +249,31 @@ def test_a_re_assembled_stiffness_is_not_held_into_the_next_step(stiffness, solu
         gc.collect()
         alive = [r() is not None for r in seen]
         assert any(alive) == (stiffness == "kconst"), alive
+
+
+def test_a_stiffness_strategy_that_keeps_its_matrix_is_never_spent(monkeypatch):
+    """A registered strategy that returns one matrix for the run and does not say it is
+    ``fresh`` is not spent: its matrix is not compacted into, and the paper-mode run
+    equals kconst's step for step."""
+    from cmpm.stiffness import STIFFNESS, KConst
+
+    class Kept:  # kconst's matrix under another name, silent about ``fresh``
+        name = "kept"
+
+        def __init__(self) -> None:
+            self.inner = KConst()
+
+        def prepare(self, *args):  # type: ignore[no-untyped-def]
+            self.inner.prepare(*args)
+
+        def matrix(self, *args):  # type: ignore[no-untyped-def]
+            return self.inner.matrix(*args)
+
+    monkeypatch.setitem(STIFFNESS._items, "kept", Kept)
+    ref = _column_run("superlu", "kconst", steps=3, solution="paper")
+    got = _column_run("superlu", "kept", steps=3, solution="paper")
+    for a, b in zip(ref.steps, got.steps, strict=True):
+        assert np.array_equal(a.du, b.du)
 
 
 def test_the_kept_reduced_matrix_follows_the_free_dofs():

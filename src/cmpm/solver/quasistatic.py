@@ -583,8 +583,9 @@ def paper_step(
     C, g, rows = surface_constraints(grid, setup.surfaces, active_cells, s)
     clock.lap("loads")
     # the elastic stiffness Σ Bᵀ D B V is symmetric
-    # knon: the full matrix is spent on the reduced one, and goes before the factorisation
-    spent = method.stiffness.name != "kconst"
+    # a fresh matrix (knon) is spent on the reduced one and goes before the factorisation;
+    # one kept across steps (kconst, or a strategy that does not say) is left untouched
+    spent = bool(getattr(method.stiffness, "fresh", False))
     con, A, rhs = reduced_system(K, f, dofs, values, active_nodes, C, g, method.linear, True, spent)
     del K
     sol = solve_reduced(con, A, rhs, method.linear, grid.nodes)
