@@ -69,6 +69,25 @@ def elastic_update(
     return out
 
 
+@njit(cache=True, inline="always")
+def _motion_sums(
+    node: IntArray, N: FloatArray, dN: FloatArray, du: FloatArray, p: int
+) -> tuple[float, float, float, float, float, float]:
+    """Point p's Σ N Δu (x, y) and ∂Δu_i/∂x_j (xx, xy, yx, yy) from nodal increments du."""
+    dx = dy = gxx = gxy = gyx = gyy = 0.0
+    for a in range(N.shape[1]):
+        j = node[p, a]
+        ux = du[j, 0]
+        uy = du[j, 1]
+        dx += N[p, a] * ux
+        dy += N[p, a] * uy
+        gxx += ux * dN[p, a, 0]
+        gxy += ux * dN[p, a, 1]
+        gyx += uy * dN[p, a, 0]
+        gyy += uy * dN[p, a, 1]
+    return dx, dy, gxx, gxy, gyx, gyy
+
+
 @njit(parallel=True, cache=True)
 def point_motion(
     node: IntArray, N: FloatArray, dN: FloatArray, du: FloatArray, x: FloatArray, axisym: bool,
@@ -77,19 +96,9 @@ def point_motion(
     """(Σ N Δu (n, 2), ∂Δu_i/∂x_j (n, 2, 2), det ΔF (n,)) into ``disp``, ``grad``, ``det``:
     ``Interactions.interpolate``, ``Interactions.gradient`` and
     ``Kinematics.det_from_gradient`` in one pass."""
-    n, k = N.shape
+    n = N.shape[0]
     for p in prange(n):
-        dx = dy = gxx = gxy = gyx = gyy = 0.0
-        for a in range(k):
-            j = node[p, a]
-            ux = du[j, 0]
-            uy = du[j, 1]
-            dx += N[p, a] * ux
-            dy += N[p, a] * uy
-            gxx += ux * dN[p, a, 0]
-            gxy += ux * dN[p, a, 1]
-            gyx += uy * dN[p, a, 0]
-            gyy += uy * dN[p, a, 1]
+        dx, dy, gxx, gxy, gyx, gyy = _motion_sums(node, N, dN, du, p)
         disp[p, 0] = dx
         disp[p, 1] = dy
         grad[p, 0, 0] = gxx
@@ -112,19 +121,9 @@ def moved_points(
     :func:`point_motion`'s three with the position, and the domains deformed by
     ``basis.base.deform``, in the same pass; the gradient is never stored (48 MB and a
     pass over it less at 10⁶ points)."""
-    n, k = N.shape
+    n = N.shape[0]
     for p in prange(n):
-        dx = dy = gxx = gxy = gyx = gyy = 0.0
-        for a in range(k):
-            j = node[p, a]
-            ux = du[j, 0]
-            uy = du[j, 1]
-            dx += N[p, a] * ux
-            dy += N[p, a] * uy
-            gxx += ux * dN[p, a, 0]
-            gxy += ux * dN[p, a, 1]
-            gyx += uy * dN[p, a, 0]
-            gyy += uy * dN[p, a, 1]
+        dx, dy, gxx, gxy, gyx, gyy = _motion_sums(node, N, dN, du, p)
         pos[p, 0] = x[p, 0] + dx
         pos[p, 1] = x[p, 1] + dy
         d = (1.0 + gxx) * (1.0 + gyy) - gxy * gyx

@@ -163,16 +163,15 @@ def test_pardiso_uses_cholesky_for_spd_and_the_indefinite_type_otherwise():
     assert ls.factorize(A, symmetric=False).name == "pardiso"
 
 
-def _column_run(solver, stiffness, steps=4, solution=None):
+def _column_problem(steps):
+    """A Q4 elastic column, base fixed, top pushed down in ``steps`` steps."""
     from cmpm import (
         LinearElastic,
         MaterialPoints,
         PrescribedDisplacement,
         Problem,
-        Settings,
         StructuredGrid,
         get_kinematics,
-        run,
     )  # fmt: skip
 
     g = StructuredGrid.rectangle(0.0, 1.0, 0.0, 2.0, 4, 8, "q4")
@@ -183,9 +182,14 @@ def _column_run(solver, stiffness, steps=4, solution=None):
         PrescribedDisplacement(g.nodes_on("bottom"), 1, 0.0),
         PrescribedDisplacement(g.nodes_on("top"), 1, -1e-3),
     ]
-    problem = Problem(g, pts, kin, LinearElastic(1e4, 0.3), bcs, n_steps=steps)
+    return Problem(g, pts, kin, LinearElastic(1e4, 0.3), bcs, n_steps=steps)
+
+
+def _column_run(solver, stiffness, steps=4, solution=None):
+    from cmpm import Settings, run
+
     extra = {} if solution is None else {"solution": solution}
-    return run(problem, Settings(stiffness=stiffness, solver=solver, **extra))
+    return run(_column_problem(steps), Settings(stiffness=stiffness, solver=solver, **extra))
 
 
 @pytest.mark.parametrize("name", DIRECT)
@@ -217,25 +221,10 @@ def test_a_re_assembled_stiffness_is_not_held_into_the_next_step(stiffness, solu
     import gc
     import weakref
 
-    from cmpm import (
-        LinearElastic,
-        MaterialPoints,
-        PrescribedDisplacement,
-        Problem,
-        Settings,
-        StructuredGrid,
-        get_kinematics,
-    )
+    from cmpm import Settings
     from cmpm.solver.quasistatic import steps
 
-    g = StructuredGrid.rectangle(0.0, 1.0, 0.0, 2.0, 4, 8, "q4")
-    kin = get_kinematics("plane_strain")
-    bcs = [
-        PrescribedDisplacement(g.nodes_on("bottom"), 0, 0.0),
-        PrescribedDisplacement(g.nodes_on("bottom"), 1, 0.0),
-        PrescribedDisplacement(g.nodes_on("top"), 1, -1e-3),
-    ]
-    problem = Problem(g, MaterialPoints.fill(g, kin), kin, LinearElastic(1e4, 0.3), bcs, n_steps=3)
+    problem = _column_problem(3)
     seen: list[weakref.ref[sp.csr_matrix]] = []
     original = LinearSolver.factorize
 
