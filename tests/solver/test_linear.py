@@ -200,7 +200,7 @@ def test_a_kconst_run_factorises_once_and_matches_fresh_solves(name, monkeypatch
     assert all(c["reuses"] == 1 for c in counts[1:])
     with monkeypatch.context() as m:  # the reference: nothing kept, a fresh solve per step
         m.setattr(linear, "_same_matrix", lambda a, b: False)
-        m.setattr(LinearSolver, "reduce", lambda self, K, con: con.reduce_matrix(K))
+        m.setattr(LinearSolver, "reduce", lambda self, K, con, *_: con.reduce_matrix(K))
         ref = _column_run(name, "kconst")
     assert [s.linear["factorizations"] for s in ref.steps] == [1] * len(ref.steps)
     for a, b in zip(res.steps, ref.steps, strict=True):
