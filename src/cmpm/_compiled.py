@@ -91,6 +91,27 @@ def _motion_sums(
     return dx, dy, gxx, gxy, gyx, gyy
 
 
+@njit(cache=True, inline="always")
+def _det_increment(
+    gxx: float, gxy: float, gyx: float, gyy: float, dx: float, r: float, axisym: bool
+) -> float:
+    """det ΔF of ∂Δu/∂x, times the hoop stretch 1 + Δu_r / r in axisymmetry."""
+    d = (1.0 + gxx) * (1.0 + gyy) - gxy * gyx
+    return d * (1.0 + dx / r) if axisym else d
+
+
+@njit(cache=True, inline="always")
+def _deform_point(
+    out: FloatArray, domain: FloatArray, p: int, gxx: float, gxy: float, gyx: float, gyy: float
+) -> None:
+    """Point p's domain vectors r_k ← (I + ∇Δu) r_k into ``out``."""
+    for q in range(2):
+        rx = domain[p, q, 0]
+        ry = domain[p, q, 1]
+        out[p, q, 0] = (1.0 + gxx) * rx + gxy * ry
+        out[p, q, 1] = gyx * rx + (1.0 + gyy) * ry
+
+
 @njit(parallel=True, cache=True)
 def point_motion(
     node: IntArray, N: FloatArray, dN: FloatArray, du: FloatArray, x: FloatArray, axisym: bool,
@@ -108,10 +129,7 @@ def point_motion(
         grad[p, 0, 1] = gxy
         grad[p, 1, 0] = gyx
         grad[p, 1, 1] = gyy
-        d = (1.0 + gxx) * (1.0 + gyy) - gxy * gyx
-        if axisym:
-            d *= 1.0 + dx / x[p, 0]
-        det[p] = d
+        det[p] = _det_increment(gxx, gxy, gyx, gyy, dx, x[p, 0], axisym)
     return disp, grad, det
 
 
@@ -129,15 +147,8 @@ def moved_points(
         dx, dy, gxx, gxy, gyx, gyy = _motion_sums(node, N, dN, du, p)
         pos[p, 0] = x[p, 0] + dx
         pos[p, 1] = x[p, 1] + dy
-        d = (1.0 + gxx) * (1.0 + gyy) - gxy * gyx
-        if axisym:
-            d *= 1.0 + dx / x[p, 0]
-        det[p] = d
-        for q in range(2):
-            rx = domain[p, q, 0]
-            ry = domain[p, q, 1]
-            out[p, q, 0] = (1.0 + gxx) * rx + gxy * ry
-            out[p, q, 1] = gyx * rx + (1.0 + gyy) * ry
+        det[p] = _det_increment(gxx, gxy, gyx, gyy, dx, x[p, 0], axisym)
+        _deform_point(out, domain, p, gxx, gxy, gyx, gyy)
     return pos, det, out
 
 
@@ -146,11 +157,7 @@ def deform(domain: FloatArray, grad: FloatArray, out: FloatArray) -> FloatArray:
     """r_k ← (I + ∇Δu) r_k for domains (n, 2, 2), into ``out``: ``basis.base.deform``."""
     n = domain.shape[0]
     for p in prange(n):
-        for q in range(2):
-            rx = domain[p, q, 0]
-            ry = domain[p, q, 1]
-            out[p, q, 0] = (1.0 + grad[p, 0, 0]) * rx + grad[p, 0, 1] * ry
-            out[p, q, 1] = grad[p, 1, 0] * rx + (1.0 + grad[p, 1, 1]) * ry
+        _deform_point(out, domain, p, grad[p, 0, 0], grad[p, 0, 1], grad[p, 1, 0], grad[p, 1, 1])
     return out
 
 

@@ -372,6 +372,17 @@ def _structural(T: sp.csr_matrix) -> sp.csr_matrix:
     return Tc
 
 
+def _unit_rows(Tc: sp.csr_matrix) -> tuple[IntArray, IntArray, BoolArray]:
+    """(entries per row, first entry of each row, whether the row is simple) of a
+    :func:`_structural` T: a row is simple when it holds one unit weight (a kept DOF,
+    whose reduced index is then its column)."""
+    tlen = np.diff(Tc.indptr)
+    first = Tc.indptr[:-1].clip(max=max(Tc.nnz - 1, 0))
+    if not Tc.nnz:
+        return tlen, first, np.zeros(tlen.size, bool)
+    return tlen, first, (tlen == 1) & (Tc.data[first] == 1.0)
+
+
 def _reduction_map(K: sp.csr_matrix, free: IntArray) -> tuple[IntArray, IntArray, IntArray]:
     """(data selection, indptr, indices) of K[free][:, free] for a CSR K with sorted
     indices and ascending ``free``: the reduced data is ``K.data[selection]``."""
@@ -425,10 +436,7 @@ class _ProductPlan:
         Tc = _structural(T)
         nf, nk = Tc.shape
         self.n = nk
-        tlen = np.diff(Tc.indptr)
-        first = Tc.indptr[:-1].clip(max=max(Tc.nnz - 1, 0))
-        # a row of T is simple when it holds one unit weight: t(i) is then its column
-        simple = (tlen == 1) & (Tc.data[first] == 1.0) if Tc.nnz else np.zeros(nf, bool)
+        tlen, first, simple = _unit_rows(Tc)
         col = np.where(simple, Tc.indices[first] if Tc.nnz else 0, -1).astype(np.int64)
         rows = np.repeat(np.arange(nf, dtype=np.int64), np.diff(ptr))
         plain = simple[rows] & simple[idx]
@@ -506,10 +514,7 @@ class _ProductPlan:
             and np.array_equal(Tc.indices, self.t_pattern[1])
         ):
             return None
-        tlen = np.diff(Tc.indptr)
-        first = Tc.indptr[:-1].clip(max=max(Tc.nnz - 1, 0))
-        simple = (tlen == 1) & (Tc.data[first] == 1.0) if Tc.nnz else np.zeros(tlen.size, bool)
-        if not np.array_equal(simple, self.simple):
+        if not np.array_equal(_unit_rows(Tc)[2], self.simple):
             return None
         new = copy.copy(self)  # the index arrays are shared, never written
         new.T = (T.indptr.copy(), T.indices.copy(), T.data.copy())
@@ -677,14 +682,12 @@ class LinearSolver:
             return self._reduced[2]()  # type: ignore[no-any-return]
         sel, indptr, indices = self._gather_map(K, free, key)
         nb = kernels.compiled()
-        if consume and nb is not None and self._map_increasing:
-            data = nb.compact(K.data, sel)  # K.data[sel] in place: K is spent
-            self._reduced = None
-        else:
-            data = K.data[sel]
+        spent = consume and nb is not None and self._map_increasing
+        # in place when K is spent (its values are then garbage), else a gathered copy
+        data = nb.compact(K.data, sel) if spent and nb is not None else K.data[sel]
         Kff = csr_on_pattern(data, indices, indptr, free.size)
-        if data.base is None:
-            self._reduced = (weakref.ref(K), key, weakref.ref(Kff))
+        # a spent K no longer holds its values: it must not name this K_ff again
+        self._reduced = None if spent else (weakref.ref(K), key, weakref.ref(Kff))
         return Kff
 
     def _gather_map(

@@ -589,8 +589,8 @@ def paper_step(
     con, A, rhs = reduced_system(K, f, dofs, values, active_nodes, C, g, method.linear, True, spent)
     del K
     sol = solve_reduced(con, A, rhs, method.linear, grid.nodes)
-    del A  # a re-assembled stiffness is never factorised again: its reduced matrix goes
-    if spent:  # before the point update's new arrays
+    del A
+    if spent:  # never factorised again: its reduced matrix goes before the point update
         method.linear.forget()
     clock.lap("solve")
     ctx = RecoveryContext(grid, kin, inter, points.position, points.volume, loc, sol.known, sol.du)
