@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .errors import CmpmInputError, SolverError
+from .errors import CmpmInputError, SolverError, interrupted
 
 EXIT_USER_ERROR = 2
 
@@ -618,6 +618,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes stdout
         return 1
+    except (KeyboardInterrupt, Exception) as exc:
+        if not interrupted(exc):  # a Ctrl-C inside a compiled kernel comes wrapped
+            raise
+        print("\ncmpm: interrupted", file=sys.stderr)
+        return 130
 
 
 def _main(argv: Sequence[str] | None = None) -> int:

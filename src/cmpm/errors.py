@@ -26,6 +26,24 @@ class SolverError(RuntimeError):
     """The linear system could not be solved (singular, or the solver failed)."""
 
 
+def interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is a Ctrl-C: a :class:`KeyboardInterrupt`, or an error raised from one.
+
+    A SIGINT that arrives while a compiled (numba) parallel kernel runs is turned into
+    the ``KeyboardInterrupt`` when the kernel hands its result back to Python, and the
+    caller sees a ``SystemError`` ("returned a result with an exception set") whose cause
+    is that ``KeyboardInterrupt``.  Follows ``__cause__`` and ``__context__``.
+    """
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
+
+
 def did_you_mean(name: str, choices: Iterable[str]) -> str:
     """Return ``" (did you mean 'x'?)"`` for the closest choice, or an empty string."""
     close = difflib.get_close_matches(name, list(choices), n=1)

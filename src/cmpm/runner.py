@@ -46,7 +46,7 @@ from ._types import FloatArray
 from .analytic.lame import LameCylinder
 from .analytic.plastic_cylinder import TrescaCylinder
 from .basis.base import BASES
-from .errors import CmpmInputError, SolverError
+from .errors import CmpmInputError, SolverError, interrupted
 from .io import write_atomic, write_csv, write_json
 from .measures import failed_mass, rms
 from .points import MaterialPoints
@@ -707,6 +707,27 @@ def _unlock(out: Path, fd: int) -> None:
     os.close(fd)
 
 
+def _stopped(out: Path, bar: Progress, cp: RunState | None) -> int:
+    """Record a Ctrl-C'd run as interrupted at its last checkpoint ``cp``; exit status 130."""
+    bar.close()
+    write_json(
+        out / "status.json", {"status": "interrupted", "completed_steps": cp.step if cp else 0}
+    )
+    if cp is None:
+        print(
+            f"\ninterrupted before the first checkpoint; cmpm run --resume {out} starts "
+            "the run again from step 0",
+            file=sys.stderr,
+        )
+    else:
+        print(
+            f"\ninterrupted: results up to step {cp.step} are in {out}; continue with "
+            f"cmpm run --resume {out}",
+            file=sys.stderr,
+        )
+    return 130
+
+
 def _run_locked(
     case: dict[str, Any],
     out: Path,
@@ -856,32 +877,17 @@ def _run_locked(
         for s, st in steps(problem, settings, state):  # streamed: nothing accumulates
             on_step(s, st)
             del s  # written: its increments are not held while the next step runs
-    except KeyboardInterrupt:
-        bar.close()
-        cp = last_state["state"]
-        write_json(
-            out / "status.json", {"status": "interrupted", "completed_steps": cp.step if cp else 0}
-        )
-        if cp is None:
-            print(
-                f"\ninterrupted before the first checkpoint; cmpm run --resume {out} starts "
-                "the run again from step 0",
-                file=sys.stderr,
-            )
-        else:
-            print(
-                f"\ninterrupted: results up to step {cp.step} are in {out}; continue with "
-                f"cmpm run --resume {out}",
-                file=sys.stderr,
-            )
-        return 130
     except Exception as exc:
         cp = last_state["state"]
+        if interrupted(exc):  # Ctrl-C inside a compiled kernel
+            return _stopped(out, bar, cp)
         write_json(
             out / "status.json",
             {"status": "failed", "message": str(exc), "completed_steps": cp.step if cp else 0},
         )
         raise
+    except KeyboardInterrupt:
+        return _stopped(out, bar, last_state["state"])
     finally:
         log_file.close()
     bar.close()

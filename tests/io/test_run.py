@@ -85,9 +85,8 @@ def _long_case(tmp_path, steps=60):
     text = (ROOT / "examples" / "column.toml").read_text()
     text = text.replace("steps = 20", f"steps = {steps}")
     text = text.replace("cells = [1, 32]", "cells = [1, 1500]")
-    text = text.replace("every = 5", "every = 10").replace(
-        "checkpoint_every = 5", "checkpoint_every = 1"
-    )
+    text = text.replace("checkpoint_every = 5", "checkpoint_every = 1")
+    text = text.replace("\nevery = 5", "\nevery = 10")
     text = text.replace("[output]\n", "[output]\nmonitor = [[0.4, 10.0], [1.2, 40.0]]\n")
     text = text.replace('formats = ["csv", "vtu"]', 'formats = ["csv"]')
     text = text.replace('mode = "paper"', 'mode = "newton"')  # the load factor is run state
@@ -719,3 +718,70 @@ def test_a_finite_strain_run_resumes_bit_for_bit(tmp_path):
     for name in ("position", "volume", "stress", "strain"):
         assert np.array_equal(getattr(whole.points, name), getattr(resumed.points, name)), name
     assert np.array_equal(whole.points.state["F"], resumed.points.state["F"])
+
+
+def _kernel_interrupt():
+    """What a Ctrl-C inside a numba parallel kernel looks like to its caller."""
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt as ki:
+        try:
+            raise SystemError("CPUDispatcher(...) returned a result with an exception set") from ki
+        except SystemError as exc:
+            return exc
+
+
+def test_interrupted_follows_the_exception_chain():
+    from cmpm.errors import interrupted
+
+    assert interrupted(KeyboardInterrupt())
+    assert interrupted(_kernel_interrupt())
+    assert not interrupted(SystemError("a real one"))
+    try:
+        try:
+            raise ValueError("first")
+        except ValueError:
+            raise RuntimeError("second")  # noqa: B904 - the implicit __context__ is the point
+    except RuntimeError as exc:
+        assert not interrupted(exc)
+
+
+def test_ctrl_c_inside_a_compiled_kernel_stops_cleanly(tmp_path, monkeypatch, capsys):
+    """The CI saw a SIGINT land in a numba prange kernel: SystemError from KeyboardInterrupt.
+    It must be an interruption (130, status, resume hint), not a failed run."""
+    import cmpm.runner as runner
+
+    real = runner.steps
+
+    def steps(*args, **kwargs):
+        for s, st in real(*args, **kwargs):
+            yield s, st
+            if s.step == 3:
+                raise _kernel_interrupt()
+
+    monkeypatch.setattr(runner, "steps", steps)
+    case = _long_case(tmp_path, steps=6)
+    out = tmp_path / "int"
+    assert main(["run", str(case), "--out", str(out), "--no-progress"]) == 130
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and f"cmpm run --resume {out}" in err
+    status = json.loads((out / "status.json").read_text())
+    assert status == {"status": "interrupted", "completed_steps": 3}
+    assert load_checkpoint(out / "checkpoint.npz").step == 3
+    monkeypatch.setattr(runner, "steps", real)
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "status.json").read_text())["status"] == "complete"
+
+
+def test_a_wrapped_ctrl_c_outside_the_run_loop_exits_130(monkeypatch, capsys):
+    import cmpm.cli as cli
+
+    def boom(args):
+        raise _kernel_interrupt()
+
+    monkeypatch.setattr(cli, "_cmd_cylinder", boom)
+    assert main(["cylinder"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    monkeypatch.setattr(cli, "_cmd_cylinder", lambda args: (_ for _ in ()).throw(SystemError("x")))
+    with pytest.raises(SystemError):
+        main(["cylinder"])
