@@ -5,6 +5,7 @@ Usage::
 
     python benchmarks/scaling.py                              # 1e4 … 1e6 points, auto solver
     python benchmarks/scaling.py --points 1e4 1e5 --solver superlu --plot scaling.png
+    python benchmarks/scaling.py --points 1e6 --cases knon --memory low   # Settings.memory
 
 Each (size, case) runs in a fresh subprocess so the peak resident memory (ru_maxrss) is
 that case's alone.  The block: 2×2 points per cell, base fixed, top pushed down in 20
@@ -31,7 +32,9 @@ PHASES = ["setup", "locate", "basis", "assembly", "loads", "constrain", "analyse
           "substitute", "recovery_update"]  # fmt: skip
 
 
-def one_case(n_points: int, case: str, solver: str, basis: str = "standard") -> dict[str, float]:
+def one_case(
+    n_points: int, case: str, solver: str, basis: str = "standard", memory: str = "fast"
+) -> dict[str, float]:
     from step_timing import block_problem  # the benchmark script beside this one
 
     from cmpm import Settings
@@ -41,7 +44,7 @@ def one_case(n_points: int, case: str, solver: str, basis: str = "standard") -> 
     n_steps = 20 if case == "kconst" else 2
     problem = block_problem(n_points, n_steps, 1e-5)  # small: no point leaves the grid
     grid, pts = problem.grid, problem.points
-    settings = Settings(stiffness=case, solver=solver, solution="paper", basis=basis)
+    settings = Settings(stiffness=case, solver=solver, solution="paper", basis=basis, memory=memory)
     gen = steps(problem, settings)
     out: dict[str, float] = dict.fromkeys(PHASES, 0.0)
     t_first = None
@@ -90,25 +93,27 @@ def main() -> None:
     p.add_argument("--cases", nargs="+", default=["kconst", "knon"], choices=["kconst", "knon"])
     p.add_argument("--solver", default="auto")
     p.add_argument("--basis", default="standard", help="standard, gimp, cpdi, bspline, ...")
+    p.add_argument("--memory", default="fast", choices=["fast", "low"], help="Settings.memory")
     p.add_argument("--plot", help="save a log-log plot of time per phase to this PNG")
     p.add_argument("--json", help="save the measurements to this JSON file")
-    p.add_argument("--case", nargs=4, help=argparse.SUPPRESS)
+    p.add_argument("--case", nargs=5, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.case:
-        n, case, solver, basis = args.case
-        print(json.dumps(one_case(int(float(n)), case, solver, basis)))
+        n, case, solver, basis, memory = args.case
+        print(json.dumps(one_case(int(float(n)), case, solver, basis, memory)))
         return
     rows: dict[str, list[dict[str, float]]] = {c: [] for c in args.cases}
     short = [h[:9] for h in PHASES]
     for case in args.cases:
         print(f"\n{case} ({'20-step run' if case == 'kconst' else 'second step'}), "
-              f"solver {args.solver}, basis {args.basis}")  # fmt: skip
+              f"solver {args.solver}, basis {args.basis}, memory {args.memory}")  # fmt: skip
         extra = "  run/(f+20s)" if case == "kconst" else "  non-factor"
         print(f"{'points':>9} {'dofs':>8} " + " ".join(f"{h:>9}" for h in short)
               + f" {'total':>8} {'peak MB':>8}{extra}")  # fmt: skip
         for n in args.points:
             out = subprocess.run(
-                [sys.executable, __file__, "--case", str(n), case, args.solver, args.basis],
+                [sys.executable, __file__, "--case", str(n), case, args.solver, args.basis,
+                 args.memory],
                 capture_output=True, text=True, check=True,
             )  # fmt: skip
             t = json.loads(out.stdout.strip().splitlines()[-1])

@@ -22,6 +22,7 @@ TANGENTS = ("consistent", "elastic")
 REFRESH = ("iteration", "step")
 LOCKING = ("none", "bbar", "fbar")
 STRAINS = ("small", "finite")
+MEMORY = ("fast", "low")
 #: recoveries that can be the strain operator of a Newton step (interaction recoveries)
 STRAIN_OPERATORS = ("standard", "cmpm")
 RHS_FORMS = ("incremental", "equilibrium")
@@ -276,6 +277,11 @@ class Settings:
     strain : ``small`` (incremental small strain, the default) or ``finite`` (updated
         Lagrangian with the deformation gradient, Hencky elasticity and the
         exponential-map return; Newton only, docs/finite-strain.md)
+    memory : ``fast`` (default: a solver keeps what a later step can reuse) or ``low``: a
+        re-assembled stiffness's Pardiso factor is freed after its step instead of being
+        kept for its memory to be reused, and the paper step makes its basis functions
+        again after the linear solve instead of holding them across it (10⁶-point knon:
+        peak ~25 % lower, the step ~0.3 s slower; docs/performance.md)
     """
 
     stiffness: str = "kconst"
@@ -297,12 +303,14 @@ class Settings:
     max_cutbacks: int = 5
     locking: str = "none"
     strain: str = "small"
+    memory: str = "fast"
 
     def __post_init__(self) -> None:
         for name, allowed in (
             ("solution", SOLUTIONS),
             ("tangent", TANGENTS),
             ("refresh", REFRESH),
+            ("memory", MEMORY),
         ):
             if getattr(self, name) not in allowed:
                 raise CmpmInputError(name, getattr(self, name), f"one of {allowed}")

@@ -680,3 +680,13 @@ def test_check_warns_of_a_plastic_body_in_reduced_q8_cells(tmp_path, caplog, mon
         caplog.clear()
         assert main(["run", str(path), "--check"]) == 0
         assert ("use 3×3 points per cell" in caplog.text) is warns, (q8, per_cell)
+
+
+def test_the_memory_key_reaches_the_settings_and_a_bad_one_names_the_key():
+    raw = _raw()
+    assert config.settings(config.resolve(raw)).memory == "fast"
+    raw["solver"]["memory"] = "low"
+    assert config.settings(config.resolve(raw)).memory == "low"
+    raw["solver"]["memory"] = "small"
+    err = _error(raw)
+    assert "solver.memory" in err and "'small'" in err and "low" in err

@@ -521,3 +521,67 @@ def test_the_upper_triangle_knows_a_missing_diagonal():
     for name in DIRECT:
         u, _ = LinearSolver(name).factorize(A).solve(g)
         assert _relerr(u, np.linalg.solve(A.toarray(), g)) < 1e-10, name
+
+
+@pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
+def test_a_released_pardiso_factor_is_made_again_on_the_kept_ordering():
+    """``forget(release=True)``: Pardiso's numerical factor and values are freed, the
+    ordering stays (no new analysis for the next matrix on the pattern), and a factor
+    handed out before the release still solves its own matrix."""
+    K, f = _stiffness()
+    ls = LinearSolver("pardiso")
+    first = ls.factorize(K)
+    ls.forget(release=True)
+    h = ls._pardiso
+    assert ls.stats["releases"] == 1 and h.data.size == 0 and h.analysed
+    u, _ = first.solve(f)  # its factor was freed: made again from its matrix
+    assert _relerr(u, np.linalg.solve(K.toarray(), f)) < 1e-10
+    assert ls.stats["factorizations"] == 2 and ls.stats["analyses"] == 1
+    ls.forget(release=True)
+    v, _ = ls.factorize(K * 2.0).solve(f)
+    assert _relerr(v, np.linalg.solve(2.0 * K.toarray(), f)) < 1e-10
+    assert ls.stats["analyses"] == 1 and ls.stats["factorizations"] == 3
+    ls.forget()  # the default keeps the factor's memory for the next one
+    assert ls.stats["releases"] == 2 and h.data.size > 0
+
+
+def test_the_heap_trim_is_safe_to_call():
+    from cmpm import heap
+
+    assert heap.trim() in (True, False)
+    assert heap.trim() == heap.trim()  # the same answer: the library is looked up once
+
+
+@pytest.mark.parametrize("name", DIRECT)
+@pytest.mark.parametrize(
+    ("stiffness", "solution"), [("knon", "paper"), ("knon", "newton"), ("kconst", "paper")]
+)
+def test_low_memory_gives_the_same_run_bit_for_bit(name, stiffness, solution):
+    """``memory = "low"`` frees and remakes (the factor, the paper step's basis functions):
+    the results are those of the default, to the last bit; a knon Pardiso run releases
+    its factor every step and still analyses the pattern once."""
+    from cmpm import Settings, run
+
+    def go(memory):  # type: ignore[no-untyped-def]
+        s = Settings(stiffness=stiffness, solver=name, solution=solution, memory=memory)
+        return run(_column_problem(3), s)
+
+    fast, low = go("fast"), go("low")
+    for a, b in zip(fast.steps, low.steps, strict=True):
+        for field in ("du", "stress", "dstrain", "position"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), (a.step, field)
+    assert np.array_equal(fast.points.stress, low.points.stress)
+    releases = [s.linear["releases"] for s in low.steps]
+    if name == "pardiso" and stiffness == "knon":
+        assert releases == [1, 1, 1]  # counted per step
+        assert sum(s.linear["analyses"] for s in low.steps) == 1
+    else:  # kconst keeps its factor; SuperLU and CHOLMOD have no factor to release alone
+        assert releases == [0, 0, 0]
+    assert all(s.linear["releases"] == 0 for s in fast.steps)
+
+
+def test_memory_is_validated():
+    from cmpm import CmpmInputError, Settings
+
+    with pytest.raises(CmpmInputError, match="memory"):
+        Settings(memory="lo")

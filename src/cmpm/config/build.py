@@ -50,6 +50,7 @@ def settings(case: dict[str, Any], stage: int | None = None) -> Settings:
         tolerance=solver["tolerance"],
         solution=solver["mode"],
         strain=case["analysis"]["strain"],
+        memory=solver["memory"],
         **{k: solver[k] for k in NEWTON_KEYS},
     )
 

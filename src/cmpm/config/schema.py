@@ -173,6 +173,7 @@ SOLVER_KEYS: dict[str, tuple[Check, Any]] = {
     "correction_tolerance": (number(0.0, 1.0, lo_open=True, hi_open=True), 1e-12),
     "line_search": (boolean, True),
     "max_cutbacks": (integer(0), 5),
+    "memory": (choice("fast", "low"), "fast"),
 }
 SOLVER = table(SOLVER_KEYS)
 #: a stage's [stages.solver]: any [solver] key, overriding the case's for that stage

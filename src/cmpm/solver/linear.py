@@ -34,7 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .. import kernels
+from .. import heap, kernels
 from .._types import BoolArray, FloatArray, IntArray
 from ..assembly import csr_on_pattern
 from ..errors import CmpmInputError, SolverError, did_you_mean
@@ -313,6 +313,16 @@ class _Pardiso:
     def solve(self, b: FloatArray) -> FloatArray:
         """Forward and back substitution (phase 33) with the current factor."""
         return self._call(33, b)
+
+    def release_factor(self) -> None:
+        """Free the numerical factor (phase 0) and the values it was made of; the ordering
+        and symbolic factor stay, so the next matrix on this pattern is factorised
+        (phase 22) without a new analysis.  A factor handed out earlier sees the changed
+        ``generation`` and is made again before it solves."""
+        if self.analysed:
+            self._call(0)
+            self.generation += 1
+            self.data = np.zeros(0)
 
     def release(self) -> None:
         """Free Pardiso's internal memory (phase −1)."""
@@ -620,8 +630,9 @@ class LinearSolver:
       falling back to symmetric indefinite (Bunch–Kaufman) if a pivot is not positive,
       and to CHOLMOD; a non-symmetric one to Pardiso's general type or SuperLU.
 
-    ``stats`` counts ``analyses`` (orderings), ``factorizations`` (numerical) and
-    ``reuses`` (a factor handed out again), and the seconds spent in ``analyse_s``,
+    ``stats`` counts ``analyses`` (orderings), ``factorizations`` (numerical),
+    ``reuses`` (a factor handed out again) and ``releases`` (Pardiso factors freed by
+    :meth:`forget`), and the seconds spent in ``analyse_s``,
     ``factorize_s`` and ``substitute_s`` (SuperLU and pyamg: set-up counted as
     factorisation).  One instance per run (``Method.linear``).
     """
@@ -631,7 +642,7 @@ class LinearSolver:
         self.name = resolve_solver(solver)
         self.tolerance = tolerance
         self.stats: dict[str, float] = {
-            "analyses": 0, "factorizations": 0, "reuses": 0,
+            "analyses": 0, "factorizations": 0, "reuses": 0, "releases": 0,
             "analyse_s": 0.0, "factorize_s": 0.0, "substitute_s": 0.0,
         }  # fmt: skip
         self._seconds = {"substitute": 0.0}
@@ -780,13 +791,21 @@ class LinearSolver:
         self._last = fac
         return fac
 
-    def forget(self) -> None:
+    def forget(self, release: bool = False) -> None:
         """Let the last factorised matrix go (a re-assembled stiffness, never factorised
         again): its reduced copy, ~110 MB at 10⁶ points, is no longer held into the next
-        step.  The orderings, maps and Pardiso's factor stay; the factorisation objects
-        handed out stay valid."""
+        step.  The orderings and maps stay.  Pardiso's numerical factor stays too (the
+        next factorisation reuses its memory: fresh memory costs this machine ~0.3 s to
+        touch at 10⁶ points) unless ``release`` (``Settings.memory = "low"``): then it is
+        freed, ~0.4 GB at 10⁶ points.  The factorisation objects handed out stay valid
+        (a released factor is made again if one of them solves)."""
         self._last = None
         self._reduced = None
+        if release and self._pardiso is not None:
+            self._pardiso.release_factor()
+            self.stats["releases"] += 1
+        if release:
+            heap.trim()
 
     def counters(self) -> dict[str, float]:
         """A copy of :attr:`stats` with the substitution time brought up to date."""

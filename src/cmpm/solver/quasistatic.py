@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import scipy.sparse as sp
 
+from .. import heap
 from .._types import BoolArray, FloatArray, IntArray
 from ..assembly import gauss_internal_force, internal_force
 from ..basis.base import Interactions
@@ -49,6 +50,7 @@ from .step import (
     move_markers,
     move_tractions,
     new_points,
+    point_functions,
     point_motion,
     prescribed,
     surface_constraints,
@@ -396,8 +398,8 @@ def newton_increment(
     motion = point_motion(inter, kin, du, points.position, _deformed(method, points))
     surfaces, cell = setup.surfaces, loc.cell
     del setup, inter, loc, strain, system, average  # the step's functions, before the new points
-    if fixed_K is None:
-        method.linear.forget()  # the last tangent's reduced matrix: never factorised again
+    if fixed_K is None:  # the last tangent's reduced matrix: never factorised again
+        method.linear.forget(release=method.settings.memory == "low")
     new = new_points(method, grid, points, motion, du, t.dstrain, t.stress, t.state, n)
     start, incr = move_markers(surfaces, rows, du)
     clock.lap("update")
@@ -588,11 +590,20 @@ def paper_step(
     spent = bool(getattr(method.stiffness, "fresh", False))
     con, A, rhs = reduced_system(K, f, dofs, values, active_nodes, C, g, method.linear, True, spent)
     del K
+    surfaces = setup.surfaces
+    del setup
+    low = settings.memory == "low"
+    if low:  # not held across the factorisation (the peak): made again after it
+        del inter, loc
+        heap.trim()  # and what the step freed goes back to the system first
     sol = solve_reduced(con, A, rhs, method.linear, grid.nodes)
     del A
     if spent:  # never factorised again: its reduced matrix goes before the point update
-        method.linear.forget()
+        method.linear.forget(release=low)
     clock.lap("solve")
+    if low:
+        loc, inter = point_functions(problem, method, points, n)
+        clock.lap("basis")
     ctx = RecoveryContext(grid, kin, inter, points.position, points.volume, loc, sol.known, sol.du)
     dstrain = method.recovery.strain(ctx)
     stress, mat_state, _ = method.materials.update(
@@ -601,8 +612,8 @@ def paper_step(
     motion = point_motion(inter, kin, sol.du, points.position, _deformed(method, points))
     # the step's basis functions and location (~170 MB at 10⁶ points) go before the new
     # points are made (the peak of a run's memory: the factor is held for the next step)
-    surfaces, cell = setup.surfaces, loc.cell
-    del setup, inter, loc, ctx
+    cell = loc.cell
+    del inter, loc, ctx
     new = new_points(method, grid, points, motion, sol.du, dstrain, stress, mat_state, n)
     start, incr = move_markers(surfaces, rows, sol.du)
     clock.lap("recovery_update")

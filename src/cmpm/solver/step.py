@@ -112,17 +112,11 @@ def _tractions(stage: Stage, markers: list[FloatArray]) -> list[SurfaceTraction]
     ]
 
 
-def begin_step(
-    problem: Problem,
-    stage: Stage,
-    method: Method,
-    points: MaterialPoints,
-    surface_markers: list[FloatArray],
-    traction_markers: list[FloatArray],
-    step: int,
-    held: list[tuple[Stage, float, list[FloatArray]]] | None = None,
-) -> StepSetup:
-    """Locate the points and form their basis interactions (steps 1-2)."""
+def point_functions(
+    problem: Problem, method: Method, points: MaterialPoints, step: int
+) -> tuple[Location, Interactions]:
+    """The points' cells and local coordinates and their basis functions (steps 1-2);
+    a point outside the grid or a domain the basis cannot represent fails the step."""
     grid = problem.grid
     try:
         loc = grid.locate(points.position)
@@ -147,6 +141,21 @@ def begin_step(
             f"step {step}: the {method.settings.basis!r} basis cannot represent the deformed "
             f"points: {exc.field} {exc.value}: {exc.allowed}"
         ) from None
+    return loc, inter
+
+
+def begin_step(
+    problem: Problem,
+    stage: Stage,
+    method: Method,
+    points: MaterialPoints,
+    surface_markers: list[FloatArray],
+    traction_markers: list[FloatArray],
+    step: int,
+    held: list[tuple[Stage, float, list[FloatArray]]] | None = None,
+) -> StepSetup:
+    """Locate the points and form their basis interactions (steps 1-2)."""
+    loc, inter = point_functions(problem, method, points, step)
     surfaces = [
         SurfaceDisplacement(m.copy(), s.component, s.increment, s.slides)
         for s, m in zip(stage.surfaces, surface_markers, strict=True)
