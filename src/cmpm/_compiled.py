@@ -463,16 +463,15 @@ def touched_nodes(
 
 @njit(parallel=True, cache=True)
 def cell_trace_average(rows: FloatArray, group: IntArray, weight: FloatArray,
-                       n_groups: int) -> FloatArray:  # fmt: skip
+                       n_groups: int, out: FloatArray) -> FloatArray:  # fmt: skip
     """``rows`` (n, 4) with the trace of each point replaced by its cell's weighted
-    average, spread over the three normal components (``locking.bbar_strain`` and
-    ``bbar_stress``: tr ε̄ = mean of tr ε, p̄ = mean of p).  The sums in point order (one
-    thread), the points' new rows in parallel."""
+    average, spread over the three normal components, into ``out`` (n, 4)
+    (``locking.bbar_strain`` and ``bbar_stress``: tr ε̄ = mean of tr ε, p̄ = mean of p).
+    The sums in point order (one thread), the points' new rows in parallel."""
     n = rows.shape[0]
     sums = np.zeros(n_groups)
     for p in range(n):
         sums[group[p]] += weight[p] * (rows[p, 0] + rows[p, 1] + rows[p, 2])
-    out = np.empty((n, 4))
     for p in prange(n):
         shift = (sums[group[p]] - (rows[p, 0] + rows[p, 1] + rows[p, 2])) / 3.0
         out[p, 0] = rows[p, 0] + shift
@@ -918,18 +917,18 @@ def window_stiffness(
     nx: int,
     ny: int,
     reach: int,
-    nnz: int,
+    data: FloatArray,
     axisym: bool,
 ) -> tuple[FloatArray, bool]:
     """CSR data of K = Σ_p B_pᵀ D_p B_p w_p on the node-window pattern of a Q4 lattice
     (``assembly.window_pattern``: node a couples to every node within ``reach`` lattice
-    steps), for any basis (GIMP, CPDI, B-spline windows).  Returns (data, ok); ok is
-    False if some pair of a point's nodes lies beyond the reach (the caller then takes
-    the general path).  D is (1, 4, 4) shared or (n, 4, 4) per point."""
+    steps), for any basis (GIMP, CPDI, B-spline windows), added into ``data`` (nnz,
+    zeros).  Returns (data, ok); ok is False if some pair of a point's nodes lies beyond
+    the reach (the caller then takes the general path).  D is (1, 4, 4) shared or
+    (n, 4, 4) per point."""
     n, k = N.shape
     m = 2 * k
     nx1 = nx + 1
-    data = np.zeros(nnz)
     B = np.zeros((4, m))
     DB = np.empty((4, m))
     used = np.empty(k, dtype=np.bool_)
@@ -979,14 +978,15 @@ def von_mises_update(
     sigma_y: float,
     H: float,
     tol: float,
+    out: FloatArray,
+    ep: FloatArray,
+    eq: FloatArray,
+    D: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Elastic predictor and radial return with its consistent tangent, per point:
-    ``VonMises.update`` (returns stress, eps_p, eps_q, D (n, 4, 4))."""
+    ``VonMises.update``, into stress ``out`` (n, 4), eps_p ``ep`` (n, 4), eps_q ``eq``
+    (n,) and D (n, 4, 4) (returned)."""
     n = stress.shape[0]
-    out = np.empty((n, 4))
-    ep = np.empty((n, 4))
-    eq = np.empty(n)
-    D = np.empty((n, 4, 4))
     one = np.array([1.0, 1.0, 1.0, 0.0])
     idev = np.zeros((4, 4))
     for i in range(4):
@@ -1058,16 +1058,17 @@ def gimp_functions(
     xs: FloatArray,
     ys: FloatArray,
     renormalise: bool,
+    node: IntArray,
+    N: FloatArray,
+    dN: FloatArray,
 ) -> tuple[IntArray, FloatArray, FloatArray]:
     """uGIMP node ids (n, 16), S (n, 16) and ∇S (n, 16, 2) over the 4×4 node window
-    of each point's cell on a uniform Q4 grid: ``GIMP.interactions`` (slot a = 4 i + j
-    for window column i and row j; nodes outside the grid padded, clipped, with zero S)."""
+    of each point's cell on a uniform Q4 grid, into ``node``, ``N``, ``dN`` (returned):
+    ``GIMP.interactions`` (slot a = 4 i + j for window column i and row j; nodes outside
+    the grid padded, clipped, with zero S)."""
     n = cell.size
     nx, ny = xs.size - 1, ys.size - 1
     hx, hy = xs[1] - xs[0], ys[1] - ys[0]
-    node = np.empty((n, 16), dtype=np.int64)
-    N = np.empty((n, 16))
-    dN = np.empty((n, 16, 2))
     for p in prange(n):
         ex, ey = cell[p] % nx, cell[p] // nx
         sx = np.empty(4)

@@ -213,7 +213,7 @@ def stiffness(
             inter.node, inter.N, inter.dN, np.ascontiguousarray(position, dtype=float),
             np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
             np.ascontiguousarray(weight, dtype=float), pat.nptr, grid.nx, grid.ny, pat.reach,
-            pat.indices.size, kinematics.axisymmetric,
+            np.zeros(pat.indices.size), kinematics.axisymmetric,
         )  # fmt: skip
         if ok:  # else a point's nodes span more than the window: the general path
             return csr_on_pattern(data, pat.indices, pat.indptr, n_dofs)

@@ -98,8 +98,10 @@ def bbar_strain(strain: FloatArray, avg: CellAverage) -> FloatArray:
     """ε̄ (n, 4): each point's volumetric strain replaced by its cell's average."""
     nb = kernels.compiled()
     if nb is not None:
-        return nb.cell_trace_average(np.ascontiguousarray(strain, dtype=float), avg.group,
-                                     avg.weight, avg.n_groups)  # fmt: skip
+        rows = np.ascontiguousarray(strain, dtype=float)
+        return nb.cell_trace_average(  # type: ignore[no-any-return]
+            rows, avg.group, avg.weight, avg.n_groups, np.empty_like(rows)
+        )
     vol = strain[:, 0] + strain[:, 1] + strain[:, 2]  # not numpy's slow short-axis sum
     out = strain.copy()
     out[:, :3] += ((avg.mean(vol) - vol) / 3.0)[:, None]
@@ -110,8 +112,10 @@ def bbar_stress(stress: FloatArray, avg: CellAverage) -> FloatArray:
     """σ with its mean stress replaced by the cell average: Σ Bᵀ (this) V = Σ B̄ᵀ σ V."""
     nb = kernels.compiled()
     if nb is not None:  # the average of tr σ over 3: the same shift
-        return nb.cell_trace_average(np.ascontiguousarray(stress, dtype=float), avg.group,
-                                     avg.weight, avg.n_groups)  # fmt: skip
+        rows = np.ascontiguousarray(stress, dtype=float)
+        return nb.cell_trace_average(  # type: ignore[no-any-return]
+            rows, avg.group, avg.weight, avg.n_groups, np.empty_like(rows)
+        )
     p = (stress[:, 0] + stress[:, 1] + stress[:, 2]) / 3.0
     out = stress.copy()
     out[:, :3] += (avg.mean(p) - p)[:, None]

@@ -145,7 +145,8 @@ class GIMP(DomainMixin):
             node, N, dN = nb.gimp_functions(
                 np.asarray(cell, dtype=np.intp), np.ascontiguousarray(position, dtype=float),
                 np.ascontiguousarray(lx[:, 0]), np.ascontiguousarray(ly[:, 0]), grid.xs,
-                grid.ys, self.renormalise,
+                grid.ys, self.renormalise, np.empty((cell.size, 16), dtype=np.int64),
+                np.empty((cell.size, 16)), np.empty((cell.size, 16, 2)),
             )  # fmt: skip
             return Interactions(node, N, dN, cell)
         ix, iy, okx, oky, dx, dy = node_window(grid, cell, position)

@@ -107,7 +107,8 @@ class VonMises:
                 np.ascontiguousarray(dstrain, dtype=float),
                 np.ascontiguousarray(eps_p, dtype=float),
                 np.ascontiguousarray(eps_q, dtype=float), el.D, lam + 2.0 * G / 3.0, G,
-                float(self.sigma_y), float(self.H), YIELD_TOLERANCE,
+                float(self.sigma_y), float(self.H), YIELD_TOLERANCE, np.empty((n, 4)),
+                np.empty((n, 4)), np.empty(n), np.empty((n, 4, 4)),
             )  # fmt: skip
             return new, {"eps_p": ep, "eps_q": eq}, D
         K, G, De, trial = LinearElastic(self.E, self.nu).predictor(stress, dstrain)
