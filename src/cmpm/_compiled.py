@@ -6,14 +6,13 @@ in parallel over points; points of neighbouring cells add into the same entries,
 stiffness scatters run by bands of cell rows that share no node (:func:`row_bands`) and
 the internal force is sequential.
 
-The outputs of the standard-basis kernels of a step (location, Q4/Q8 functions, strain,
-elastic update, motion, domains, corners), of the cell, B-bar and finite-strain
-stiffness scatters and of the principal-space return are allocated by the numpy callers
-and written here: numpy marks its allocations of 4 MB and more for transparent huge
-pages and numba's allocator does not, and fresh 4 KB pages are slow to touch on a
-virtual machine (a fresh 64 MB array filled in 41 ms from numba, 13 ms from numpy, on
-the 2-core machine of benchmarks/RESULTS.md).  The uGIMP functions, the node-window
-stiffness, the von Mises return and the trace average still allocate their own.
+The outputs of the point-wise kernels of a step (location, Q4/Q8 and uGIMP functions,
+strain, elastic update, motion, domains, corners, the B-bar trace average), of the cell,
+B-bar, finite-strain and node-window stiffness scatters and of the principal-space and
+von Mises returns are allocated by the numpy callers and written here: numpy marks its
+allocations of 4 MB and more for transparent huge pages and numba's allocator does not,
+and fresh 4 KB pages are slow to touch on a virtual machine (a fresh 64 MB array filled
+in 41 ms from numba, 13 ms from numpy, on the 2-core machine of benchmarks/RESULTS.md).
 """
 
 from __future__ import annotations
