@@ -26,7 +26,7 @@ import scipy.sparse as sp
 
 from ._types import BoolArray, FloatArray, IntArray
 from .errors import CmpmInputError, SolverError
-from .solver.linear import LinearSolver, solve_linear
+from .solver.linear import LinearSolver, SymmetricUpper, solve_linear
 
 
 @dataclass(frozen=True)
@@ -356,20 +356,21 @@ def reduced_system(
     solver: LinearSolver,
     symmetric: bool = False,
     consume: bool = False,
-) -> tuple[StepConstraints, sp.csr_matrix, FloatArray]:
+) -> tuple[StepConstraints, sp.csr_matrix | SymmetricUpper, FloatArray]:
     """The first half of :func:`solve_constrained`: the step's constraints, the reduced
     matrix Tᵀ K_ff T and right-hand side (with the prescribed values; ``symmetric``: K is,
     see :meth:`StepConstraints.reduce_vector`).  Nothing after needs K, so a caller that
     drops it frees the full matrix before the factorisation; ``consume``: the caller will
-    not use K again, so its storage may hold the reduced matrix (``LinearSolver.reduce``)."""
+    not use K again, so its storage may hold the reduced matrix, or (symmetric) only its
+    upper triangle be gathered for Pardiso (``LinearSolver.reduce``)."""
     con = StepConstraints(K.shape[0], fixed_dofs, fixed_values, active_nodes, C, g)
     rhs = con.reduce_vector(f, K, first=True, symmetric=symmetric)  # before K is spent
-    return con, solver.reduce(K, con, consume), rhs
+    return con, solver.reduce(K, con, consume, upper=consume and symmetric), rhs
 
 
 def solve_reduced(
     con: StepConstraints,
-    A: sp.csr_matrix,
+    A: sp.csr_matrix | SymmetricUpper,
     rhs: FloatArray,
     solver: LinearSolver,
     coordinates: FloatArray | None = None,

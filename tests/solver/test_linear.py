@@ -200,7 +200,7 @@ def test_a_kconst_run_factorises_once_and_matches_fresh_solves(name, monkeypatch
     assert all(c["reuses"] == 1 for c in counts[1:])
     with monkeypatch.context() as m:  # the reference: nothing kept, a fresh solve per step
         m.setattr(linear, "_same_matrix", lambda a, b: False)
-        m.setattr(LinearSolver, "reduce", lambda self, K, con, *_: con.reduce_matrix(K))
+        m.setattr(LinearSolver, "reduce", lambda self, K, con, *_, **__: con.reduce_matrix(K))
         ref = _column_run(name, "kconst")
     assert [s.linear["factorizations"] for s in ref.steps] == [1] * len(ref.steps)
     for a, b in zip(res.steps, ref.steps, strict=True):
@@ -585,3 +585,78 @@ def test_memory_is_validated():
 
     with pytest.raises(CmpmInputError, match="memory"):
         Settings(memory="lo")
+
+
+def test_a_symmetric_upper_triangle_is_its_matrix():
+    """``SymmetricUpper``: the product, the diagonal and the full matrix are those of the
+    symmetric matrix it holds the upper triangle of."""
+    from cmpm.solver.linear import SymmetricUpper
+
+    K, f = _stiffness(n=5)
+    U = sp.csr_matrix(sp.triu(K))
+    U.sort_indices()
+    S = SymmetricUpper(U)
+    A = sp.csr_matrix(sp.triu(K) + sp.triu(K, 1).T)  # K's round-off asymmetry aside
+    assert S.shape == K.shape and S.nnz == 2 * U.nnz - K.shape[0]
+    assert np.allclose(S @ f, A @ f, rtol=1e-13, atol=1e-13 * abs(A @ f).max())
+    assert np.array_equal(S.diagonal(), K.diagonal())
+    assert abs(S.full() - A).max() == 0.0 and S.full().has_sorted_indices
+
+
+def _coupled_case(seed=1):
+    """A stiffness, constraints that couple DOFs (a product plan) and ones that select."""
+    from cmpm.constraints import StepConstraints
+
+    K, f = _stiffness(n=6)
+    n = K.shape[0]
+    active = np.ones(n // 2, dtype=bool)
+    r = np.random.default_rng(seed)
+    C = sp.lil_matrix((3, n))
+    for i in range(3):
+        cols = r.choice(np.arange(4, n), size=3, replace=False)
+        C[i, cols] = r.uniform(0.2, 1.0, size=3)
+    coupled = StepConstraints(n, np.array([0, 1]), np.zeros(2), active, sp.csr_matrix(C),
+                              np.ones(3))  # fmt: skip
+    plain = StepConstraints(n, np.array([0, 1, 5]), np.zeros(3), active)
+    return K, f, coupled, plain
+
+
+@pytest.mark.parametrize("name", DIRECT)
+def test_upper_reduction_is_the_triangle_for_pardiso_and_whole_for_the_others(name):
+    """``reduce(..., upper=True)``: Pardiso gets the upper triangle of the reduced matrix
+    (by the gather map, and by the product plan when constraints couple DOFs), equal to
+    the triangle of the reference reduction; other solvers the whole matrix.  Solving
+    with it gives the reference solution, and so does the SuperLU fallback from it."""
+    from cmpm.solver.linear import SymmetricUpper, _superlu
+
+    K, _, coupled, plain = _coupled_case()
+    ls = LinearSolver(name)
+    for con in (plain, coupled, plain):  # the kept maps, then again
+        ref = con.reduce_matrix(K)
+        R = ls.reduce(K, con, upper=True)
+        if name == "pardiso":
+            assert isinstance(R, SymmetricUpper)
+            assert abs(R.upper - sp.triu(ref)).max() <= 1e-14 * abs(ref).max()
+        else:
+            assert isinstance(R, sp.csr_matrix) and abs(R - ref).max() <= 1e-14 * abs(ref).max()
+        g = np.random.default_rng(2).normal(size=ref.shape[0])
+        u, res = ls.factorize(R, symmetric=True).solve(g)
+        assert _relerr(u, np.linalg.solve(ref.toarray(), g)) < 1e-10 and res < 1e-10
+        if isinstance(R, SymmetricUpper):  # the residual of the triangle is the whole's
+            fac = ls.factorize(R, symmetric=True)
+            assert fac.K is R
+            v = _superlu(R.full(), True)(g)
+            assert _relerr(v, np.linalg.solve(ref.toarray(), g)) < 1e-10
+
+
+@pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
+def test_a_triangle_given_as_non_symmetric_is_solved_whole():
+    from cmpm.solver.linear import SymmetricUpper
+
+    K, f = _stiffness(n=4)
+    U = sp.csr_matrix(sp.triu(K))
+    U.sort_indices()
+    ls = LinearSolver("pardiso")
+    fac = ls.factorize(SymmetricUpper(U), symmetric=False)
+    assert isinstance(fac.K, sp.csr_matrix) and fac.name == "pardiso"
+    assert _relerr(fac.solve(f)[0], np.linalg.solve(K.toarray(), f)) < 1e-10

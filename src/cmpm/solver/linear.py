@@ -42,6 +42,46 @@ from ..errors import CmpmInputError, SolverError, did_you_mean
 log = logging.getLogger(__name__)
 
 
+class SymmetricUpper:
+    """A symmetric matrix held by its upper triangle U (CSR, sorted indices, the diagonal
+    entry first in every row): A = U + Uᵀ − diag(U).
+
+    What a fresh symmetric matrix is reduced to for Pardiso, which factorises the
+    triangle: the full reduced matrix is never formed (half its memory, one gather from
+    K instead of two), and A u for the residual check is U u + Uᵀ u − d u.
+    """
+
+    has_sorted_indices = True
+
+    def __init__(self, upper: sp.csr_matrix) -> None:
+        self.upper = upper
+        self.shape: tuple[int, int] = upper.shape
+
+    @property
+    def nnz(self) -> int:
+        """Stored entries of the full matrix."""
+        return int(2 * self.upper.nnz - self.shape[0])
+
+    def diagonal(self) -> FloatArray:
+        """(n,) the diagonal."""
+        return self.upper.data[self.upper.indptr[:-1]]  # type: ignore[no-any-return]
+
+    def __matmul__(self, u: FloatArray) -> FloatArray:
+        U = self.upper
+        return U @ u + U.T @ u - self.diagonal() * u  # type: ignore[no-any-return]
+
+    def full(self) -> sp.csr_matrix:
+        """A as a CSR matrix with sorted indices (for a solver that needs all of it)."""
+        U = self.upper
+        A = sp.csr_matrix(U + U.T - sp.diags(self.diagonal()))
+        A.sort_indices()
+        return A
+
+
+def _whole(K: sp.csr_matrix | SymmetricUpper) -> sp.csr_matrix:
+    return K.full() if isinstance(K, SymmetricUpper) else K
+
+
 class Factorization:
     """A factorised (or preconditioned) matrix: ``solve(f)`` may be called many times.
 
@@ -54,7 +94,7 @@ class Factorization:
 
     def __init__(
         self,
-        K: sp.csr_matrix,
+        K: sp.csr_matrix | SymmetricUpper,
         name: str,
         symmetric: bool,
         apply: Callable[..., Any],
@@ -93,7 +133,7 @@ class Factorization:
             u, res = self._refine(f, u, res)
         if self._fallback and self.name != "superlu" and not (np.isfinite(res) and res <= limit):
             _warn_fallback(self.name, res)
-            self.name, self._apply = "superlu", _superlu(self.K, self.symmetric)
+            self.name, self._apply = "superlu", _superlu(_whole(self.K), self.symmetric)
             self._valid = self._refactor = None
             self._fallback = False
             u, res = self._try(f)
@@ -339,12 +379,18 @@ class _Pardiso:
 def _upper(A: sp.csr_matrix) -> tuple[IntArray, IntArray, BoolArray]:
     """(indptr, indices, mask) of the upper triangle of a CSR matrix with sorted indices;
     ``A.data[mask]`` are its values."""
-    rows = np.repeat(np.arange(A.shape[0], dtype=np.int32), np.diff(A.indptr))
-    mask = A.indices >= rows
-    counts = np.bincount(rows[mask], minlength=A.shape[0])
-    indptr = np.zeros(A.shape[0] + 1, dtype=np.int32)
-    np.cumsum(counts, out=indptr[1:])
-    return indptr, A.indices[mask].astype(np.int32), mask
+    return _upper_of(A.indptr, A.indices)
+
+
+def _upper_of(indptr: IntArray, indices: IntArray) -> tuple[IntArray, IntArray, BoolArray]:
+    """:func:`_upper` of the square CSR pattern (indptr, indices)."""
+    n = indptr.size - 1
+    rows = np.repeat(np.arange(n, dtype=np.int32), np.diff(indptr))
+    mask = indices >= rows
+    counts = np.bincount(rows[mask], minlength=n)
+    uptr: IntArray = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(counts, out=uptr[1:])
+    return uptr, indices[mask].astype(np.int32), mask
 
 
 def _has_diagonal(indptr: IntArray, indices: IntArray) -> bool:
@@ -542,10 +588,53 @@ class _ProductPlan:
         np.add.at(data, self.b_dst, self.b_weight * K.data[self.b_src])
         return csr_on_pattern(data, self.indices, self.indptr, self.n)
 
+    def _upper_part(self) -> dict[str, Any] | None:
+        """The plan restricted to the upper triangle of its result (structure only, so a
+        :meth:`reweighted` copy shares it); None when a row lacks its diagonal entry."""
+        if not hasattr(self, "_up"):
+            uptr, uidx, mask = _upper_of(self.indptr, self.indices)
+            up: dict[str, Any] | None = None
+            if _has_diagonal(uptr, uidx):
+                pos = np.cumsum(mask) - 1  # an upper entry's place in the triangle
+                a_keep = np.flatnonzero(mask[self.a_dst])
+                b_keep = np.flatnonzero(mask[self.b_dst])
+                up = {
+                    "indptr": uptr, "indices": uidx,
+                    "a_src": self.a_src[a_keep], "a_dst": pos[self.a_dst[a_keep]],
+                    "b_src": self.b_src[b_keep], "b_dst": pos[self.b_dst[b_keep]],
+                    "b_keep": b_keep, "dense": a_keep.size == uidx.size,
+                }  # fmt: skip
+            self._up = up
+        return self._up
 
-def _same_matrix(A: sp.csr_matrix, B: sp.csr_matrix) -> bool:
-    """Whether two CSR matrices are the same matrix, entry for entry and in storage."""
-    return A is B or (
+    def apply_upper(self, K: sp.csr_matrix) -> SymmetricUpper | None:
+        """The upper triangle of :meth:`apply` (for Pardiso), gathered from K without the
+        full product; None when the result lacks a diagonal entry."""
+        up = self._upper_part()
+        if up is None:
+            return None
+        if up["dense"]:
+            data = K.data[up["a_src"]]
+        else:
+            data = np.zeros(up["indices"].size)
+            data[up["a_dst"]] = K.data[up["a_src"]]
+        w = self.b_weight[up["b_keep"]]
+        np.add.at(data, up["b_dst"], w * K.data[up["b_src"]])
+        return SymmetricUpper(csr_on_pattern(data, up["indices"], up["indptr"], self.n))
+
+
+def _same_matrix(A: sp.csr_matrix | SymmetricUpper, B: sp.csr_matrix | SymmetricUpper) -> bool:
+    """Whether two CSR matrices (or two upper triangles) are the same matrix, entry for
+    entry and in storage."""
+    if A is B:
+        return True
+    if isinstance(A, SymmetricUpper) or isinstance(B, SymmetricUpper):
+        return (
+            isinstance(A, SymmetricUpper)
+            and isinstance(B, SymmetricUpper)
+            and _same_matrix(A.upper, B.upper)
+        )
+    return (
         A.shape == B.shape
         and A.nnz == B.nnz
         and _same_array(A.indptr, B.indptr)
@@ -657,15 +746,25 @@ class LinearSolver:
         self._reduced: tuple[weakref.ref[Any], bytes, weakref.ref[Any]] | None = None
         self._map: tuple[Any, ...] | None = None
         self._map_increasing = False
+        self._upper_gather: tuple[Any, ...] | None = None
         self._plan: _ProductPlan | None = None
 
-    def reduce(self, K: sp.csr_matrix, con: Any, consume: bool = False) -> sp.csr_matrix:
+    def reduce(
+        self, K: sp.csr_matrix, con: Any, consume: bool = False, upper: bool = False
+    ) -> sp.csr_matrix | SymmetricUpper:
         """``con.reduce_matrix(K)`` (K_ff, or Tᵀ K_ff T with surface constraints).
 
         ``consume``: K is not used again (a re-assembled stiffness once its right-hand
         side is formed), so a gathered K_ff may be compacted into K's own data (compiled
         kernels): no second 72 MB array at 10⁶ points, and none of the fresh memory that
         costs this machine ~0.1 s to touch.  K's values are then garbage.
+
+        ``upper``: K is symmetric and the reduced matrix is factorised once (a fresh
+        stiffness or tangent).  For Pardiso, which factorises the upper triangle, a
+        :class:`SymmetricUpper` is then gathered straight from K's data by a map kept per
+        pattern and free set (one pass over half the entries instead of the gather of K_ff
+        and then of its triangle), or by the upper part of the product plan when
+        constraints couple DOFs; other solvers get the full matrix as without it.
 
         Kept whole while K is the same object and the free DOFs are the same (the kconst
         stiffness of a run); for a new K on the same CSR pattern (knon assembles into a
@@ -681,9 +780,14 @@ class LinearSolver:
         if con.T is not None:
             kept = _selection(con.T)
             if kept is None:  # constraints that couple DOFs: by the plan kept for this T
-                return self._product(K, free, free.tobytes(), con.T)
+                return self._product(K, free, free.tobytes(), con.T, upper)
             free = free[kept]  # each a DOF set alone: Tᵀ K_ff T = K[free'][:, free']
         key = free.tobytes()
+        if upper and self.name == "pardiso":
+            up = self._upper_map(K, free, key)
+            if up is not None:  # else a free DOF without a diagonal entry: the full K_ff
+                sel_up, uptr, uidx = up
+                return SymmetricUpper(csr_on_pattern(K.data[sel_up], uidx, uptr, free.size))
         if (
             self._reduced is not None
             and self._reduced[0]() is K
@@ -700,6 +804,30 @@ class LinearSolver:
         # a spent K no longer holds its values: it must not name this K_ff again
         self._reduced = None if spent else (weakref.ref(K), key, weakref.ref(Kff))
         return Kff
+
+    def _upper_map(
+        self, K: sp.csr_matrix, free: IntArray, key: bytes
+    ) -> tuple[IntArray, IntArray, IntArray] | None:
+        """(selection, indptr, indices) of the upper triangle of K[free][:, free], kept per
+        pattern and free set; None when a row of it lacks its diagonal entry."""
+        m = self._upper_gather
+        if not (
+            m is not None
+            and m[0] == key
+            and _same_array(m[1], K.indptr)
+            and _same_array(m[2], K.indices)
+        ):
+            sel, ptr, idx = _reduction_map(K, free)  # not kept: only its triangle is
+            uptr, uidx, mask = _upper_of(ptr, idx)
+            ok = _has_diagonal(uptr, uidx)
+            it = np.int32 if sel.size < 2**31 - 1 else np.int64
+            m = self._upper_gather = (
+                key, K.indptr, K.indices,
+                sel[mask].astype(it, copy=False) if ok else None, uptr, uidx,
+            )  # fmt: skip
+        if m[3] is None:
+            return None
+        return m[3], m[4], m[5]
 
     def _gather_map(
         self, K: sp.csr_matrix, free: IntArray, key: bytes
@@ -733,9 +861,11 @@ class LinearSolver:
         free: IntArray,
         key: bytes,
         T: sp.csr_matrix,
-    ) -> sp.csr_matrix:
+        upper: bool = False,
+    ) -> sp.csr_matrix | SymmetricUpper:
         """Tᵀ K_ff T by a :class:`_ProductPlan` kept while K's pattern, the free DOFs and T
-        are the same (a step's sliding markers: every Newton iteration of the step)."""
+        are the same (a step's sliding markers: every Newton iteration of the step);
+        ``upper`` (see :meth:`reduce`): its upper triangle for Pardiso."""
         plan = self._plan
         if plan is None or not plan.applies(K, key, T):
             same = plan.reweighted(T) if plan is not None and plan.fits(K, key) else None
@@ -746,21 +876,31 @@ class LinearSolver:
                 else _ProductPlan(K, key, T, self._gather_map(K, free, key))
             )
             self._plan = plan
+        if upper and self.name == "pardiso":
+            tri = plan.apply_upper(K)
+            if tri is not None:
+                return tri
         return plan.apply(K)
 
     def factorize(
-        self, K: sp.spmatrix, symmetric: bool = True, modes: FloatArray | None = None
+        self,
+        K: sp.spmatrix | SymmetricUpper,
+        symmetric: bool = True,
+        modes: FloatArray | None = None,
     ) -> Factorization:
         """A :class:`Factorization` of K (reused or refactorised where it can be).
 
         Parameters
         ----------
-        K : (m, m) sparse matrix; it must not be modified afterwards.
+        K : (m, m) sparse matrix (or :class:`SymmetricUpper`); it must not be modified
+            afterwards.
         symmetric : whether K is symmetric.
         modes : (m, k) near-null-space vectors (rigid-body modes) for ``pyamg``.
         """
-        A = K if isinstance(K, sp.csr_matrix) else sp.csr_matrix(K)
-        if not A.has_sorted_indices:
+        if isinstance(K, SymmetricUpper) and not (self.name == "pardiso" and symmetric):
+            K = K.full()  # only Pardiso factorises a triangle
+        A = K if isinstance(K, sp.csr_matrix | SymmetricUpper) else sp.csr_matrix(K)
+        if isinstance(A, sp.csr_matrix) and not A.has_sorted_indices:
             A = A.sorted_indices()
         last = self._last
         if last is not None and last.symmetric == symmetric and _same_matrix(A, last.K):
@@ -813,26 +953,31 @@ class LinearSolver:
         return dict(self.stats)
 
     # -- Pardiso ---------------------------------------------------------------------------
-    def _pardiso_factor(self, A: sp.csr_matrix, symmetric: bool) -> Factorization:
+    def _pardiso_factor(self, A: sp.csr_matrix | SymmetricUpper, symmetric: bool) -> Factorization:
         if self._pardiso is None:
             self._pardiso = _Pardiso()
         h = self._pardiso
         spd = symmetric and h.mtype != PARDISO_SYM  # an indefinite pattern stays indefinite
-        if symmetric and not _same_pattern(A, self._upper_key):
-            self._upper_key = (A.indptr, A.indices)
-            up = _upper(A)
-            self._upper = up if _has_diagonal(up[0], up[1]) else None
-        # this matrix's upper triangle, kept by the closure; None: stored whole, general
-        # type (non-symmetric, or a missing diagonal entry that symmetric storage needs)
-        upper = self._upper if symmetric else None
+        upper: tuple[IntArray, IntArray, BoolArray | None] | None
+        if isinstance(A, SymmetricUpper):  # the triangle itself (``reduce(..., upper=True)``)
+            upper = (A.upper.indptr, A.upper.indices, None)
+        else:
+            if symmetric and not _same_pattern(A, self._upper_key):
+                self._upper_key = (A.indptr, A.indices)
+                up = _upper(A)
+                self._upper = up if _has_diagonal(up[0], up[1]) else None
+            # this matrix's upper triangle, kept by the closure; None: stored whole, general
+            # type (non-symmetric, or a missing diagonal entry that symmetric storage needs)
+            upper = self._upper if symmetric else None
         token = [0]
 
         def load() -> Callable[..., Any]:
             mtype = (PARDISO_SPD if spd else PARDISO_SYM) if upper is not None else PARDISO_GEN
             if upper is not None:
                 indptr, indices, mask = upper
-                data = A.data[mask]
+                data = A.upper.data if isinstance(A, SymmetricUpper) else A.data[mask]
             else:
+                assert isinstance(A, sp.csr_matrix)
                 indptr, indices, data = A.indptr, A.indices, A.data
             try:
                 self._pardiso_numeric(h, mtype, indptr, indices, data)
@@ -930,7 +1075,7 @@ def check_residual(name: str, res: float, tolerance: float, limit: float = RESID
 
 
 def solve_linear(
-    K: sp.spmatrix,
+    K: sp.spmatrix | SymmetricUpper,
     f: FloatArray,
     solver: str | LinearSolver = "superlu",
     modes: FloatArray | None = None,

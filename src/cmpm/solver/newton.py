@@ -244,7 +244,9 @@ def _factor(system: IncrementSystem, con: StepConstraints, K: sp.csr_matrix) -> 
     the pattern is (knon, a refreshed tangent)."""
     ls = system.method.linear
     modes = con.rigid_modes(system.grid.nodes) if ls.name == "pyamg" else None
-    return ls.factorize(ls.reduce(K, con), system.symmetric, modes)
+    # a refreshed tangent is factorised once: Pardiso then gets only its upper triangle
+    upper = system.symmetric and system.fixed_tangent is None
+    return ls.factorize(ls.reduce(K, con, upper=upper), system.symmetric, modes)
 
 
 def _line_search(
