@@ -67,6 +67,7 @@ class SymmetricUpper:
         return self.upper.data[self.upper.indptr[:-1]]  # type: ignore[no-any-return]
 
     def __matmul__(self, u: FloatArray) -> FloatArray:
+        """A u for a vector u (n,)."""
         U = self.upper
         return U @ u + U.T @ u - self.diagonal() * u  # type: ignore[no-any-return]
 
@@ -360,7 +361,8 @@ class _Pardiso:
         (phase 22) without a new analysis.  A factor handed out earlier sees the changed
         ``generation`` and is made again before it solves."""
         if self.analysed:
-            self._call(0)
+            with contextlib.suppress(PardisoError):  # kept then: remade on use all the same
+                self._call(0)
             self.generation += 1
             self.data = np.zeros(0)
 
@@ -933,11 +935,12 @@ class LinearSolver:
 
     def forget(self, release: bool = False) -> None:
         """Let the last factorised matrix go (a re-assembled stiffness, never factorised
-        again): its reduced copy, ~110 MB at 10⁶ points, is no longer held into the next
-        step.  The orderings and maps stay.  Pardiso's numerical factor stays too (the
-        next factorisation reuses its memory: fresh memory costs this machine ~0.3 s to
-        touch at 10⁶ points) unless ``release`` (``Settings.memory = "low"``): then it is
-        freed, ~0.4 GB at 10⁶ points.  The factorisation objects handed out stay valid
+        again): its reduced copy (K_ff, or the triangle Pardiso got: 36-110 MB at 10⁶
+        points) is no longer held into the next step.  The orderings and maps stay.
+        Pardiso's numerical factor stays too (the next factorisation reuses its memory:
+        fresh memory costs this machine ~0.3 s to touch at 10⁶ points) unless ``release``
+        (``Settings.memory = "low"``): then it is freed, ~0.4 GB at 10⁶ points, and the
+        C heap trimmed (:func:`cmpm.heap.trim`).  The factorisation objects handed out stay valid
         (a released factor is made again if one of them solves)."""
         self._last = None
         self._reduced = None
