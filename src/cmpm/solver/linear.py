@@ -645,6 +645,17 @@ def _same_matrix(A: sp.csr_matrix | SymmetricUpper, B: sp.csr_matrix | Symmetric
     )
 
 
+def _keyed_map(m: tuple[Any, ...] | None, key: bytes, K: sp.csr_matrix) -> bool:
+    """Whether a kept map ``(key, indptr, indices, ...)`` is the one for this free set
+    (``key``) and K's pattern."""
+    return (
+        m is not None
+        and m[0] == key
+        and _same_array(m[1], K.indptr)
+        and _same_array(m[2], K.indices)
+    )
+
+
 def _same_pattern(A: sp.csr_matrix, pattern: tuple[IntArray, IntArray] | None) -> bool:
     return (
         pattern is not None
@@ -813,12 +824,7 @@ class LinearSolver:
         """(selection, indptr, indices) of the upper triangle of K[free][:, free], kept per
         pattern and free set; None when a row of it lacks its diagonal entry."""
         m = self._upper_gather
-        if not (
-            m is not None
-            and m[0] == key
-            and _same_array(m[1], K.indptr)
-            and _same_array(m[2], K.indices)
-        ):
+        if not _keyed_map(m, key, K):
             sel, ptr, idx = _reduction_map(K, free)  # not kept: only its triangle is
             uptr, uidx, mask = _upper_of(ptr, idx)
             ok = _has_diagonal(uptr, uidx)
@@ -836,12 +842,7 @@ class LinearSolver:
     ) -> tuple[IntArray, IntArray, IntArray]:
         """(selection, indptr, indices) of K[free][:, free], kept per pattern and free set."""
         m = self._map
-        if not (
-            m is not None
-            and m[0] == key
-            and _same_array(m[1], K.indptr)
-            and _same_array(m[2], K.indices)
-        ):
+        if not _keyed_map(m, key, K):
             sel, ptr, idx = _reduction_map(K, free)
             # ascending (free is, and rows and columns are walked in order): what lets a
             # spent K be compacted in place; checked once a map
