@@ -28,7 +28,7 @@ import logging
 import time
 import weakref
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 import scipy.sparse as sp
@@ -645,7 +645,9 @@ def _same_matrix(A: sp.csr_matrix | SymmetricUpper, B: sp.csr_matrix | Symmetric
     )
 
 
-def _keyed_map(m: tuple[Any, ...] | None, key: bytes, K: sp.csr_matrix) -> bool:
+def _keyed_map(
+    m: tuple[Any, ...] | None, key: bytes, K: sp.csr_matrix
+) -> TypeGuard[tuple[Any, ...]]:
     """Whether a kept map ``(key, indptr, indices, ...)`` is the one for this free set
     (``key``) and K's pattern."""
     return (
