@@ -5,9 +5,9 @@ that large has been freed) from its heap, and keeps what is freed there for reus
 10⁶-point step frees many such arrays (stresses, strains, basis values of 8-31 MiB):
 ~0.2 GB stays resident after the step, so the next step's factorisation, the peak of the
 run, stacks on it.  ``malloc_trim(0)`` returns the free pages.  Reusing them is what
-makes the default fast (fresh memory costs this machine ~1 ms per MB to touch), so only
-the low-memory mode calls it, before a factorisation.  Elsewhere than glibc it does
-nothing.
+makes the default fast (fresh memory costs the benchmark machine 0.2-1 ms per MB to
+touch, with and without huge pages), so only the low-memory mode calls it, before a
+factorisation.  Elsewhere than glibc it does nothing.
 """
 
 from __future__ import annotations
