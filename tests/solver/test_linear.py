@@ -396,17 +396,23 @@ def test_the_product_plan_equals_the_sparse_products_and_follows_k_free_and_t():
     assert all(plans[i] is not plans[i - 1] for i in (2, 3, 4))  # T, free set, pattern
 
 
+def _two_masters(seed):
+    """A small stiffness, its free DOFs (all but two) and the rows of a T that keeps all
+    but the last two of them: (K, rng, free, n_kept, rows) — the kept rows once each, then
+    three entries of the first master row and one of the second."""
+    K, _ = _stiffness(n=4)
+    free = np.arange(2, K.shape[0])
+    nk = free.size - 2
+    rows = np.concatenate([np.arange(nk), [nk, nk, nk, nk + 1]])
+    return K, np.random.default_rng(seed), free, nk, rows
+
+
 def test_the_product_plan_handles_any_numbering_of_t_and_its_exact_zeros():
     """The general path (T's kept columns not ascending, explicit zeros, an empty row)."""
     from cmpm.solver.linear import _ProductPlan, _reduction_map
 
-    K, _ = _stiffness(n=4)
-    n = K.shape[0]
-    rng = np.random.default_rng(5)
-    free = np.arange(2, n)
+    K, rng, free, nk, rows = _two_masters(5)
     nf = free.size
-    nk = nf - 2
-    rows = np.concatenate([np.arange(nk), [nk, nk, nk, nk + 1]])
     cols = np.concatenate([rng.permutation(nk), [0, 3, 5, 1]])
     vals = np.concatenate([np.ones(nk), [0.3, 0.0, -0.7, 0.0]])  # row nk+1: only a zero
     T = sp.csr_matrix((vals, (rows, cols)), shape=(nf, nk))
@@ -432,16 +438,11 @@ def test_a_t_of_the_same_structure_reweights_the_plan_and_any_other_rebuilds_it(
     Every reduction equals the sparse products."""
     from cmpm.solver.linear import _ProductPlan, _reduction_map
 
-    K, _ = _stiffness(n=4)
-    n = K.shape[0]
-    rng = np.random.default_rng(8)
-    free = np.arange(2, n)
+    K, rng, free, nk, rows = _two_masters(8)
     nf = free.size
-    nk = nf - 2
     kept = np.arange(nk) if numbering == "ascending" else rng.permutation(nk)
     # the last two rows are masters: one spread over three kept DOFs, one on a single
     # kept DOF with a weight that is not 1
-    rows = np.concatenate([np.arange(nk), [nk, nk, nk, nk + 1]])
     cols = np.concatenate([kept, [0, 3, 5, 2]])
     Kff = K[free][:, free]
 
@@ -545,11 +546,14 @@ def test_a_released_pardiso_factor_is_made_again_on_the_kept_ordering():
     assert ls.stats["releases"] == 2 and h.data.size > 0
 
 
-def test_the_heap_trim_is_safe_to_call():
+def test_the_heap_is_trimmed_exactly_where_glibc_is():
+    import platform
+
     from cmpm import heap
 
-    assert heap.trim() in (True, False)
-    assert heap.trim() == heap.trim()  # the same answer: the library is looked up once
+    glibc = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
+    assert heap.trim() is glibc
+    assert heap.trim() is glibc  # the library is looked up once, the answer kept
 
 
 @pytest.mark.parametrize("name", DIRECT)
