@@ -516,92 +516,131 @@ def _evenly_spaced(xs: FloatArray) -> bool:
     return True
 
 
-@njit(cache=True)
-def _line_index(xs: FloatArray, v: float, even: bool) -> int:
-    """The cell column of coordinate v: (number of lines <= v) − 1, clipped to the cells
-    (``np.searchsorted(xs, v, side="right") - 1`` clipped)."""
+@njit(cache=True, inline="always")
+def _even_index(xs: FloatArray, v: float, scale: float) -> int:
+    """The cell column of coordinate v on evenly spaced lines xs (``scale`` = cells per unit
+    length): the guess from the spacing, corrected for round-off to the binary search's
+    answer (``np.searchsorted(xs, v, side="right") - 1`` clipped to the cells)."""
     m = xs.size - 1
-    if even:
-        e = int((v - xs[0]) / (xs[-1] - xs[0]) * m)
-        e = min(max(e, 0), m - 1)
-        while e > 0 and v < xs[e]:
-            e -= 1
-        while e < m - 1 and v >= xs[e + 1]:
-            e += 1
-        return e
-    e = int(np.searchsorted(xs, v, side="right")) - 1
-    return min(max(e, 0), m - 1)
+    e = min(max(int((v - xs[0]) * scale), 0), m - 1)
+    while e > 0 and v < xs[e]:
+        e -= 1
+    while e < m - 1 and v >= xs[e + 1]:
+        e += 1
+    return e
+
+
+@njit(cache=True, inline="always")
+def _searched_index(xs: FloatArray, v: float) -> int:
+    """The cell column of coordinate v on any lines xs (binary search, clipped)."""
+    return min(max(int(np.searchsorted(xs, v, side="right")) - 1, 0), xs.size - 2)
+
+
+@njit(cache=True, inline="always")
+def _place(
+    xs: FloatArray, ys: FloatArray, x: FloatArray, p: int, ex: int, ey: int,
+    cell: IntArray, exs: IntArray, eys: IntArray, local: FloatArray,
+) -> None:  # fmt: skip
+    """Point p's cell, column, row and local coordinates, ``StructuredGrid.local_coordinates``."""
+    exs[p] = ex
+    eys[p] = ey
+    cell[p] = ey * (xs.size - 1) + ex
+    local[p, 0] = 2.0 * (x[p, 0] - 0.5 * (xs[ex] + xs[ex + 1])) / (xs[ex + 1] - xs[ex])
+    local[p, 1] = 2.0 * (x[p, 1] - 0.5 * (ys[ey] + ys[ey + 1])) / (ys[ey + 1] - ys[ey])
+
+
+@njit(cache=True, inline="always")
+def _outside(x: FloatArray, p: int, box: FloatArray) -> bool:
+    """Whether point p lies outside box (x0, x1, y0, y1); NaN fails every comparison."""
+    return not (box[0] <= x[p, 0] <= box[1] and box[2] <= x[p, 1] <= box[3])
 
 
 @njit(parallel=True, cache=True)
 def locate(
-    xs: FloatArray, ys: FloatArray, x: FloatArray, cell: IntArray, exs: IntArray,
-    eys: IntArray, local: FloatArray,
-) -> tuple[IntArray, IntArray, IntArray, FloatArray]:  # fmt: skip
-    """(cell, ex, ey, local (n, 2)) of points inside the grid lines xs, ys, into the given
-    arrays (intp, intp, intp, float): ``StructuredGrid.locate`` after its outside check."""
+    xs: FloatArray, ys: FloatArray, x: FloatArray, box: FloatArray, cell: IntArray,
+    exs: IntArray, eys: IntArray, local: FloatArray,
+) -> int:  # fmt: skip
+    """The cell, column, row and local coordinates (n, 2) of points x (n, 2) on the grid
+    lines xs, ys, into ``cell``, ``exs``, ``eys``, ``local`` (intp, intp, intp, float):
+    ``StructuredGrid.locate``.  Returns how many points lie outside ``box`` (x0, x1, y0,
+    y1: the grid widened by its tolerance); their outputs are left unset.
+
+    Evenly spaced lines (a rectangle grid) take the cell from the spacing, corrected to
+    the binary search's index (one loop per case so that neither carries the other's
+    branch: 15 ms against 35 ms at 10⁶ points)."""
     n = x.shape[0]
-    nx = xs.size - 1
-    # evenly spaced lines (a rectangle grid): the cell from the spacing and a one-step
-    # correction for round-off, the same index as the binary search (70 ns a point)
-    ux = _evenly_spaced(xs)
-    uy = _evenly_spaced(ys)
-    for p in prange(n):
-        ex = _line_index(xs, x[p, 0], ux)
-        ey = _line_index(ys, x[p, 1], uy)
-        exs[p] = ex
-        eys[p] = ey
-        cell[p] = ey * nx + ex
-        hx = xs[ex + 1] - xs[ex]
-        hy = ys[ey + 1] - ys[ey]
-        local[p, 0] = 2.0 * (x[p, 0] - 0.5 * (xs[ex] + xs[ex + 1])) / hx
-        local[p, 1] = 2.0 * (x[p, 1] - 0.5 * (ys[ey] + ys[ey + 1])) / hy
-    return cell, exs, eys, local
+    outside = 0
+    if _evenly_spaced(xs) and _evenly_spaced(ys):
+        sx = (xs.size - 1) / (xs[-1] - xs[0])
+        sy = (ys.size - 1) / (ys[-1] - ys[0])
+        for p in prange(n):
+            if _outside(x, p, box):
+                outside += 1
+            else:
+                ex = _even_index(xs, x[p, 0], sx)
+                ey = _even_index(ys, x[p, 1], sy)
+                _place(xs, ys, x, p, ex, ey, cell, exs, eys, local)
+    else:
+        for p in prange(n):
+            if _outside(x, p, box):
+                outside += 1
+            else:
+                ex = _searched_index(xs, x[p, 0])
+                ey = _searched_index(ys, x[p, 1])
+                _place(xs, ys, x, p, ex, ey, cell, exs, eys, local)
+    return outside
 
 
 @njit(parallel=True, cache=True)
 def cell_functions(
-    local: FloatArray, cell: IntArray, xs: FloatArray, ys: FloatArray, q8: bool,
-    N: FloatArray, dN: FloatArray,
-) -> tuple[FloatArray, FloatArray]:  # fmt: skip
-    """Q4 (bilinear) or Q8 (serendipity) N (n, k) and physical ∇N (n, k, 2) at local
-    coordinates in their cells, written into ``N`` and ``dN`` (from the caller: see
-    the module docstring): ``StandardBasis.interactions`` (node order of ``grid.elements``:
-    corners counter-clockwise from (−1, −1), then mid-sides (0, −1), (1, 0), (0, 1),
-    (−1, 0))."""
+    local: FloatArray, cell: IntArray, cells: IntArray, xs: FloatArray, ys: FloatArray,
+    q8: bool, node: IntArray, N: FloatArray, dN: FloatArray,
+) -> tuple[IntArray, FloatArray, FloatArray]:  # fmt: skip
+    """The nodes (n, k) of the points' cells (rows of ``cells`` (n_cell, k)), and their Q4
+    (bilinear) or Q8 (serendipity) N (n, k) and physical ∇N (n, k, 2) at local coordinates,
+    written into ``node``, ``N`` and ``dN`` (from the caller: see the module docstring):
+    ``StandardBasis.interactions`` (node order of ``grid.elements``: corners
+    counter-clockwise from (−1, −1), then mid-sides (0, −1), (1, 0), (0, 1), (−1, 0)).
+    The node gather shares the pass (numpy's ``take`` was another 11 ms at 10⁶ points)."""
     n = local.shape[0]
     nx = xs.size - 1
+    k = cells.shape[1]
     xa = np.array([-1.0, 1.0, 1.0, -1.0, 0.0, 1.0, 0.0, -1.0])
     ea = np.array([-1.0, -1.0, 1.0, 1.0, -1.0, 0.0, 1.0, 0.0])
     for p in prange(n):
+        c = cell[p]
         xi = local[p, 0]
         eta = local[p, 1]
-        ex = cell[p] % nx
-        ey = cell[p] // nx
+        ey = c // nx
+        ex = c - ey * nx
         sx = 2.0 / (xs[ex + 1] - xs[ex])
         sy = 2.0 / (ys[ey + 1] - ys[ey])
-        for a in range(4):
-            bx = 1.0 + xi * xa[a]
-            by = 1.0 + eta * ea[a]
-            if q8:
-                t = xi * xa[a] + eta * ea[a] - 1.0
-                N[p, a] = 0.25 * bx * by * t
-                dN[p, a, 0] = 0.25 * xa[a] * by * (2.0 * xi * xa[a] + eta * ea[a]) * sx
-                dN[p, a, 1] = 0.25 * ea[a] * bx * (xi * xa[a] + 2.0 * eta * ea[a]) * sy
-            else:
+        for a in range(k):
+            node[p, a] = cells[c, a]
+        if not q8:
+            for a in range(4):
+                bx = 1.0 + xi * xa[a]
+                by = 1.0 + eta * ea[a]
                 N[p, a] = 0.25 * bx * by
                 dN[p, a, 0] = 0.25 * xa[a] * by * sx
                 dN[p, a, 1] = 0.25 * ea[a] * bx * sy
-        if q8:
-            for a in (4, 6):
-                N[p, a] = 0.5 * (1.0 - xi * xi) * (1.0 + eta * ea[a])
-                dN[p, a, 0] = -xi * (1.0 + eta * ea[a]) * sx
-                dN[p, a, 1] = 0.5 * ea[a] * (1.0 - xi * xi) * sy
-            for a in (5, 7):
-                N[p, a] = 0.5 * (1.0 + xi * xa[a]) * (1.0 - eta * eta)
-                dN[p, a, 0] = 0.5 * xa[a] * (1.0 - eta * eta) * sx
-                dN[p, a, 1] = -eta * (1.0 + xi * xa[a]) * sy
-    return N, dN
+            continue
+        for a in range(4):
+            bx = 1.0 + xi * xa[a]
+            by = 1.0 + eta * ea[a]
+            t = xi * xa[a] + eta * ea[a] - 1.0
+            N[p, a] = 0.25 * bx * by * t
+            dN[p, a, 0] = 0.25 * xa[a] * by * (2.0 * xi * xa[a] + eta * ea[a]) * sx
+            dN[p, a, 1] = 0.25 * ea[a] * bx * (xi * xa[a] + 2.0 * eta * ea[a]) * sy
+        for a in (4, 6):
+            N[p, a] = 0.5 * (1.0 - xi * xi) * (1.0 + eta * ea[a])
+            dN[p, a, 0] = -xi * (1.0 + eta * ea[a]) * sx
+            dN[p, a, 1] = 0.5 * ea[a] * (1.0 - xi * xi) * sy
+        for a in (5, 7):
+            N[p, a] = 0.5 * (1.0 + xi * xa[a]) * (1.0 - eta * eta)
+            dN[p, a, 0] = 0.5 * xa[a] * (1.0 - eta * eta) * sx
+            dN[p, a, 1] = -eta * (1.0 + xi * xa[a]) * sy
+    return node, N, dN
 
 
 @njit(cache=True)

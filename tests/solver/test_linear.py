@@ -546,16 +546,6 @@ def test_a_released_pardiso_factor_is_made_again_on_the_kept_ordering():
     assert ls.stats["releases"] == 2 and h.data.size > 0
 
 
-def test_the_heap_is_trimmed_exactly_where_glibc_is():
-    import platform
-
-    from cmpm import heap
-
-    glibc = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
-    assert heap.trim() is glibc
-    assert heap.trim() is glibc  # the library is looked up once, the answer kept
-
-
 @pytest.mark.parametrize("name", DIRECT)
 @pytest.mark.parametrize(
     ("stiffness", "solution"), [("knon", "paper"), ("knon", "newton"), ("kconst", "paper")]

@@ -64,6 +64,16 @@ def test_non_finite_positions_count_as_outside(bad):
     assert list(err.value.indices) == [1]
 
 
+@pytest.mark.parametrize("element", ["q4", "q8"])
+def test_cells_within_a_node_set_are_those_with_every_node_in_it(element):
+    g = StructuredGrid.rectangle(0.0, 3.0, 0.0, 2.0, 3, 2, element)
+    nodes = np.random.default_rng(1).random(g.n_nodes) > 0.2
+    expected = [all(nodes[j] for j in row) for row in g.cells]
+    assert g.cells_within(nodes).tolist() == expected
+    assert g.cells_within(np.ones(g.n_nodes, bool)).all()
+    assert not g.cells_within(np.zeros(g.n_nodes, bool)).any()
+
+
 def test_neighbours():
     g = StructuredGrid.rectangle(0.0, 4.0, 0.0, 3.0, 4, 3)
     assert list(g.cell_neighbours(0)) == [0, 1, 4, 5]

@@ -275,6 +275,31 @@ def test_location_on_an_evenly_spaced_grid_equals_the_binary_search():
     np.testing.assert_allclose(got.local, ref.local, rtol=1e-13, atol=1e-13)
 
 
+@needs_numba
+@pytest.mark.parametrize("graded", [False, True])
+def test_the_compiled_outside_check_refuses_the_same_points(graded):
+    # the kernel counts the points outside the grid widened by its tolerance in its own
+    # pass; the error must name the same points as numpy's check, and a point within the
+    # tolerance must be placed in the boundary cell as numpy places it
+    from cmpm.grid import PointsOutsideGridError
+
+    xs = np.array([0.0, 0.1, 0.5, 1.0]) if graded else np.linspace(0.0, 1.0, 4)
+    g = StructuredGrid.from_coordinates(xs, np.linspace(0.0, 2.0, 3), "q4")
+    tol = 1e-10
+    just_in, just_out = 0.5 * tol, 2.0 * tol
+    ok = np.array([[-just_in, 0.5], [1.0 + just_in, 2.0 + 2 * just_in], [0.3, -2 * just_in]])
+    ref, got = _both(lambda: g.locate(ok, tol))
+    for name in ("cell", "ex", "ey"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(ref, name))
+    np.testing.assert_array_equal(got.local, ref.local)
+    bad = np.vstack([ok, [[-just_out, 0.5], [0.5, np.nan], [0.2, 2.0 + 4 * just_out],
+                          [np.inf, 1.0]]])  # fmt: skip
+    for backend in ("numpy", "numba"):
+        with kernels.use(backend), pytest.raises(PointsOutsideGridError) as err:
+            g.locate(bad, tol)
+        assert list(err.value.indices) == [3, 4, 5, 6], backend
+
+
 @pytest.mark.parametrize("element", ["q4", "q8"])
 def test_the_cell_pattern_is_the_assembled_pattern_of_all_cells(element):
     """Every cell block lands where a COO assembly of all cells would put it."""

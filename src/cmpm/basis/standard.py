@@ -52,12 +52,13 @@ class StandardBasis(DomainMixin):
             k = grid.element.n_nodes
             n = len(cell)
             # allocated by numpy (huge pages), filled by the kernel: see cmpm._compiled
-            N, dN = nb.cell_functions(
-                np.ascontiguousarray(local, dtype=float), np.asarray(cell, dtype=np.intp),
-                grid.xs, grid.ys, grid.element.name == "q8", np.empty((n, k)),
+            cell = np.asarray(cell, dtype=np.intp)
+            node, N, dN = nb.cell_functions(
+                np.ascontiguousarray(local, dtype=float), cell, grid.cells, grid.xs, grid.ys,
+                grid.element.name == "q8", np.empty((n, k), dtype=np.intp), np.empty((n, k)),
                 np.empty((n, k, 2)),
             )  # fmt: skip
-            return Interactions(np.take(grid.cells, cell, axis=0), N, dN, cell, cell_nodes=True)
+            return Interactions(node, N, dN, cell, cell_nodes=True)
         el = grid.element
         N = el.shape(local[:, 0], local[:, 1])
         dN = el.dshape(local[:, 0], local[:, 1]).copy()

@@ -196,6 +196,17 @@ class StructuredGrid:
         """(x0, x1, y0, y1)."""
         return float(self.xs[0]), float(self.xs[-1]), float(self.ys[0]), float(self.ys[-1])
 
+    def cells_within(self, nodes: BoolArray) -> BoolArray:
+        """(n_cell,) bool: the cells all of whose nodes are marked in ``nodes`` (n_node,).
+
+        Column by column (numpy's row-wise ``all`` over 4-8 columns took twice as long:
+        8 ms against 4 ms for 2.5·10⁵ cells)."""
+        nodes = np.asarray(nodes, dtype=bool)
+        inside = nodes[self.cells[:, 0]]
+        for a in range(1, self.cells.shape[1]):
+            inside &= nodes[self.cells[:, a]]
+        return inside
+
     def cell_size(self, cell: IntArray) -> FloatArray:
         """(n, 2) cell sizes (h_x, h_y) of the given cells."""
         cell = np.asarray(cell, dtype=np.intp)
@@ -222,23 +233,22 @@ class StructuredGrid:
         x = np.asarray(x, dtype=float).reshape(-1, 2)
         x0, x1, y0, y1 = self.bounds
         ax, ay = tol * (x1 - x0), tol * (y1 - y0)
+        box = np.array([x0 - ax, x1 + ax, y0 - ay, y1 + ay])
+        nb = kernels.compiled()
+        if nb is not None:  # the outside check in the same pass (numpy's: 10 ms at 10⁶)
+            n = x.shape[0]  # the outputs from numpy (huge pages: see cmpm._compiled)
+            cell, ex, ey = (np.empty(n, dtype=np.intp) for _ in range(3))
+            local = np.empty((n, 2))
+            if nb.locate(self.xs, self.ys, np.ascontiguousarray(x), box, cell, ex, ey, local) == 0:
+                return Location(cell, ex, ey, local)
         # a NaN fails every comparison, an infinity one of them: both count as outside
         # (no separate isfinite pass: its row-wise all() cost 50 ms at 10⁶ points)
         outside = ~(
-            (x[:, 0] >= x0 - ax)
-            & (x[:, 0] <= x1 + ax)
-            & (x[:, 1] >= y0 - ay)
-            & (x[:, 1] <= y1 + ay)
+            (x[:, 0] >= box[0]) & (x[:, 0] <= box[1]) & (x[:, 1] >= box[2]) & (x[:, 1] <= box[3])
         )
         if outside.any():
             idx = np.flatnonzero(outside)
             raise PointsOutsideGridError(idx, x[idx], self.bounds)
-        nb = kernels.compiled()
-        if nb is not None:
-            n = x.shape[0]  # the outputs from numpy (huge pages: see cmpm._compiled)
-            ints = [np.empty(n, dtype=np.intp) for _ in range(3)]
-            return Location(*nb.locate(self.xs, self.ys, np.ascontiguousarray(x), *ints,
-                                       np.empty((n, 2))))  # fmt: skip
         ex = np.clip(np.searchsorted(self.xs, x[:, 0], side="right") - 1, 0, self.nx - 1)
         ey = np.clip(np.searchsorted(self.ys, x[:, 1], side="right") - 1, 0, self.ny - 1)
         return Location(ey * self.nx + ex, ex, ey, self.local_coordinates(x, ex, ey))

@@ -227,6 +227,16 @@ def steps(
     if state is None:
         warn_reduced_q8(problem)
     state = state or RunState.initial(problem)
+    try:
+        yield from _run_stages(problem, stages, methods, state)
+    finally:
+        heap.trim()  # a finished or abandoned run gives the memory it freed back
+
+
+def _run_stages(
+    problem: Problem, stages: list[Stage], methods: dict[int, Method], state: RunState
+) -> Generator[tuple[StepResult, RunState], None, None]:
+    """The step loop of :func:`steps`."""
     while state.stage < len(stages):
         k = state.stage
         stage, method = stages[k], methods[k]
@@ -362,7 +372,7 @@ def newton_increment(
         )
     else:
         active_nodes = inter.touched_nodes(grid.n_nodes)
-    active_cells = np.all(active_nodes[grid.cells], axis=1)
+    active_cells = grid.cells_within(active_nodes)
     trac = [(t, marker_interactions(grid, t.markers, active_cells)) for t in setup.tractions]
     lam = state.load_factor + s if stage.ramped else state.load_factor
     f_held, held_pairs = held_force(setup, kin, grid, points, active_cells)
@@ -567,7 +577,7 @@ def paper_step(
     clock.lap("locate")
     K, active_nodes, _ = method.stiffness.matrix(grid, points, loc, inter, kin, method.materials)
     # markers use the FE functions of a cell only if all its nodes carry stiffness
-    active_cells = np.all(active_nodes[grid.cells], axis=1)
+    active_cells = grid.cells_within(active_nodes)
     clock.lap("assembly")
     trac = [(t, marker_interactions(grid, t.markers, active_cells)) for t in setup.tractions]
     f_unit = external_force(stage, kin, grid.n_nodes, inter, points, trac)

@@ -1,0 +1,55 @@
+"""cmpm.heap: giving a run's freed C-heap memory back to the system (glibc only)."""
+
+import platform
+
+import pytest
+
+from cmpm import heap
+
+GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
+
+
+def test_the_heap_is_trimmed_exactly_where_glibc_is():
+    assert heap.trim() is GLIBC
+    assert heap.trim() is GLIBC  # the library is looked up once, the answer kept
+
+
+def _column(steps):
+    from cmpm import (
+        LinearElastic,
+        MaterialPoints,
+        PrescribedDisplacement,
+        Problem,
+        StructuredGrid,
+        get_kinematics,
+    )  # fmt: skip
+
+    g = StructuredGrid.rectangle(0.0, 1.0, 0.0, 2.0, 4, 8, "q4")
+    kin = get_kinematics("plane_strain")
+    bcs = [
+        PrescribedDisplacement(g.nodes_on("bottom"), 0, 0.0),
+        PrescribedDisplacement(g.nodes_on("bottom"), 1, 0.0),
+        PrescribedDisplacement(g.nodes_on("top"), 1, -1e-3),
+    ]
+    return Problem(g, MaterialPoints.fill(g, kin), kin, LinearElastic(1e4, 0.3), bcs, n_steps=steps)
+
+
+@pytest.mark.parametrize("memory", ["fast", "low"])
+def test_a_run_gives_its_freed_memory_back_at_its_end_and_low_before_each_factor(
+    monkeypatch, memory
+):
+    from cmpm import Settings
+    from cmpm.solver.quasistatic import steps
+
+    calls: list[str] = []
+    monkeypatch.setattr(heap, "trim", lambda: calls.append("trim") or True)
+    settings = Settings(stiffness="knon", solver="superlu", memory=memory)
+    out = [r.step for r, _ in steps(_column(3), settings)]
+    assert out == [1, 2, 3]
+    # low trims before each step's factorisation, both once more at the end of the run
+    assert calls == ["trim"] * (4 if memory == "low" else 1)
+    calls.clear()
+    gen = steps(_column(3), settings)
+    next(gen)
+    gen.close()  # a run abandoned after its first step gives the memory back too
+    assert calls == ["trim"] * (2 if memory == "low" else 1)
