@@ -1,4 +1,4 @@
-"""cmpm.heap: giving a run's freed C-heap memory back to the system (glibc only)."""
+"""What a run holds and gives back: the C heap's free memory (glibc only), its initial state."""
 
 import platform
 
@@ -53,3 +53,19 @@ def test_a_run_gives_its_freed_memory_back_at_its_end_and_low_before_each_factor
     next(gen)
     gen.close()  # a run abandoned after its first step gives the memory back too
     assert calls == ["trim"] * (2 if memory == "low" else 1)
+
+
+def test_a_run_does_not_hold_its_initial_state_while_it_steps():
+    import gc
+
+    from cmpm import Settings
+    from cmpm.solver.quasistatic import RunState, steps
+
+    gen = steps(_column(3), Settings(stiffness="knon", solver="superlu"))
+    next(gen)
+    next(gen)
+    gc.collect()
+    # the initial points (stresses, positions: 0.1 GB at 10⁶ points) are the run's to drop
+    alive = [o for o in gc.get_objects() if isinstance(o, RunState) and o.step == 0]
+    assert alive == []
+    gen.close()

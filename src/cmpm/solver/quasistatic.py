@@ -227,41 +227,36 @@ def steps(
     if state is None:
         warn_reduced_q8(problem)
     state = state or RunState.initial(problem)
+    # the loop stays in this frame: a helper generator given `state` left this frame's
+    # reference holding the initial points through the run (+110 MiB at 10^6 points)
     try:
-        yield from _run_stages(problem, stages, methods, state)
+        while state.stage < len(stages):
+            k = state.stage
+            stage, method = stages[k], methods[k]
+            if state.stage_step == 0:
+                state = start_stage(problem, state)
+            for n in range(state.stage_step + 1, stage.n_steps + 1):
+                s = float(stage.scale[n - 1])  # type: ignore[index]
+                step = state.step + 1
+                before = method.linear.counters()
+                with vector_blas():  # its spinning threads would take Pardiso's and numba's cores
+                    if method.settings.solution == "paper":
+                        res, state = paper_step(problem, stage, method, state, step, s)
+                    else:
+                        res, state = newton_step(
+                            problem, stage, method, state, step, s, method.settings.max_cutbacks,
+                            stage.time_step,
+                        )  # fmt: skip
+                state = replace(
+                    state, step=step, stage_step=n, time=state.time + (stage.time_step or 0.0)
+                )
+                res.stage, res.time = k, state.time
+                res.linear = {key: v - before[key] for key, v in method.linear.counters().items()}
+                yield res, state
+                del res  # not held while the next step runs (its increments: ~60 MB at 10⁶)
+            state = finish_stage(state)
     finally:
         heap.trim()  # a finished or abandoned run gives the memory it freed back
-
-
-def _run_stages(
-    problem: Problem, stages: list[Stage], methods: dict[int, Method], state: RunState
-) -> Generator[tuple[StepResult, RunState], None, None]:
-    """The step loop of :func:`steps`."""
-    while state.stage < len(stages):
-        k = state.stage
-        stage, method = stages[k], methods[k]
-        if state.stage_step == 0:
-            state = start_stage(problem, state)
-        for n in range(state.stage_step + 1, stage.n_steps + 1):
-            s = float(stage.scale[n - 1])  # type: ignore[index]
-            step = state.step + 1
-            before = method.linear.counters()
-            with vector_blas():  # its spinning threads would take Pardiso's and numba's cores
-                if method.settings.solution == "paper":
-                    res, state = paper_step(problem, stage, method, state, step, s)
-                else:
-                    res, state = newton_step(
-                        problem, stage, method, state, step, s, method.settings.max_cutbacks,
-                        stage.time_step,
-                    )  # fmt: skip
-            state = replace(
-                state, step=step, stage_step=n, time=state.time + (stage.time_step or 0.0)
-            )
-            res.stage, res.time = k, state.time
-            res.linear = {key: v - before[key] for key, v in method.linear.counters().items()}
-            yield res, state
-            del res  # not held while the next step runs (its increments: ~60 MB at 10⁶)
-        state = finish_stage(state)
 
 
 #: warnings already given in this process
