@@ -1,4 +1,5 @@
-"""Give the C heap's free memory back to the operating system (``memory = "low"``).
+"""Give the C heap's free memory back to the operating system (at the end of a run; before
+a factorisation with ``memory = "low"``).
 
 glibc serves allocations under its mmap threshold (which rises to 32 MiB once a block
 that large has been freed) from its heap, and keeps what is freed there for reuse.  A
@@ -20,31 +21,30 @@ cmpm leaves that choice to the user (docs/performance.md).
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 from typing import Any
-
-_libc: list[Any] = []
 
 
 def _trim_function() -> Any:
-    """glibc's ``malloc_trim`` (None where there is none)."""
-    if not _libc:
-        fn = None
-        try:
-            lib = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-            fn = lib.malloc_trim
-            fn.argtypes = [ctypes.c_size_t]
-            fn.restype = ctypes.c_int
-        except (OSError, AttributeError):  # not glibc: musl, macOS, Windows
-            fn = None
-        _libc.append(fn)
-    return _libc[0]
+    """glibc's ``malloc_trim`` among the process's own symbols (None where there is none).
+
+    Looked up once, at import: a run gives its memory back in a ``finally``, which may run
+    while the interpreter shuts down (an abandoned run collected at exit), when a lookup
+    through ``ctypes.util`` can no longer import what it needs."""
+    try:
+        fn = ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError, TypeError):  # not glibc: musl, macOS, Windows
+        return None
+    fn.argtypes = [ctypes.c_size_t]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+_TRIM = _trim_function()
 
 
 def trim() -> bool:
     """Return the heap's free memory to the system; whether anything could be done."""
-    fn = _trim_function()
-    if fn is None:
+    if _TRIM is None:
         return False
-    fn(0)
+    _TRIM(0)
     return True

@@ -1,6 +1,7 @@
 """What a run holds and gives back: the C heap's free memory (glibc only), its initial state."""
 
 import platform
+from pathlib import Path
 
 import pytest
 
@@ -69,3 +70,22 @@ def test_a_run_does_not_hold_its_initial_state_while_it_steps():
     alive = [o for o in gc.get_objects() if isinstance(o, RunState) and o.step == 0]
     assert alive == []
     gen.close()
+
+
+def test_a_run_abandoned_until_the_interpreter_exits_ends_quietly(tmp_path):
+    import subprocess
+    import sys
+
+    script = tmp_path / "abandon.py"
+    script.write_text(
+        "import sys\n"
+        f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
+        "from test_heap import _column\n"
+        "from cmpm import Settings\n"
+        "from cmpm.solver.quasistatic import steps\n"
+        "gen = steps(_column(3), Settings(stiffness='knon', solver='superlu'))\n"
+        "next(gen)\n"  # left open: its finally runs as the interpreter shuts down
+    )
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "Exception ignored" not in out.stderr and "Traceback" not in out.stderr
