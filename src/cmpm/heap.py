@@ -14,8 +14,8 @@ finished run does not leave its freed memory held.  Elsewhere than glibc it does
 Raising glibc's thresholds instead (``MALLOC_MMAP_THRESHOLD_=268435456
 MALLOC_TRIM_THRESHOLD_=536870912`` in the environment) keeps even the 64 MiB arrays of a
 step for the next: ~10 % faster for a 10⁶-point 20-step kconst run on the benchmark
-machine, but 50-180 MiB more peak memory in a knon step, beyond the 1.5 GB budget, so
-cmpm leaves that choice to the user (docs/performance.md).
+machine, but 50-80 MiB more peak memory in a knon step, whose default is already over
+the 1.5 GB budget, so cmpm leaves that choice to the user (docs/performance.md).
 """
 
 from __future__ import annotations

@@ -227,8 +227,8 @@ def steps(
     if state is None:
         warn_reduced_q8(problem)
     state = state or RunState.initial(problem)
-    # the loop stays in this frame: a helper generator given `state` left this frame's
-    # reference holding the initial points through the run (+110 MiB at 10^6 points)
+    # the step loop stays in this frame, so the initial state (its points: 0.1 GB at 10⁶)
+    # goes once step 1 replaces it; a helper generator given `state` kept it to the end
     try:
         while state.stage < len(stages):
             k = state.stage
