@@ -58,6 +58,7 @@ def test_an_inaccurate_direct_factor_is_refined_to_the_residual_limit():
 import pytest  # noqa: E402
 
 from cmpm.solver.linear import LinearSolver, available_solvers  # noqa: E402
+from tests.conftest import column_problem  # noqa: E402
 
 DIRECT = [n for n in ("superlu", "pardiso", "cholmod") if n in available_solvers()]
 ALL = [*DIRECT, *(["pyamg"] if "pyamg" in available_solvers() else [])]
@@ -163,33 +164,11 @@ def test_pardiso_uses_cholesky_for_spd_and_the_indefinite_type_otherwise():
     assert ls.factorize(A, symmetric=False).name == "pardiso"
 
 
-def _column_problem(steps):
-    """A Q4 elastic column, base fixed, top pushed down in ``steps`` steps."""
-    from cmpm import (
-        LinearElastic,
-        MaterialPoints,
-        PrescribedDisplacement,
-        Problem,
-        StructuredGrid,
-        get_kinematics,
-    )  # fmt: skip
-
-    g = StructuredGrid.rectangle(0.0, 1.0, 0.0, 2.0, 4, 8, "q4")
-    kin = get_kinematics("plane_strain")
-    pts = MaterialPoints.fill(g, kin)
-    bcs = [
-        PrescribedDisplacement(g.nodes_on("bottom"), 0, 0.0),
-        PrescribedDisplacement(g.nodes_on("bottom"), 1, 0.0),
-        PrescribedDisplacement(g.nodes_on("top"), 1, -1e-3),
-    ]
-    return Problem(g, pts, kin, LinearElastic(1e4, 0.3), bcs, n_steps=steps)
-
-
 def _column_run(solver, stiffness, steps=4, solution=None):
     from cmpm import Settings, run
 
     extra = {} if solution is None else {"solution": solution}
-    return run(_column_problem(steps), Settings(stiffness=stiffness, solver=solver, **extra))
+    return run(column_problem(steps), Settings(stiffness=stiffness, solver=solver, **extra))
 
 
 @pytest.mark.parametrize("name", DIRECT)
@@ -224,7 +203,7 @@ def test_a_re_assembled_stiffness_is_not_held_into_the_next_step(stiffness, solu
     from cmpm import Settings
     from cmpm.solver.quasistatic import steps
 
-    problem = _column_problem(3)
+    problem = column_problem(3)
     seen: list[weakref.ref[sp.csr_matrix]] = []
     original = LinearSolver.factorize
 
@@ -558,7 +537,7 @@ def test_low_memory_gives_the_same_run_bit_for_bit(name, stiffness, solution):
 
     def go(memory):  # type: ignore[no-untyped-def]
         s = Settings(stiffness=stiffness, solver=name, solution=solution, memory=memory)
-        return run(_column_problem(3), s)
+        return run(column_problem(3), s)
 
     fast, low = go("fast"), go("low")
     for a, b in zip(fast.steps, low.steps, strict=True):

@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from cmpm import heap
+from tests.conftest import column_problem
 
 GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
 
@@ -13,26 +14,6 @@ GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
 def test_the_heap_is_trimmed_exactly_where_glibc_is():
     assert heap.trim() is GLIBC
     assert heap.trim() is GLIBC  # the library is looked up once, the answer kept
-
-
-def _column(steps):
-    from cmpm import (
-        LinearElastic,
-        MaterialPoints,
-        PrescribedDisplacement,
-        Problem,
-        StructuredGrid,
-        get_kinematics,
-    )  # fmt: skip
-
-    g = StructuredGrid.rectangle(0.0, 1.0, 0.0, 2.0, 4, 8, "q4")
-    kin = get_kinematics("plane_strain")
-    bcs = [
-        PrescribedDisplacement(g.nodes_on("bottom"), 0, 0.0),
-        PrescribedDisplacement(g.nodes_on("bottom"), 1, 0.0),
-        PrescribedDisplacement(g.nodes_on("top"), 1, -1e-3),
-    ]
-    return Problem(g, MaterialPoints.fill(g, kin), kin, LinearElastic(1e4, 0.3), bcs, n_steps=steps)
 
 
 @pytest.mark.parametrize("memory", ["fast", "low"])
@@ -45,12 +26,12 @@ def test_a_run_gives_its_freed_memory_back_at_its_end_and_low_before_each_factor
     calls: list[str] = []
     monkeypatch.setattr(heap, "trim", lambda: calls.append("trim") or True)
     settings = Settings(stiffness="knon", solver="superlu", memory=memory)
-    out = [r.step for r, _ in steps(_column(3), settings)]
+    out = [r.step for r, _ in steps(column_problem(3), settings)]
     assert out == [1, 2, 3]
     # low trims before each step's factorisation, both once more at the end of the run
     assert calls == ["trim"] * (4 if memory == "low" else 1)
     calls.clear()
-    gen = steps(_column(3), settings)
+    gen = steps(column_problem(3), settings)
     next(gen)
     gen.close()  # a run abandoned after its first step gives the memory back too
     assert calls == ["trim"] * (2 if memory == "low" else 1)
@@ -62,7 +43,7 @@ def test_a_run_does_not_hold_its_initial_state_while_it_steps():
     from cmpm import Settings
     from cmpm.solver.quasistatic import RunState, steps
 
-    gen = steps(_column(3), Settings(stiffness="knon", solver="superlu"))
+    gen = steps(column_problem(3), Settings(stiffness="knon", solver="superlu"))
     next(gen)
     next(gen)
     gc.collect()
@@ -79,11 +60,11 @@ def test_a_run_abandoned_until_the_interpreter_exits_ends_quietly(tmp_path):
     script = tmp_path / "abandon.py"
     script.write_text(
         "import sys\n"
-        f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
-        "from test_heap import _column\n"
+        f"sys.path.insert(0, {str(Path(__file__).parents[2])!r})\n"
+        "from tests.conftest import column_problem\n"
         "from cmpm import Settings\n"
         "from cmpm.solver.quasistatic import steps\n"
-        "gen = steps(_column(3), Settings(stiffness='knon', solver='superlu'))\n"
+        "gen = steps(column_problem(3), Settings(stiffness='knon', solver='superlu'))\n"
         "next(gen)\n"  # left open: its finally runs as the interpreter shuts down
     )
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True)
