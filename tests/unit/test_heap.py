@@ -13,7 +13,7 @@ GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
 
 def test_the_heap_is_trimmed_exactly_where_glibc_is():
     assert heap.trim() is GLIBC
-    assert heap.trim() is GLIBC  # the library is looked up once, the answer kept
+    assert heap.trim() is GLIBC  # and again, on a heap with nothing left to give back
 
 
 @pytest.mark.parametrize("memory", ["fast", "low"])
