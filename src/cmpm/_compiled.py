@@ -439,6 +439,65 @@ def compact(data: FloatArray, sel: IntArray) -> FloatArray:
     return data[:m]
 
 
+#: fixed row blocks of :func:`upper_matvec`: the order of its sums, and so its result,
+#: does not depend on the number of threads
+UPPER_BLOCKS = 2
+
+
+@njit(parallel=True, cache=True)
+def upper_matvec(
+    indptr: IntArray, indices: IntArray, data: FloatArray, u: FloatArray, buf: FloatArray,
+    out: FloatArray,
+) -> FloatArray:  # fmt: skip
+    """A u for the symmetric A = U + Uᵀ − diag(U) held by its upper triangle U (CSR,
+    sorted, the diagonal first in every row), into ``out`` (n,): ``SymmetricUpper @ u``
+    (U u + Uᵀ u − d u, two sparse products in scipy) in one pass over U's entries.  The
+    rows are cut into :data:`UPPER_BLOCKS` blocks run in parallel, each adding its
+    transposed part into its own row of ``buf`` (blocks, n) (zeros from the caller)."""
+    n = indptr.size - 1
+    nb = buf.shape[0]
+    for c in prange(nb):
+        b = buf[c]
+        for i in range(c * n // nb, (c + 1) * n // nb):
+            k0, ui = indptr[i], u[i]
+            s = data[k0] * ui
+            for k in range(k0 + 1, indptr[i + 1]):
+                j = indices[k]
+                s += data[k] * u[j]
+                b[j] += data[k] * ui
+            b[i] += s
+    for i in prange(n):
+        s = 0.0
+        for c in range(nb):
+            s += buf[c, i]
+        out[i] = s
+    return out
+
+
+@njit(cache=True)
+def upper_pattern(
+    indptr: IntArray, indices: IntArray, mask: BoolArray, uptr: IntArray, uidx: IntArray
+) -> int:
+    """The upper triangle of a square CSR pattern with sorted indices: ``mask`` (nnz,)
+    whether each entry is on or above the diagonal, ``uptr`` (n + 1,) and ``uidx`` (at
+    least its nnz) the triangle's pattern, filled in place; returns its nnz
+    (``solver.linear._upper_of``: the repeat of row numbers, the compare and the count in
+    one pass)."""
+    n = indptr.size - 1
+    uptr[0] = 0
+    t = 0
+    for i in range(n):
+        for k in range(indptr[i], indptr[i + 1]):
+            j = indices[k]
+            up = j >= i
+            mask[k] = up
+            if up:
+                uidx[t] = j
+                t += 1
+        uptr[i + 1] = t
+    return t
+
+
 @njit(cache=True)
 def touched_nodes(
     node: IntArray, N: FloatArray, dN: FloatArray, n_nodes: int, floor: float

@@ -585,3 +585,47 @@ def test_the_elastic_update_kernel_equals_the_numpy_reference():
     assert not np.shares_memory(got[0], stress)
     empty = mat.update(np.zeros((0, 4)), np.zeros((0, 4)), {})[0]
     assert empty.shape == (0, 4)
+
+
+@needs_numba
+@pytest.mark.parametrize("n", [1, 3, 57])
+def test_the_upper_triangle_product_kernel_equals_scipy(n):
+    """``SymmetricUpper @ u`` compiled (one pass over the triangle, fixed row blocks) is
+    U u + Uᵀ u − d u, for fewer rows than blocks too, with int32 and int64 indices."""
+    import scipy.sparse as sp
+
+    from cmpm.solver.linear import SymmetricUpper
+
+    rng = np.random.default_rng(n)
+    R = sp.random(n, n, density=0.2, random_state=rng) + sp.eye(n)
+    U = sp.csr_matrix(sp.triu(R + R.T))
+    U.sort_indices()
+    u = rng.normal(size=n)
+    for dtype in (np.int32, np.int64):
+        U.indices, U.indptr = U.indices.astype(dtype), U.indptr.astype(dtype)
+        ref, got = _both(lambda: SymmetricUpper(U) @ u)
+        full = (U + sp.triu(U, 1).T) @ u
+        assert np.allclose(ref, full, rtol=1e-14, atol=1e-14)
+        assert np.allclose(got, ref, rtol=1e-13, atol=1e-14 * abs(ref).max())
+
+
+@needs_numba
+def test_the_upper_pattern_kernel_equals_the_numpy_reference():
+    """The upper triangle of a CSR pattern (rows with and without entries left of the
+    diagonal, an empty row, a row without its diagonal) is numpy's, entry for entry."""
+    import scipy.sparse as sp
+
+    from cmpm.solver.linear import _upper_of
+
+    rng = np.random.default_rng(3)
+    A = sp.random(40, 40, density=0.15, random_state=rng, format="lil")
+    A[5, :] = 0.0
+    A = sp.csr_matrix(A)
+    A.eliminate_zeros()
+    A.sort_indices()
+    for dtype in (np.int32, np.int64):
+        ptr, idx = A.indptr.astype(dtype), A.indices.astype(dtype)
+        ref, got = _both(lambda ptr=ptr, idx=idx: _upper_of(ptr, idx))
+        for a, b in zip(ref, got, strict=True):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
+        assert got[0][6] == got[0][5]  # the empty row

@@ -67,8 +67,15 @@ class SymmetricUpper:
         return self.upper.data[self.upper.indptr[:-1]]  # type: ignore[no-any-return]
 
     def __matmul__(self, u: FloatArray) -> FloatArray:
-        """A u for a vector u (n,)."""
+        """A u for a vector u (n,) (compiled: one pass over U, ~2.5x scipy's two)."""
         U = self.upper
+        nb = kernels.compiled()
+        if nb is not None and u.ndim == 1 and u.dtype == np.float64:
+            n = U.shape[0]
+            return nb.upper_matvec(  # type: ignore[no-any-return]
+                U.indptr, U.indices, U.data, np.ascontiguousarray(u),
+                np.zeros((nb.UPPER_BLOCKS, n)), np.empty(n),
+            )  # fmt: skip
         return U @ u + U.T @ u - self.diagonal() * u  # type: ignore[no-any-return]
 
     def full(self) -> sp.csr_matrix:
@@ -387,10 +394,16 @@ def _upper(A: sp.csr_matrix) -> tuple[IntArray, IntArray, BoolArray]:
 def _upper_of(indptr: IntArray, indices: IntArray) -> tuple[IntArray, IntArray, BoolArray]:
     """:func:`_upper` of the square CSR pattern (indptr, indices)."""
     n = indptr.size - 1
+    uptr: IntArray = np.zeros(n + 1, dtype=np.int32)
+    nb = kernels.compiled()
+    if nb is not None:  # one pass instead of numpy's five (0.17 s for K_ff at 10⁶ points)
+        mask: BoolArray = np.empty(indices.size, dtype=bool)
+        uidx: IntArray = np.empty(indices.size, dtype=np.int32)
+        m = nb.upper_pattern(indptr, indices, mask, uptr, uidx)
+        return uptr, uidx[:m].copy(), mask
     rows = np.repeat(np.arange(n, dtype=np.int32), np.diff(indptr))
     mask = indices >= rows
     counts = np.bincount(rows[mask], minlength=n)
-    uptr: IntArray = np.zeros(n + 1, dtype=np.int32)
     np.cumsum(counts, out=uptr[1:])
     return uptr, indices[mask].astype(np.int32), mask
 

@@ -66,6 +66,15 @@ class Trial:
     residual: FloatArray  # (n_dof,) f_ext − f_int
     finite: object | None = None  # what a finite-strain tangent needs (solver.finite)
     inverted: int = 0  # points this trial would turn inside out (det ΔF <= 0)
+    norm: float | None = None  # ‖Tᵀ r_f‖ once asked for (:func:`residual_norm`)
+
+
+def residual_norm(con: StepConstraints, trial: Trial) -> float:
+    """``con.residual_norm(trial.residual)``, formed once per trial: an iteration asks for
+    it up to four times (its line search, the convergence test, the next line search)."""
+    if trial.norm is None:
+        trial.norm = con.residual_norm(trial.residual)
+    return trial.norm
 
 
 @dataclass
@@ -158,7 +167,7 @@ def relative_residual(system: IncrementSystem, con: StepConstraints, trial: Tria
     scale = float(np.linalg.norm(system.f_ext) + np.linalg.norm(R) + np.linalg.norm(lam))
     if scale == 0.0:
         scale = float(np.linalg.norm(trial.f_int))
-    norm = con.residual_norm(trial.residual)
+    norm = residual_norm(con, trial)
     return norm / scale if scale > 0 else norm
 
 
@@ -258,11 +267,11 @@ def _line_search(
 ) -> tuple[float, Trial]:
     """Backtracking on φ(α) = ‖Tᵀ r_f(Δu + α d)‖: the first α with φ ≤ (1 − c α) φ(0),
     else the best α tried."""
-    phi0 = con.residual_norm(trial.residual)
+    phi0 = residual_norm(con, trial)
     alpha, cand = 1.0, full
-    best = (con.residual_norm(full.residual), 1.0, full)
+    best = (residual_norm(con, full), 1.0, full)
     for _ in range(MAX_HALVINGS):
-        phi = con.residual_norm(cand.residual)
+        phi = residual_norm(con, cand)
         if np.isfinite(phi) and phi <= (1.0 - ARMIJO * alpha) * phi0:
             return alpha, cand
         if np.isfinite(phi) and phi < best[0]:
