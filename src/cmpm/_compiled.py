@@ -233,10 +233,12 @@ def row_bands(cell: IntArray, n_cols: int, n_rows: int, bands: int) -> IntArray:
 
 
 @njit(cache=True)
-def _band_order(cell: IntArray, n_cols: int, n_rows: int) -> tuple[IntArray, IntArray]:
+def band_order(cell: IntArray, n_cols: int, n_rows: int) -> tuple[IntArray, IntArray]:
     """The points grouped by their :func:`row_bands` band, in their own order within each
     (a counting sort): ``order`` (n,) and ``start`` (bands + 1,), band b's points
-    order[start[b]:start[b+1]]."""
+    order[start[b]:start[b+1]], for points in cells ``cell`` (n,) of a grid of ``n_rows``
+    rows of ``n_cols`` cells, numbered row by row.  What the two cell-block scatters
+    run by; kept by a Newton increment across its tangents (``assembly.TangentReuse``)."""
     band = row_bands(cell, n_cols, n_rows, BANDS)
     nb = band.max() + 1 if band.size else 1
     start = np.zeros(nb + 1, dtype=np.int64)
@@ -310,14 +312,14 @@ def cell_stiffness(
     slot: IntArray,
     data: FloatArray,
     axisym: bool,
-    n_cols: int,
-    n_rows: int,
+    order: IntArray,
+    start: IntArray,
 ) -> FloatArray:
     """CSR data of K = Σ_p B_pᵀ D_p B_p w_p, added to ``data`` (nnz,) (zeros from the
     caller: see the module docstring), for points whose k functions are their cell's
     nodes in cell order; ``slot[c]`` (n_cells, (2k)²) places cell c's block: the cell path
-    of ``assembly.stiffness``.  D is (1, 4, 4) shared or (n, 4, 4) per point; the grid
-    has ``n_rows`` rows of ``n_cols`` cells, numbered row by row.
+    of ``assembly.stiffness``.  D is (1, 4, 4) shared or (n, 4, 4) per point; ``order``,
+    ``start`` the points' :func:`band_order`.
 
     B's columns have two or three non-zeros ([∂N/∂x, 0, N/r, ∂N/∂y] and [0, ∂N/∂y, 0,
     ∂N/∂x]), so D B and Bᵀ(D B) are formed from those alone (240 multiply-adds a Q4
@@ -326,7 +328,6 @@ def cell_stiffness(
     speed of the dense per-point scatter at 10⁶ points (benchmarks/RESULTS.md).  The
     points are scattered by :func:`row_bands` in two passes, the even bands in parallel,
     then the odd ones: no two threads write one entry at a time."""
-    order, start = _band_order(cell, n_cols, n_rows)
     nb = start.size - 1
     for parity in range(2):
         for h in prange((nb + 1 - parity) // 2):
@@ -386,12 +387,30 @@ def _bbar_band(
         _flush(data, slot[current], acc)
 
 
+@njit(cache=True)
+def bbar_averages(
+    group: IntArray, share: FloatArray, n_groups: int, N: FloatArray, dN: FloatArray,
+    x: FloatArray, axisym: bool,
+) -> FloatArray:  # fmt: skip
+    """b̄_e (n_groups, 2k): each occupied cell's volume-weighted average of mᵀ B
+    (``share`` = V_p / Σ_{q∈e} V_q, ``group`` the point's occupied cell), in point order
+    (``locking.bbar_tangent_correction``'s averages); kept by a Newton increment across
+    its tangents (``assembly.TangentReuse``)."""
+    n, k = N.shape
+    bbar = np.zeros((n_groups, 2 * k))
+    for p in range(n):
+        for a in range(k):
+            vx = dN[p, a, 0] + (N[p, a] / x[p, 0] if axisym else 0.0)
+            bbar[group[p], 2 * a] += share[p] * vx
+            bbar[group[p], 2 * a + 1] += share[p] * dN[p, a, 1]
+    return bbar
+
+
 @njit(parallel=True, cache=True)
 def bbar_cell_stiffness(
     cell: IntArray,
     group: IntArray,
-    share: FloatArray,
-    n_groups: int,
+    bbar: FloatArray,
     N: FloatArray,
     dN: FloatArray,
     x: FloatArray,
@@ -400,25 +419,16 @@ def bbar_cell_stiffness(
     slot: IntArray,
     data: FloatArray,
     axisym: bool,
-    n_cols: int,
-    n_rows: int,
+    order: IntArray,
+    start: IntArray,
 ) -> FloatArray:
     """CSR data, added to ``data`` (nnz,) (zeros from the caller), of
-    K = Σ_p B̄_pᵀ D_p B̄_p V_p with B̄_p = B_p + ⅓ m (b̄_e − mᵀ B_p), b̄_e the
-    volume-weighted cell average of mᵀ B (``share`` = V_p / Σ_{q∈e} V_q, ``group`` the
-    point's occupied cell): ``locking.bbar_stiffness`` on the cell path, the B̄ formed per
-    point instead of the point part plus the cells' rank-two blocks, a run of points in
-    one cell summed into one block before it is scattered, by row bands in two parallel
-    passes (as :func:`cell_stiffness`)."""
-    n, k = N.shape
-    m = 2 * k
-    bbar = np.zeros((n_groups, m))
-    for p in range(n):
-        for a in range(k):
-            vx = dN[p, a, 0] + (N[p, a] / x[p, 0] if axisym else 0.0)
-            bbar[group[p], 2 * a] += share[p] * vx
-            bbar[group[p], 2 * a + 1] += share[p] * dN[p, a, 1]
-    order, start = _band_order(cell, n_cols, n_rows)
+    K = Σ_p B̄_pᵀ D_p B̄_p V_p with B̄_p = B_p + ⅓ m (b̄_e − mᵀ B_p), ``bbar`` the cells'
+    :func:`bbar_averages` b̄_e and ``group`` the point's occupied cell:
+    ``locking.bbar_stiffness`` on the cell path, the B̄ formed per point instead of the
+    point part plus the cells' rank-two blocks, a run of points in one cell summed into
+    one block before it is scattered, by row bands in two parallel passes (``order``,
+    ``start``: the points' :func:`band_order`, as :func:`cell_stiffness`)."""
     nb = start.size - 1
     for parity in range(2):
         for h in prange((nb + 1 - parity) // 2):

@@ -25,6 +25,7 @@ strain); GIMP, CPDI and B-spline points of one cell have different supports.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
@@ -35,6 +36,9 @@ from .basis.base import Interactions
 from .errors import CmpmInputError
 from .grid.structured import StructuredGrid
 from .kinematics import Kinematics
+
+if TYPE_CHECKING:
+    from .assembly import TangentReuse
 
 _M = np.array([1.0, 1.0, 1.0, 0.0])
 _P = np.eye(4) - np.outer(_M, _M) / 3.0
@@ -206,32 +210,47 @@ def bbar_stiffness(
     avg: CellAverage,
     n_dofs: int,
     grid: StructuredGrid | None = None,
+    reuse: TangentReuse | None = None,
 ) -> sp.csr_matrix:
     """K = Σ_p B̄_pᵀ D_p B̄*_p V_p (the B-bar tangent; B̄* from the trial functions).
 
     The reference: the point part Σ Bᵀ PᵀDP B* V (:func:`~cmpm.assembly.stiffness` or the
     Petrov–Galerkin assembly) plus :func:`bbar_tangent_correction`.  With compiled kernels,
     one cell node set (the standard basis) and B* = B, B̄_p is formed per point and summed
-    straight into the grid's cell pattern instead.
+    straight into the grid's cell pattern instead; ``reuse`` keeps the points' band order
+    and the cells' averages b̄_e across the tangents of one increment (same points, same
+    functions, same volumes).
     """
-    from .assembly import cell_pattern, csr_on_pattern, petrov_galerkin_stiffness, stiffness
+    from .assembly import (
+        cell_pattern,
+        csr_on_pattern,
+        petrov_galerkin_stiffness,
+        point_bands,
+        stiffness,
+    )
 
     nb = kernels.compiled()
     if nb is not None and grid is not None and trial is test and test.cell_nodes:
         pat = cell_pattern(grid)  # the data from numpy (huge pages: see cmpm._compiled)
+        xs = np.ascontiguousarray(x, dtype=float)
+        bbar = reuse.bbar if reuse is not None else None
+        if bbar is None:
+            bbar = nb.bbar_averages(avg.group, avg.weight, avg.n_groups, test.N, test.dN, xs,
+                                    kin.axisymmetric)  # fmt: skip
+            if reuse is not None:
+                reuse.bbar = bbar
         data = nb.bbar_cell_stiffness(
-            test.cell, avg.group, avg.weight, avg.n_groups, test.N, test.dN,
-            np.ascontiguousarray(x, dtype=float),
+            test.cell, avg.group, bbar, test.N, test.dN, xs,
             np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
             np.ascontiguousarray(volume, dtype=float), pat.slot, np.zeros(pat.indices.size),
-            kin.axisymmetric, grid.nx, grid.ny,
+            kin.axisymmetric, *point_bands(test, grid, reuse),
         )  # fmt: skip
         return csr_on_pattern(data, pat.indices, pat.indptr, pat.n_dofs)
     D_point = deviatoric_projection(D)
     if trial is not test:
         K = petrov_galerkin_stiffness(test, trial, kin, x, D_point, volume, n_dofs)
     else:
-        K = stiffness(test, kin, x, D_point, volume, n_dofs, grid)
+        K = stiffness(test, kin, x, D_point, volume, n_dofs, grid, reuse)
     return K + bbar_tangent_correction(test, trial, kin, x, D, volume, avg, n_dofs, grid)
 
 

@@ -137,6 +137,35 @@ def test_the_fused_bbar_stiffness_equals_point_part_plus_cell_blocks(
 
 
 @needs_numba
+@pytest.mark.parametrize("locking", [False, True])
+def test_tangents_that_reuse_an_increments_bands_and_averages_are_unchanged(locking):
+    """A Newton increment keeps the points' band order (and the B-bar cell averages) from
+    its first tangent (``TangentReuse``): the later tangents, with other D, are bit for bit
+    those assembled afresh."""
+    from cmpm.assembly import TangentReuse
+    from cmpm.locking import CellAverage, bbar_stiffness
+
+    g, kin, pts, x, inter, _, rng = _setup("q4", "plane_strain", shuffle=True, tall=True)
+    n = x.shape[0]
+    w = pts.volume * kin.weight(x)
+    avg = CellAverage.of(inter.cell, w)
+
+    def tangent(D, reuse=None):
+        if locking:
+            return bbar_stiffness(inter, inter, kin, x, D, w, avg, g.n_dofs, g, reuse)
+        return stiffness(inter, kin, x, D, w, g.n_dofs, g, reuse)
+
+    reuse = TangentReuse()
+    with kernels.use("numba"):
+        for _ in range(3):
+            D = rng.normal(size=(n, 4, 4)) + 4 * np.eye(4)
+            kept, fresh = tangent(D, reuse), tangent(D)
+            assert reuse.bands is not None and (reuse.bbar is not None) == locking
+            assert np.array_equal(kept.data, fresh.data)
+            assert np.array_equal(kept.indices, fresh.indices)
+
+
+@needs_numba
 def test_the_bbar_trace_average_kernel_equals_the_numpy_reference():
     """ε̄ and σ̄ of B-bar: each point's trace replaced by its cell's volume-weighted mean
     (cells in any order, one point alone in its cell), the shear and the deviatoric part

@@ -222,6 +222,15 @@ STRENGTH = "strength"
 FRICTION = "friction"
 
 
+def plastic_state(state: dict[str, FloatArray], n: int) -> tuple[FloatArray, FloatArray]:
+    """``state``'s plastic strain ``eps_p`` (n, 4) and equivalent plastic strain ``eps_q``
+    (n,), zeros for a point set that has none yet (the zeros made only then: every
+    Newton trial asks)."""
+    eps_p = state["eps_p"] if "eps_p" in state else np.zeros((n, 4))
+    eps_q = state["eps_q"] if "eps_q" in state else np.zeros(n)
+    return eps_p, eps_q
+
+
 def with_point_strength(
     update: Any, De: FloatArray, stress: FloatArray, dstrain: FloatArray,
     state: dict[str, FloatArray],
@@ -241,8 +250,7 @@ def with_point_strength(
         return update(stress, dstrain, state)  # type: ignore[no-any-return]
     sv = np.asarray(sc, dtype=float)
     n = stress.shape[0]
-    eps_p = state.get("eps_p", np.zeros((n, 4)))
-    eps_q = state.get("eps_q", np.zeros(n))
+    eps_p, eps_q = plastic_state(state, n)
     inner = {k: v for k, v in state.items() if k != STRENGTH}
     inner["eps_p"] = np.zeros_like(eps_p)
     inner["eps_q"] = eps_q / sv

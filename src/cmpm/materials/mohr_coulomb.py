@@ -27,7 +27,7 @@ from .. import kernels
 from .._types import BoolArray, FloatArray
 from ..errors import CmpmInputError, require_positive
 from . import principal
-from .base import FRICTION, MATERIALS, STRENGTH, with_point_strength
+from .base import FRICTION, MATERIALS, STRENGTH, plastic_state, with_point_strength
 from .linear_elastic import LinearElastic
 from .viscous import check_relaxation_time
 
@@ -429,8 +429,7 @@ class _PrincipalReturn:
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
     ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
         n = stress.shape[0]
-        eps_p = state.get("eps_p", np.zeros((n, 4)))
-        eps_q = state.get("eps_q", np.zeros(n))
+        eps_p, eps_q = plastic_state(state, n)
         friction = self._friction(state)
         nb = kernels.compiled()
         if nb is not None:

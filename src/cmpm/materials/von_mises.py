@@ -23,7 +23,7 @@ import numpy as np
 from .. import kernels
 from .._types import FloatArray
 from ..errors import CmpmInputError, require_positive
-from .base import MATERIALS, STRENGTH, with_point_strength
+from .base import MATERIALS, STRENGTH, plastic_state, with_point_strength
 from .linear_elastic import LinearElastic
 from .viscous import check_relaxation_time
 
@@ -96,8 +96,7 @@ class VonMises:
         self, stress: FloatArray, dstrain: FloatArray, state: dict[str, FloatArray]
     ) -> tuple[FloatArray, dict[str, FloatArray], FloatArray]:
         n = stress.shape[0]
-        eps_p = state.get("eps_p", np.zeros((n, 4)))
-        eps_q = state.get("eps_q", np.zeros(n))
+        eps_p, eps_q = plastic_state(state, n)
         nb = kernels.compiled()
         if nb is not None:
             el = LinearElastic(self.E, self.nu)

@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._types import FloatArray
-from ..assembly import internal_force, petrov_galerkin_stiffness
+from ..assembly import TangentReuse, internal_force, petrov_galerkin_stiffness
 from ..assembly import stiffness as assemble_stiffness
 from ..basis.base import Interactions
 from ..constraints import StepConstraints
@@ -103,6 +103,8 @@ class IncrementSystem:
     fixed_tangent: sp.csr_matrix | None = None  # kconst under Newton
     average: CellAverage | None = None  # B-bar: the cells' volumetric averages
     dt: float | None = None  # the increment's duration [s] (viscoplastic materials)
+    # what the tangents of this increment share (band order, B-bar cell averages)
+    reuse: TangentReuse = field(default_factory=TangentReuse, repr=False)
 
     @property
     def petrov_galerkin(self) -> bool:
@@ -146,7 +148,7 @@ class IncrementSystem:
         if self.average is not None:
             return bbar_stiffness(
                 self.basis, self.strain, self.kinematics, p.position, D, p.volume,
-                self.average, self.grid.n_dofs, self.grid,
+                self.average, self.grid.n_dofs, self.grid, self.reuse,
             )  # fmt: skip
         if self.petrov_galerkin:
             return petrov_galerkin_stiffness(
@@ -154,8 +156,9 @@ class IncrementSystem:
                 self.grid.n_dofs,
             )  # fmt: skip
         return assemble_stiffness(
-            self.basis, self.kinematics, p.position, D, p.volume, self.grid.n_dofs, self.grid
-        )
+            self.basis, self.kinematics, p.position, D, p.volume, self.grid.n_dofs, self.grid,
+            self.reuse,
+        )  # fmt: skip
 
 
 def relative_residual(system: IncrementSystem, con: StepConstraints, trial: Trial) -> float:
