@@ -449,38 +449,37 @@ def compact(data: FloatArray, sel: IntArray) -> FloatArray:
     return data[:m]
 
 
-#: fixed row blocks of :func:`upper_matvec`: the order of its sums, and so its result,
-#: does not depend on the number of threads
-UPPER_BLOCKS = 2
-
-
 @njit(parallel=True, cache=True)
 def upper_matvec(
-    indptr: IntArray, indices: IntArray, data: FloatArray, u: FloatArray, buf: FloatArray,
-    out: FloatArray,
+    indptr: IntArray, indices: IntArray, data: FloatArray, u: FloatArray, out: FloatArray,
+    tail: FloatArray,
 ) -> FloatArray:  # fmt: skip
     """A u for the symmetric A = U + Uᵀ − diag(U) held by its upper triangle U (CSR,
     sorted, the diagonal first in every row), into ``out`` (n,): ``SymmetricUpper @ u``
-    (U u + Uᵀ u − d u, two sparse products in scipy) in one pass over U's entries.  The
-    rows are cut into :data:`UPPER_BLOCKS` blocks run in parallel, each adding its
-    transposed part into its own row of ``buf`` (blocks, n) (zeros from the caller)."""
+    (U u + Uᵀ u − d u, two sparse products in scipy) in one pass over U's entries.
+
+    Two row blocks run at once, each adding its rows' own products and their transposed
+    parts (Uᵀ: into rows at or after the row): the first block into ``out``, the second,
+    whose transposed parts all land in the second half, into ``tail`` (n − n//2,)
+    (zeros from the caller), added to ``out`` at the end.  The order of every sum, and so
+    the result, does not depend on the number of threads."""
     n = indptr.size - 1
-    nb = buf.shape[0]
-    for c in prange(nb):
-        b = buf[c]
-        for i in range(c * n // nb, (c + 1) * n // nb):
+    h = n // 2
+    for i in prange(n):
+        out[i] = 0.0
+    for c in prange(2):
+        b = out if c == 0 else tail
+        shift = 0 if c == 0 else h
+        for i in range(c * h, h if c == 0 else n):
             k0, ui = indptr[i], u[i]
             s = data[k0] * ui
             for k in range(k0 + 1, indptr[i + 1]):
                 j = indices[k]
                 s += data[k] * u[j]
-                b[j] += data[k] * ui
-            b[i] += s
-    for i in prange(n):
-        s = 0.0
-        for c in range(nb):
-            s += buf[c, i]
-        out[i] = s
+                b[j - shift] += data[k] * ui
+            b[i - shift] += s
+    for i in prange(n - h):
+        out[h + i] += tail[i]
     return out
 
 

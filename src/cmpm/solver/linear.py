@@ -73,8 +73,8 @@ class SymmetricUpper:
         if nb is not None and u.ndim == 1 and u.dtype == np.float64:
             n = U.shape[0]
             return nb.upper_matvec(  # type: ignore[no-any-return]
-                U.indptr, U.indices, U.data, np.ascontiguousarray(u),
-                np.zeros((nb.UPPER_BLOCKS, n)), np.empty(n),
+                U.indptr, U.indices, U.data, np.ascontiguousarray(u), np.empty(n),
+                np.zeros(n - n // 2),
             )  # fmt: skip
         return U @ u + U.T @ u - self.diagonal() * u  # type: ignore[no-any-return]
 
