@@ -17,6 +17,8 @@ in 41 ms from numba, 13 ms from numpy, on the 2-core machine of benchmarks/RESUL
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange  # type: ignore[import-not-found]
 
@@ -176,7 +178,7 @@ def corners(position: FloatArray, domain: FloatArray, out: FloatArray) -> FloatA
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _b_and_db(
     B: FloatArray, DB: FloatArray, N: FloatArray, dN: FloatArray, x: FloatArray,
     D: FloatArray, p: int, q: int, axisym: bool,
@@ -841,33 +843,44 @@ def fill_cell_blocks(
 
 
 # -- CSV text (textfmt.format_rows): %.12g floats and decimal integers --------------------
+#: 10.0 ** k for k = -300 … 304 (index k + 300): g12_parts's scalings by table, not pow
+_POW10 = 10.0 ** np.arange(-300, 305)
+
+
 @njit(parallel=True, cache=True)
-def g12_parts(F: FloatArray, is_float: np.ndarray) -> tuple[IntArray, IntArray, np.ndarray]:
-    """(mantissa, exponent, decided) of every float with |v| ≈ m 10^(X − 11), m of 12
-    digits rounded half-even; ``decided`` is False where Python must format the value
-    (near a rounding tie, zero, non-finite, beyond 1e±290)."""
+def g12_parts(
+    F: FloatArray, is_float: np.ndarray, M: IntArray, X: np.ndarray, ok: np.ndarray
+) -> None:
+    """(mantissa ``M``, exponent ``X``, decided ``ok``), each (c, n) from the caller, of
+    every float with |v| ≈ m 10^(X − 11), m of 12 digits rounded half-even, and
+    m = X = 0 for a zero (written "0" or "-0" by its sign bit); ``ok`` is False where
+    Python must format the value (near a rounding tie, non-finite, beyond 1e±290) and in
+    the columns that are not floats (their values are the caller's)."""
     c, n = F.shape
-    M = np.zeros((c, n), dtype=np.int64)
-    X = np.zeros((c, n), dtype=np.int64)
-    ok = np.zeros((c, n), dtype=np.bool_)
     lo_m = 1e11
     hi_m = 1e12
     for q in prange(c * n):
         k = q // n
         p = q % n
+        M[k, p] = 0
+        X[k, p] = 0
+        ok[k, p] = False
         if not is_float[k]:
             continue
         v = abs(F[k, p])
-        if not (v > 1e-290 and v < 1e290):  # zero, tiny, huge, inf, nan
+        if v == 0.0:  # m = X = 0: "0" (a zero stress, an unset mass: whole columns of them)
+            ok[k, p] = True
+            continue
+        if not (v > 1e-290 and v < 1e290):  # tiny, huge, inf, nan
             continue
         e = int(np.floor(np.log10(v)))
-        x = v * 10.0 ** (11 - e)
+        x = v * _POW10[311 - e]
         if x < lo_m:
             e -= 1
-            x = v * 10.0 ** (11 - e)
+            x = v * _POW10[311 - e]
         elif x >= hi_m:
             e += 1
-            x = v * 10.0 ** (11 - e)
+            x = v * _POW10[311 - e]
         fr = x - np.floor(x)
         if abs(fr - 0.5) <= 1e-3:
             continue
@@ -878,17 +891,23 @@ def g12_parts(F: FloatArray, is_float: np.ndarray) -> tuple[IntArray, IntArray, 
         M[k, p] = m
         X[k, p] = e
         ok[k, p] = True
-    return M, X, ok
 
 
-_P10 = np.array([10**k for k in range(19)], dtype=np.int64)
+@njit(cache=True, inline="always")
+def _digits(out: np.ndarray, t: int, keep: int, at: int, gap: int) -> None:
+    """The ``keep`` decimal digits of t, most significant first, at out[at + k], one place
+    further on from digit ``gap`` on (a decimal point before it); right to left, by
+    divisions by the constant 10."""
+    for k in range(keep - 1, -1, -1):
+        out[at + k + (1 if k >= gap else 0)] = 48 + t % 10
+        t //= 10
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _float_field(out: np.ndarray, at: int, m: int, X: int, neg: bool, write: bool) -> int:
     """Write (or only measure) f"{v:.12g}" from mantissa m and exponent X at out[at]."""
     keep = 12
-    t = m
+    t = m  # m without its trailing zeros: the keep significant digits
     while keep > 1 and t % 10 == 0:
         t //= 10
         keep -= 1
@@ -902,12 +921,11 @@ def _float_field(out: np.ndarray, at: int, m: int, X: int, neg: bool, write: boo
             n_int = X + 1
             n_frac = keep - n_int if keep > n_int else 0
             if write:
-                for k in range(n_int):
-                    out[q + k] = 48 + (m // _P10[11 - k]) % 10
+                _digits(out, t, keep, q, n_int)
+                for k in range(keep, n_int):  # the integer part's trailing zeros
+                    out[q + k] = 48
                 if n_frac:
                     out[q + n_int] = 46
-                    for k in range(n_int, keep):
-                        out[q + 1 + k] = 48 + (m // _P10[11 - k]) % 10
             q += n_int + (1 + n_frac if n_frac else 0)
         else:
             z = -X - 1
@@ -916,19 +934,16 @@ def _float_field(out: np.ndarray, at: int, m: int, X: int, neg: bool, write: boo
                 out[q + 1] = 46
                 for k in range(z):
                     out[q + 2 + k] = 48
-                for k in range(keep):
-                    out[q + 2 + z + k] = 48 + (m // _P10[11 - k]) % 10
+                _digits(out, t, keep, q + 2 + z, keep)
             q += 2 + z + keep
     else:
         a = abs(X)
         nd = 3 if a >= 100 else 2
         if write:
-            out[q] = 48 + m // _P10[11]
+            _digits(out, t, keep, q, 1)
             r = q + 1
             if keep > 1:
                 out[r] = 46
-                for k in range(1, keep):
-                    out[r + k] = 48 + (m // _P10[11 - k]) % 10
                 r += keep
             out[r] = 101
             out[r + 1] = 45 if X < 0 else 43
@@ -939,7 +954,13 @@ def _float_field(out: np.ndarray, at: int, m: int, X: int, neg: bool, write: boo
     return q - at
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _negative(v: float) -> bool:
+    """Whether the sign bit of v is set (-0.0 too: Python writes it "-0")."""
+    return math.copysign(1.0, v) < 0.0
+
+
+@njit(cache=True, inline="always")
 def _int_field(out: np.ndarray, at: int, v: int, write: bool) -> int:
     """Write (or only measure) str(v) of an int64 at out[at]."""
     q = at
@@ -961,36 +982,48 @@ def _int_field(out: np.ndarray, at: int, v: int, write: bool) -> int:
 
 
 @njit(parallel=True, cache=True)
-def csv_rows(
-    is_float: np.ndarray,
-    F: FloatArray,
-    M: IntArray,
-    X: IntArray,
-    ok: np.ndarray,
-    extra: np.ndarray,
-    ext_off: IntArray,
+def csv_row_starts(
+    is_float: np.ndarray, F: FloatArray, M: IntArray, X: np.ndarray, ok: np.ndarray,
     ext_len: IntArray,
-) -> np.ndarray:
-    """All rows as one byte array: fields joined by ',' and rows ended by '\\n'.  An ok
-    float is written from (M, X), an ok integer column holds its value in M; where ok is
-    False, M indexes Python's text in ``extra`` (``ext_off``, ``ext_len``)."""
+) -> IntArray:  # fmt: skip
+    """(n + 1,) where each row of :func:`csv_rows` starts, its last entry the length of
+    the whole text (the caller allocates it: numpy's huge pages)."""
     c, n = F.shape
     dummy = np.empty(0, dtype=np.uint8)
-    length = np.empty(n, dtype=np.int64)
+    start = np.zeros(n + 1, dtype=np.int64)
     for p in prange(n):
         s = c  # c − 1 commas and the newline
         for k in range(c):
             if not ok[k, p]:
                 s += ext_len[M[k, p]]
             elif is_float[k]:
-                s += _float_field(dummy, 0, M[k, p], X[k, p], F[k, p] < 0, False)
+                s += _float_field(dummy, 0, M[k, p], X[k, p], _negative(F[k, p]), False)
             else:
                 s += _int_field(dummy, 0, M[k, p], False)
-        length[p] = s
-    start = np.zeros(n + 1, dtype=np.int64)
+        start[p + 1] = s
     for p in range(n):
-        start[p + 1] = start[p] + length[p]
-    out = np.empty(start[n], dtype=np.uint8)
+        start[p + 1] += start[p]
+    return start
+
+
+@njit(parallel=True, cache=True)
+def csv_rows(
+    is_float: np.ndarray,
+    F: FloatArray,
+    M: IntArray,
+    X: np.ndarray,
+    ok: np.ndarray,
+    extra: np.ndarray,
+    ext_off: IntArray,
+    ext_len: IntArray,
+    start: IntArray,
+    out: np.ndarray,
+) -> np.ndarray:
+    """All rows as one byte array ``out`` (:func:`csv_row_starts`'s length): fields joined
+    by ',' and rows ended by '\\n'.  An ok float is written from (M, X), an ok integer
+    column holds its value in M; where ok is False, M indexes Python's text in ``extra``
+    (``ext_off``, ``ext_len``)."""
+    c, n = F.shape
     for p in prange(n):
         q = start[p]
         for k in range(c):
@@ -1004,7 +1037,7 @@ def csv_rows(
                     out[q + j] = extra[o + j]
                 q += ext_len[i]
             elif is_float[k]:
-                q += _float_field(out, q, M[k, p], X[k, p], F[k, p] < 0, True)
+                q += _float_field(out, q, M[k, p], X[k, p], _negative(F[k, p]), True)
             else:
                 q += _int_field(out, q, M[k, p], True)
         out[q] = 10

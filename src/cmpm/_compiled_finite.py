@@ -32,7 +32,7 @@ def _log_dd(l1: float, l2: float) -> float:
     return 2.0 * np.arctanh(t) / (t * s)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _log_derivative(b: FloatArray, M: FloatArray) -> None:
     """M (4, 5) = ∂(½ ln b)/∂l of one b (4,) (:func:`cmpm.finite.log_strain_derivative`)."""
     a, bb, c = b[0], b[1], b[3]

@@ -289,7 +289,7 @@ def _nan(V: FloatArray) -> None:
     V[_SR, 0] = V[_SR, 1] = V[_SR, 2] = np.nan
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _mc_return(
     W: FloatArray, V: FloatArray, kappa_n: float, Dp: FloatArray, Dinv: FloatArray, G: float,
     prm: FloatArray, planes: np.ndarray, iterations: int, tol_rel: float,
@@ -350,7 +350,7 @@ def _mc_return(
     return ka, True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _cutoff_return(
     W: FloatArray, V: FloatArray, kappa_n: float, Dp: FloatArray, G: float, prm: FloatArray,
     iterations: int, tol_rel: float,
@@ -393,7 +393,7 @@ def _cutoff_return(
     return kappa_n, True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _dp_return(W: FloatArray, V: FloatArray, K: float, G: float, prm: FloatArray,
                Dinv: FloatArray, tol_rel: float) -> bool:  # fmt: skip
     """One point's Drucker–Prager cone or apex return of V[_VALS] in slot order
@@ -513,10 +513,16 @@ def principal_update(
     for a in range(3):
         Dp[a, a] += 2.0 * G
     Dinv = np.linalg.inv(Dp)
+    ratio = np.empty((4, 4))  # S_a / S_b of the Mandel scaling: once, not per point
+    for a in range(4):
+        for b in range(4):
+            ratio[a, b] = _S[a] / _S[b]
     rows = prm_rows.shape[0]  # 1: one material's parameters; n: each point's own
     for ch in prange((n + CHUNK - 1) // CHUNK):
         W = np.zeros((14, 4, 4))
         V = np.zeros((13, 4))
+        # the tangent's products in arrays of their own: no aliasing with the scratch W
+        Qm, MQ, Mm, Js = np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((3, 3))
         idx = np.zeros((2, 3), dtype=np.int64)
         prm = np.zeros(18)  # the parameters and the trigonometry of constant strength
         _load_parameters(prm, prm_rows, 0)
@@ -607,28 +613,31 @@ def principal_update(
             cc, ss, csn = cs * cs, sn * sn, cs * sn
             for a in range(4):
                 for b in range(4):
-                    W[_Q, a, b] = 0.0
-            W[_Q, 0, 0], W[_Q, 0, 1], W[_Q, 0, 3] = cc, ss, _SQ2 * csn
-            W[_Q, 1, 0], W[_Q, 1, 1], W[_Q, 1, 3] = ss, cc, -_SQ2 * csn
-            W[_Q, 2, 2] = 1.0
-            W[_Q, 3, 0], W[_Q, 3, 1], W[_Q, 3, 3] = -_SQ2 * csn, _SQ2 * csn, cc - ss
+                    Qm[a, b] = 0.0
+            Qm[0, 0], Qm[0, 1], Qm[0, 3] = cc, ss, _SQ2 * csn
+            Qm[1, 0], Qm[1, 1], Qm[1, 3] = ss, cc, -_SQ2 * csn
+            Qm[2, 2] = 1.0
+            Qm[3, 0], Qm[3, 1], Qm[3, 3] = -_SQ2 * csn, _SQ2 * csn, cc - ss
+            for a in range(3):
+                for m in range(3):
+                    Js[a, m] = W[_JS, a, m]
             for b in range(4):
                 for a in range(3):
                     s_ = 0.0
                     for m in range(3):
-                        s_ += W[_JS, a, m] * W[_Q, m, b]
-                    W[_MQ, a, b] = s_
-                W[_MQ, 3, b] = m33 * W[_Q, 3, b]
+                        s_ += Js[a, m] * Qm[m, b]
+                    MQ[a, b] = s_
+                MQ[3, b] = m33 * Qm[3, b]
             for a in range(4):
                 for b in range(4):
                     s_ = 0.0
                     for m in range(4):
-                        s_ += W[_Q, m, a] * W[_MQ, m, b]
-                    W[_M, a, b] = s_ * (_S[a] / _S[b])
+                        s_ += Qm[m, a] * MQ[m, b]
+                    Mm[a, b] = s_ * ratio[a, b]
             for a in range(4):
                 for b in range(4):
                     s_ = 0.0
                     for m in range(4):
-                        s_ += W[_M, a, m] * De[m, b]
+                        s_ += Mm[a, m] * De[m, b]
                     D[p, a, b] = s_
     return out, ep, eq, D

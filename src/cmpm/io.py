@@ -8,16 +8,17 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import json
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .textfmt import format_rows
+from .textfmt import row_chunks
 
 
 def _current_umask() -> int:
@@ -30,17 +31,18 @@ _UMASK = _current_umask()
 
 
 def write_atomic(
-    path: str | os.PathLike[str], data: str | bytes | memoryview | Sequence[bytes | memoryview]
+    path: str | os.PathLike[str], data: str | bytes | memoryview | Iterable[bytes | memoryview]
 ) -> Path:
-    """Write ``data`` (text, bytes, or a sequence of byte chunks written in order) to
-    ``path`` through a temporary file in the same folder and rename."""
+    """Write ``data`` (text, bytes, or byte chunks written in order as they come: a
+    generator is not held whole) to ``path`` through a temporary file in the same folder
+    and rename; the temporary file goes if anything fails, a chunk's making too."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; results follow the umask
         if not isinstance(data, str):
-            chunks = [data] if isinstance(data, bytes | memoryview) else list(data)
+            chunks = [data] if isinstance(data, bytes | memoryview) else data
             with os.fdopen(fd, "wb") as fb:
                 for chunk in chunks:
                     fb.write(chunk)
@@ -64,7 +66,8 @@ def write_csv(path: str | os.PathLike[str], header: Sequence[str], columns: Sequ
     atomically; numeric columns are formatted by :func:`cmpm.textfmt.format_rows`."""
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerow(header)
-    return write_atomic(path, [buf.getvalue().encode("utf-8"), format_rows(columns)])
+    return write_atomic(path, itertools.chain([buf.getvalue().encode("utf-8")],
+                                              row_chunks(columns)))  # fmt: skip
 
 
 def write_json(path: str | os.PathLike[str], obj: Any) -> Path:

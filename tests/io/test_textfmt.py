@@ -19,7 +19,8 @@ def _columns(n, seed):
     v = np.concatenate([v, EDGES])
     ints = rng.integers(-(10**15), 10**15, v.size)
     ints[:4] = [0, -1, 9, 10]
-    return [v, ints, rounded, v > 0, ints.astype(np.int32) % 7]
+    zeros = np.where(rng.random(v.size) < 0.5, 0.0, -0.0)  # written by the kernel, sign too
+    return [v, ints, rounded, v > 0, ints.astype(np.int32) % 7, zeros]
 
 
 @pytest.mark.skipif(not kernels.numba_available(), reason="numba not installed")
