@@ -35,3 +35,37 @@ def test_rows_equal_the_reference_writer():
 def test_text_columns_take_the_reference_writer():
     cols = [np.array(["a", 'b,"c"', "d"]), np.array([1.5, 2.0, 1e-7])]
     assert bytes(format_rows(cols)) == b'a,1.5\n"b,""c""",2\nd,1e-07\n' == reference_rows(cols)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_rows_in_pieces_join_to_the_whole_table(backend):
+    """``row_chunks`` (what ``write_csv`` writes, a piece at a time) joins to the rows of
+    the reference writer, for pieces that do not divide the table too."""
+    from cmpm.textfmt import row_chunks
+
+    if backend == "numba" and not kernels.numba_available():
+        pytest.skip("numba not installed")
+    cols = _columns(500, seed=2)
+    with kernels.use(backend):
+        pieces = [bytes(p) for p in row_chunks(cols, rows=37)]
+    assert len(pieces) == -(-len(cols[0]) // 37)
+    assert b"".join(pieces) == reference_rows(cols)
+
+
+def test_a_write_that_fails_midway_leaves_the_old_file_and_no_temporary(tmp_path):
+    """``write_atomic`` of chunks that fail while they are made: the earlier file stays
+    as it was and the temporary file goes."""
+    from cmpm.io import write_atomic, write_csv
+
+    path = tmp_path / "points.csv"
+    write_csv(path, ["a"], [np.arange(3.0)])
+    before = path.read_bytes()
+
+    def chunks():
+        yield b"a\n"
+        raise RuntimeError("disk on fire")
+
+    with pytest.raises(RuntimeError, match="disk on fire"):
+        write_atomic(path, chunks())
+    assert path.read_bytes() == before == b"a\n0\n1\n2\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["points.csv"]
