@@ -440,6 +440,25 @@ def bbar_cell_stiffness(
     return data
 
 
+@njit(parallel=True, cache=True)
+def gather(data: FloatArray, index: IntArray, out: FloatArray) -> FloatArray:
+    """data[index] into ``out`` (m,) (from the caller), in parallel: the gathers of a
+    reduced matrix's values from K's (numpy's one-thread fancy indexing: 4x the time for
+    the footing's 4·10⁵-entry triangle)."""
+    for k in prange(index.size):
+        out[k] = data[index[k]]
+    return out
+
+
+@njit(parallel=True, cache=True)
+def place(out: FloatArray, dst: IntArray, data: FloatArray, src: IntArray) -> FloatArray:
+    """out[dst] = data[src] for distinct ``dst``, in parallel (a product plan's plain
+    entries placed among the spread ones)."""
+    for k in prange(src.size):
+        out[dst[k]] = data[src[k]]
+    return out
+
+
 @njit(cache=True)
 def compact(data: FloatArray, sel: IntArray) -> FloatArray:
     """data[sel] written over the front of ``data`` itself, returned as data[:m], for an

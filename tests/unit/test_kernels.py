@@ -658,3 +658,24 @@ def test_the_upper_pattern_kernel_equals_the_numpy_reference():
         for a, b in zip(ref, got, strict=True):
             assert a.dtype == b.dtype and np.array_equal(a, b)
         assert got[0][6] == got[0][5]  # the empty row
+
+
+@needs_numba
+def test_the_parallel_gather_is_fancy_indexing():
+    """``linear._take`` (the reduced matrices' values from K's) is ``data[index]``, and
+    ``linear._place`` is ``out[dst] = data[src]``."""
+    from cmpm.solver.linear import _place, _take
+
+    rng = np.random.default_rng(5)
+    data = rng.normal(size=1000)
+    for dtype in (np.int32, np.int64):
+        index = rng.integers(0, data.size, 777).astype(dtype)
+        ref, got = _both(lambda index=index: _take(data, index))
+        assert np.array_equal(ref, got) and np.array_equal(got, data[index])
+    assert _take(data, np.zeros(0, dtype=np.int64)).size == 0
+    dst = rng.permutation(data.size)[:300]
+    src = rng.integers(0, data.size, 300)
+    ref, got = _both(lambda: _place(np.zeros(data.size), dst, data, src))
+    expect = np.zeros(data.size)
+    expect[dst] = data[src]
+    assert np.array_equal(ref, expect) and np.array_equal(got, expect)

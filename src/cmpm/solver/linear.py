@@ -408,6 +408,23 @@ def _upper_of(indptr: IntArray, indices: IntArray) -> tuple[IntArray, IntArray, 
     return uptr, indices[mask].astype(np.int32), mask
 
 
+def _take(data: FloatArray, index: IntArray) -> FloatArray:
+    """``data[index]`` (compiled: in parallel, ~4x numpy's fancy indexing)."""
+    nb = kernels.compiled()
+    if nb is None:
+        return data[index]  # type: ignore[no-any-return]
+    return nb.gather(data, index, np.empty(index.size))  # type: ignore[no-any-return]
+
+
+def _place(out: FloatArray, dst: IntArray, data: FloatArray, src: IntArray) -> FloatArray:
+    """``out[dst] = data[src]`` for distinct ``dst`` (compiled: in parallel)."""
+    nb = kernels.compiled()
+    if nb is None:
+        out[dst] = data[src]
+        return out
+    return nb.place(out, dst, data, src)  # type: ignore[no-any-return]
+
+
 def _has_diagonal(indptr: IntArray, indices: IntArray) -> bool:
     """Whether every row of an upper triangle (sorted indices, :func:`_upper`) stores its
     diagonal entry, which Pardiso's symmetric storage needs: the first entry of row i is
@@ -596,10 +613,9 @@ class _ProductPlan:
     def apply(self, K: sp.csr_matrix) -> sp.csr_matrix:
         """Tᵀ K_ff T (n_k, n_k), CSR with sorted indices, for K on the plan's pattern."""
         if self.dense:
-            data = K.data[self.a_src]
+            data = _take(K.data, self.a_src)
         else:
-            data = np.zeros(self.indices.size)
-            data[self.a_dst] = K.data[self.a_src]
+            data = _place(np.zeros(self.indices.size), self.a_dst, K.data, self.a_src)
         np.add.at(data, self.b_dst, self.b_weight * K.data[self.b_src])
         return csr_on_pattern(data, self.indices, self.indptr, self.n)
 
@@ -629,10 +645,9 @@ class _ProductPlan:
         if up is None:
             return None
         if up["dense"]:
-            data = K.data[up["a_src"]]
+            data = _take(K.data, up["a_src"])
         else:
-            data = np.zeros(up["indices"].size)
-            data[up["a_dst"]] = K.data[up["a_src"]]
+            data = _place(np.zeros(up["indices"].size), up["a_dst"], K.data, up["a_src"])
         w = self.b_weight[up["b_keep"]]
         np.add.at(data, up["b_dst"], w * K.data[up["b_src"]])
         return SymmetricUpper(csr_on_pattern(data, up["indices"], up["indptr"], self.n))
@@ -815,7 +830,7 @@ class LinearSolver:
             up = self._upper_map(K, free, key)
             if up is not None:  # else a free DOF without a diagonal entry: the full K_ff
                 sel_up, uptr, uidx = up
-                return SymmetricUpper(csr_on_pattern(K.data[sel_up], uidx, uptr, free.size))
+                return SymmetricUpper(csr_on_pattern(_take(K.data, sel_up), uidx, uptr, free.size))
         if (
             self._reduced is not None
             and self._reduced[0]() is K
@@ -827,7 +842,7 @@ class LinearSolver:
         nb = kernels.compiled()
         spent = consume and nb is not None and self._map_increasing
         # in place when K is spent (its values are then garbage), else a gathered copy
-        data = nb.compact(K.data, sel) if spent and nb is not None else K.data[sel]
+        data = nb.compact(K.data, sel) if spent and nb is not None else _take(K.data, sel)
         Kff = csr_on_pattern(data, indices, indptr, free.size)
         # a spent K no longer holds its values: it must not name this K_ff again
         self._reduced = None if spent else (weakref.ref(K), key, weakref.ref(Kff))
