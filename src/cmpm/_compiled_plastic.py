@@ -39,7 +39,7 @@ _SETS = np.array([(*p, *(-1,) * (3 - len(p))) for p in (*CUTOFF_SETS, (3, 4, 5))
 
 # Scratch layout (allocated once per chunk of points, indexed by these slots so the
 # inner loops create no array views): matrices W[slot] (4, 4), vectors V[slot] (4,)
-_G, _N, _DG, _DN, _DNG, _DNDP, _A, _AW, _RHS, _JR, _JS, _MQ, _Q, _M = range(14)
+_G, _N, _DG, _DN, _DNG, _DNDP, _A, _AW, _RHS, _JR, _JS = range(11)
 _KK, _DK, _DSDK, _UNIT, _DEDK, _DGAM, _TR, _VALS, _SIG, _DEP, _RANK, _SR, _DR = range(13)
 
 
@@ -519,7 +519,7 @@ def principal_update(
             ratio[a, b] = _S[a] / _S[b]
     rows = prm_rows.shape[0]  # 1: one material's parameters; n: each point's own
     for ch in prange((n + CHUNK - 1) // CHUNK):
-        W = np.zeros((14, 4, 4))
+        W = np.zeros((11, 4, 4))
         V = np.zeros((13, 4))
         # the tangent's products in arrays of their own: no aliasing with the scratch W
         Qm, MQ, Mm, Js = np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((3, 3))
