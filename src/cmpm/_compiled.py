@@ -867,23 +867,20 @@ _POW10 = 10.0 ** np.arange(-300, 305)
 
 
 @njit(parallel=True, cache=True)
-def g12_parts(
-    F: FloatArray, is_float: np.ndarray, M: IntArray, X: np.ndarray, ok: np.ndarray
-) -> None:
-    """(mantissa ``M``, exponent ``X``, decided ``ok``), each (c, n) from the caller, of
-    every float with |v| ≈ m 10^(X − 11), m of 12 digits rounded half-even, and
-    m = X = 0 for a zero (written "0" or "-0" by its sign bit); ``ok`` is False where
-    Python must format the value (near a rounding tie, non-finite, beyond 1e±290) and in
-    the columns that are not floats (their values are the caller's)."""
+def g12_parts(F: FloatArray, is_float: np.ndarray) -> tuple[IntArray, IntArray, np.ndarray]:
+    """(mantissa, exponent, decided) of every float with |v| ≈ m 10^(X − 11), m of 12
+    digits rounded half-even, and m = X = 0 for a zero (written "0" or "-0" by its sign
+    bit); ``decided`` is False where Python must format the value (near a rounding tie,
+    non-finite, beyond 1e±290)."""
     c, n = F.shape
+    M = np.zeros((c, n), dtype=np.int64)
+    X = np.zeros((c, n), dtype=np.int64)
+    ok = np.zeros((c, n), dtype=np.bool_)
     lo_m = 1e11
     hi_m = 1e12
     for q in prange(c * n):
         k = q // n
         p = q % n
-        M[k, p] = 0
-        X[k, p] = 0
-        ok[k, p] = False
         if not is_float[k]:
             continue
         v = abs(F[k, p])
@@ -910,6 +907,7 @@ def g12_parts(
         M[k, p] = m
         X[k, p] = e
         ok[k, p] = True
+    return M, X, ok
 
 
 @njit(cache=True, inline="always")
@@ -1001,15 +999,22 @@ def _int_field(out: np.ndarray, at: int, v: int, write: bool) -> int:
 
 
 @njit(parallel=True, cache=True)
-def csv_row_starts(
-    is_float: np.ndarray, F: FloatArray, M: IntArray, X: np.ndarray, ok: np.ndarray,
+def csv_rows(
+    is_float: np.ndarray,
+    F: FloatArray,
+    M: IntArray,
+    X: IntArray,
+    ok: np.ndarray,
+    extra: np.ndarray,
+    ext_off: IntArray,
     ext_len: IntArray,
-) -> IntArray:  # fmt: skip
-    """(n + 1,) where each row of :func:`csv_rows` starts, its last entry the length of
-    the whole text (the caller allocates it: numpy's huge pages)."""
+) -> np.ndarray:
+    """All rows as one byte array: fields joined by ',' and rows ended by '\\n'.  An ok
+    float is written from (M, X), an ok integer column holds its value in M; where ok is
+    False, M indexes Python's text in ``extra`` (``ext_off``, ``ext_len``)."""
     c, n = F.shape
     dummy = np.empty(0, dtype=np.uint8)
-    start = np.zeros(n + 1, dtype=np.int64)
+    length = np.empty(n, dtype=np.int64)
     for p in prange(n):
         s = c  # c − 1 commas and the newline
         for k in range(c):
@@ -1019,30 +1024,11 @@ def csv_row_starts(
                 s += _float_field(dummy, 0, M[k, p], X[k, p], _negative(F[k, p]), False)
             else:
                 s += _int_field(dummy, 0, M[k, p], False)
-        start[p + 1] = s
+        length[p] = s
+    start = np.zeros(n + 1, dtype=np.int64)
     for p in range(n):
-        start[p + 1] += start[p]
-    return start
-
-
-@njit(parallel=True, cache=True)
-def csv_rows(
-    is_float: np.ndarray,
-    F: FloatArray,
-    M: IntArray,
-    X: np.ndarray,
-    ok: np.ndarray,
-    extra: np.ndarray,
-    ext_off: IntArray,
-    ext_len: IntArray,
-    start: IntArray,
-    out: np.ndarray,
-) -> np.ndarray:
-    """All rows as one byte array ``out`` (:func:`csv_row_starts`'s length): fields joined
-    by ',' and rows ended by '\\n'.  An ok float is written from (M, X), an ok integer
-    column holds its value in M; where ok is False, M indexes Python's text in ``extra``
-    (``ext_off``, ``ext_len``)."""
-    c, n = F.shape
+        start[p + 1] = start[p] + length[p]
+    out = np.empty(start[n], dtype=np.uint8)
     for p in prange(n):
         q = start[p]
         for k in range(c):

@@ -56,14 +56,11 @@ def row_chunks(columns: Sequence[Any], rows: int = CHUNK_ROWS) -> Iterator[bytes
 
 
 def _rows(cols: list[np.ndarray]) -> bytes | memoryview:
-    """The rows of one piece (see :func:`format_rows`)."""
+    """The rows of one piece of at least one row (see :func:`format_rows`)."""
     nb = kernels.compiled()
-    if nb is None or not cols or any(c.dtype.kind not in "fiub" for c in cols):
+    if nb is None or any(c.dtype.kind not in "fiub" for c in cols):
         return reference_rows(cols)
-    n = len(cols[0])
-    if n == 0:
-        return b""
-    c = len(cols)
+    c, n = len(cols), len(cols[0])
     # booleans go as text ("True"/"False", like str) through the Python-text slots
     is_bool = np.array([col.dtype.kind == "b" for col in cols])
     is_float = np.array([col.dtype.kind == "f" for col in cols])
@@ -72,12 +69,8 @@ def _rows(cols: list[np.ndarray]) -> bytes | memoryview:
         if is_float[k]:
             F[k] = col
     # M: the 12-digit mantissa of a float, an integer's value, or (where ok is False) the
-    # index of Python's text for the value in ``extra``; the kernels' outputs from numpy
-    # (huge pages: see cmpm._compiled)
-    M = np.empty((c, n), dtype=np.int64)
-    X = np.empty((c, n), dtype=np.int32)
-    ok = np.empty((c, n), dtype=bool)
-    nb.g12_parts(F, is_float, M, X, ok)
+    # index of Python's text for the value in ``extra``
+    M, X, ok = nb.g12_parts(F, is_float)
     for k, col in enumerate(cols):
         if not is_float[k] and not is_bool[k]:
             M[k] = col
@@ -91,7 +84,5 @@ def _rows(cols: list[np.ndarray]) -> bytes | memoryview:
     M[kk, rr] = np.arange(len(texts))
     extra = np.frombuffer(b"".join(texts), dtype=np.uint8) if texts else np.zeros(0, np.uint8)
     off = np.cumsum(lens) - lens
-    start = nb.csv_row_starts(is_float, F, M, X, ok, lens)
-    out = nb.csv_rows(is_float, F, M, X, ok, extra, off, lens, start,
-                      np.empty(int(start[-1]), dtype=np.uint8))  # fmt: skip
+    out = nb.csv_rows(is_float, F, M, X, ok, extra, off, lens)
     return memoryview(out)  # type: ignore[return-value]
