@@ -258,17 +258,29 @@ def band_order(cell: IntArray, n_cols: int, n_rows: int) -> tuple[IntArray, IntA
 
 
 @njit(cache=True, inline="always")
-def _flush(data: FloatArray, row: IntArray, acc: FloatArray) -> None:
-    """data[row] += acc, and acc back to zero: one cell's summed block scattered."""
-    for e in range(acc.size):
-        data[row[e]] += acc[e]
-        acc[e] = 0.0
+def _flush(data: FloatArray, block: IntArray, stride: IntArray, acc: FloatArray) -> None:
+    """data += acc at a cell's block (``assembly.CellPattern``: ``block`` (k²,) and
+    ``stride`` (k,) of the cell), and acc back to zero: one cell's summed block
+    (2k, 2k) in cell-DOF order scattered."""
+    k = stride.size
+    m = 2 * k
+    for a in range(k):
+        for i in range(2):
+            o = (2 * a + i) * m
+            r = i * stride[a]
+            for b in range(k):
+                s = block[a * k + b] + r
+                data[s] += acc[o + 2 * b]
+                data[s + 1] += acc[o + 2 * b + 1]
+                acc[o + 2 * b] = 0.0
+                acc[o + 2 * b + 1] = 0.0
 
 
 @njit(cache=True)
 def _cell_band(
     data: FloatArray, points: IntArray, cell: IntArray, N: FloatArray, dN: FloatArray,
-    x: FloatArray, D: FloatArray, weight: FloatArray, slot: IntArray, axisym: bool,
+    x: FloatArray, D: FloatArray, weight: FloatArray, block: IntArray, stride: IntArray,
+    axisym: bool,
 ) -> None:  # fmt: skip
     """:func:`cell_stiffness` of the points ``points`` (one band's, in order)."""
     k = N.shape[1]
@@ -281,7 +293,7 @@ def _cell_band(
         p = points[t]
         if cell[p] != current:
             if current >= 0:
-                _flush(data, slot[current], acc)
+                _flush(data, block[current], stride[current], acc)
             current = cell[p]
         q = 0 if shared else p
         w = weight[p]
@@ -300,7 +312,7 @@ def _cell_band(
                 acc[r0 + cc] += gx * DB[cc, 0] + ha * DB[cc, 2] + gy * DB[cc, 3]
                 acc[r1 + cc] += gy * DB[cc, 1] + gx * DB[cc, 3]
     if current >= 0:
-        _flush(data, slot[current], acc)
+        _flush(data, block[current], stride[current], acc)
 
 
 @njit(parallel=True, cache=True)
@@ -311,7 +323,8 @@ def cell_stiffness(
     x: FloatArray,
     D: FloatArray,
     weight: FloatArray,
-    slot: IntArray,
+    block: IntArray,
+    stride: IntArray,
     data: FloatArray,
     axisym: bool,
     order: IntArray,
@@ -319,9 +332,10 @@ def cell_stiffness(
 ) -> FloatArray:
     """CSR data of K = Σ_p B_pᵀ D_p B_p w_p, added to ``data`` (nnz,) (zeros from the
     caller: see the module docstring), for points whose k functions are their cell's
-    nodes in cell order; ``slot[c]`` (n_cells, (2k)²) places cell c's block: the cell path
-    of ``assembly.stiffness``.  D is (1, 4, 4) shared or (n, 4, 4) per point; ``order``,
-    ``start`` the points' :func:`band_order`.
+    nodes in cell order; ``block`` (n_cells, k²) and ``stride`` (n_cells, k) place cell
+    c's block (``assembly.CellPattern``): the cell path of ``assembly.stiffness``.  D is
+    (1, 4, 4) shared or (n, 4, 4) per point; ``order``, ``start`` the points'
+    :func:`band_order`.
 
     B's columns have two or three non-zeros ([∂N/∂x, 0, N/r, ∂N/∂y] and [0, ∂N/∂y, 0,
     ∂N/∂x]), so D B and Bᵀ(D B) are formed from those alone (240 multiply-adds a Q4
@@ -334,8 +348,8 @@ def cell_stiffness(
     for parity in range(2):
         for h in prange((nb + 1 - parity) // 2):
             b = parity + 2 * h
-            _cell_band(data, order[start[b]:start[b + 1]], cell, N, dN, x, D, weight, slot,
-                       axisym)  # fmt: skip
+            _cell_band(data, order[start[b]:start[b + 1]], cell, N, dN, x, D, weight, block,
+                       stride, axisym)  # fmt: skip
     return data
 
 
@@ -343,7 +357,7 @@ def cell_stiffness(
 def _bbar_band(
     data: FloatArray, points: IntArray, cell: IntArray, group: IntArray, bbar: FloatArray,
     N: FloatArray, dN: FloatArray, x: FloatArray, D: FloatArray, volume: FloatArray,
-    slot: IntArray, axisym: bool,
+    block: IntArray, stride: IntArray, axisym: bool,
 ) -> None:  # fmt: skip
     """:func:`bbar_cell_stiffness` of the points ``points`` (one band's, in order)."""
     k = N.shape[1]
@@ -357,7 +371,7 @@ def _bbar_band(
         p = points[t]
         if cell[p] != current:
             if current >= 0:
-                _flush(data, slot[current], acc)
+                _flush(data, block[current], stride[current], acc)
             current = cell[p]
         g = group[p]
         for a in range(k):
@@ -386,7 +400,7 @@ def _bbar_band(
             for c in range(m):
                 acc[o + c] += b0 * DB[0, c] + b1 * DB[1, c] + b2 * DB[2, c] + b3 * DB[3, c]
     if current >= 0:
-        _flush(data, slot[current], acc)
+        _flush(data, block[current], stride[current], acc)
 
 
 @njit(cache=True)
@@ -418,7 +432,8 @@ def bbar_cell_stiffness(
     x: FloatArray,
     D: FloatArray,
     volume: FloatArray,
-    slot: IntArray,
+    block: IntArray,
+    stride: IntArray,
     data: FloatArray,
     axisym: bool,
     order: IntArray,
@@ -436,7 +451,7 @@ def bbar_cell_stiffness(
         for h in prange((nb + 1 - parity) // 2):
             b = parity + 2 * h
             _bbar_band(data, order[start[b]:start[b + 1]], cell, group, bbar, N, dN, x, D,
-                       volume, slot, axisym)  # fmt: skip
+                       volume, block, stride, axisym)  # fmt: skip
     return data
 
 
@@ -835,12 +850,13 @@ def node_pairs(cells: IntArray, n_nodes: int) -> tuple[IntArray, IntArray, IntAr
 @njit(cache=True)
 def fill_cell_blocks(
     cells: IntArray, nptr: IntArray, pcol: IntArray, pos: IntArray, indices: IntArray,
-    slot: IntArray,
+    block: IntArray, stride: IntArray,
 ) -> None:  # fmt: skip
     """The node pairs of :func:`node_pairs` expanded to the 2×2 DOF blocks of
-    ``assembly.cell_pattern``, written into ``indices`` (4 n_pairs) and ``slot``
-    (n_cells, 4 k²) of the caller's index type: DOF row 2a+i holds the 2 deg(a) columns
-    2b, 2b+1 of node a's neighbours b; slot is ordered (a, i, b, j)."""
+    ``assembly.cell_pattern``, written into ``indices`` (4 n_pairs), ``block`` (n_cells,
+    k²) and ``stride`` (n_cells, k) of the caller's index type: DOF row 2a+i holds the
+    2 deg(a) columns 2b, 2b+1 of node a's neighbours b; ``block[c, a k + b]`` is the
+    position of entry (2a, 2b) of cell c's nodes a, b and ``stride[c, a]`` = 2 deg(a)."""
     nc, k = cells.shape
     for a in range(nptr.size - 1):
         d = nptr[a + 1] - nptr[a]
@@ -852,13 +868,9 @@ def fill_cell_blocks(
     for c in range(nc):
         for a in range(k):
             r = cells[c, a]
-            d = nptr[r + 1] - nptr[r]
-            for i in range(2):
-                for b in range(k):
-                    off = 4 * nptr[r] + 2 * i * d + 2 * (pos[c, a, b] - nptr[r])
-                    q = ((a * 2 + i) * k + b) * 2
-                    slot[c, q] = off
-                    slot[c, q + 1] = off + 1
+            stride[c, a] = 2 * (nptr[r + 1] - nptr[r])
+            for b in range(k):
+                block[c, a * k + b] = 4 * nptr[r] + 2 * (pos[c, a, b] - nptr[r])
 
 
 # -- CSV text (textfmt.format_rows): %.12g floats and decimal integers --------------------

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit  # type: ignore[import-not-found]
 
-from ._compiled_blocks import add_block
+from ._compiled_blocks import add_cell_block
 from ._types import FloatArray, IntArray
 
 # the gradient pairs (i, j) of the 5 slots and the Voigt slot of each
@@ -82,14 +82,15 @@ def finite_cell_stiffness(
     tau: FloatArray,
     D: FloatArray,
     V0: FloatArray,
-    slot: IntArray,
+    block: IntArray,
+    stride: IntArray,
     data: FloatArray,
     axisym: bool,
 ) -> FloatArray:
     """CSR data of K = Σ_p G_pᵀ a_p G_p V0_p, added to ``data`` (nnz,) (zeros from the
     caller: numpy's huge pages, see :mod:`cmpm._compiled`), for points whose k functions
-    are their cell's nodes in cell order (``slot[c]`` places cell c's block); D is
-    (1, 4, 4) shared or (n, 4, 4) per point."""
+    are their cell's nodes in cell order (``block[c]``, ``stride[c]`` place cell c's
+    block: ``assembly.CellPattern``); D is (1, 4, 4) shared or (n, 4, 4) per point."""
     n, k = N.shape
     m = 2 * k
     G = np.zeros((5, m))
@@ -133,7 +134,7 @@ def finite_cell_stiffness(
                 for v in range(5):
                     s += a[r, v] * G[v, c]
                 aG[r, c] = s
-        add_block(data, slot[cell[p]], G, aG, V0[p])
+        add_cell_block(data, block[cell[p]], stride[cell[p]], G, aG, V0[p])
     return data
 
 

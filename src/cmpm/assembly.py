@@ -80,15 +80,32 @@ class CellPattern:
     Attributes
     ----------
     indptr, indices : CSR structure of the (n_dof, n_dof) matrix of all cells.
-    slot : (n_cells, (2 n_en)²) position in ``data`` of every entry of every cell block.
+    block : (n_cells, n_en²) position in ``data`` of entry (2a, 2b) of each cell's node
+        pair (a, b) in cell order; DOF 2b+1 follows it in the row.
+    stride : (n_cells, n_en) the distance in ``data`` from row 2a to row 2a+1 of cell
+        node a (twice the number of nodes it couples to), so that entry (2a+i, 2b+j)
+        sits at ``block[c, a n_en + b] + i stride[c, a] + j`` (:meth:`slots`; under a
+        third of the memory of every position stored: 44 MB less at 10⁶ Q4 points).
     colour : (n_cells,) in 0..3; cells of one colour share no node.
     """
 
     indptr: IntArray
     indices: IntArray
-    slot: IntArray
+    block: IntArray
+    stride: IntArray
     colour: IntArray
     n_dofs: int
+
+    def slots(self, cells: IntArray) -> IntArray:
+        """(len(cells), (2 n_en)²) position in ``data`` of every entry of each cell's block,
+        in the cell-DOF order (a, i, b, j) of ``element_matrices``."""
+        c = np.asarray(cells)
+        k = self.stride.shape[1]
+        base = self.block[c].reshape(-1, k, 1, k, 1)
+        ii = np.arange(2).reshape(1, 1, 2, 1, 1)
+        jj = np.arange(2).reshape(1, 1, 1, 1, 2)
+        rows = ii * self.stride[c].reshape(-1, k, 1, 1, 1)
+        return (base + rows + jj).reshape(c.size, 4 * k * k)  # type: ignore[no-any-return]
 
 
 def cell_pattern(grid: StructuredGrid) -> CellPattern:
@@ -107,8 +124,9 @@ def cell_pattern(grid: StructuredGrid) -> CellPattern:
         deg = np.diff(nptr)
         it = _index_dtype(4 * pcol.size)
         indices = np.empty(4 * pcol.size, dtype=it)
-        slot = np.empty((nc, 4 * k * k), dtype=it)
-        nb.fill_cell_blocks(cells, nptr, pcol, pair, indices, slot)
+        block = np.empty((nc, k * k), dtype=it)
+        stride = np.empty((nc, k), dtype=it)
+        nb.fill_cell_blocks(cells, nptr, pcol, pair, indices, block, stride)
     else:
         key = (cells[:, :, None] * nn + cells[:, None, :]).ravel()  # (nc k k) pairs (a, b)
         srt = np.sort(key)  # by row node, then column node (np.unique hashes: 5x slower)
@@ -123,11 +141,10 @@ def cell_pattern(grid: StructuredGrid) -> CellPattern:
         for i in range(2):
             for j in range(2):
                 indices[base + 2 * i * deg[prow] + j] = 2 * pcol + j
-        pos = np.searchsorted(pairs, key).reshape(nc, k, 1, k, 1)  # pair slot of (a, b)
-        start = nptr[cells].reshape(nc, k, 1, 1, 1)
-        ii = np.arange(2).reshape(1, 1, 2, 1, 1)
-        jj = np.arange(2).reshape(1, 1, 1, 1, 2)
-        slot = 4 * start + 2 * ii * deg[cells].reshape(nc, k, 1, 1, 1) + 2 * (pos - start) + jj
+        pos = np.searchsorted(pairs, key).reshape(nc, k, k)  # pair index of (a, b)
+        start = nptr[cells].reshape(nc, k, 1)
+        block = (4 * start + 2 * (pos - start)).reshape(nc, k * k)
+        stride = 2 * deg[cells]
     indptr = np.empty(2 * nn + 1, dtype=np.int64)
     indptr[0:-1:2] = 4 * nptr[:-1]
     indptr[1::2] = 4 * nptr[:-1] + 2 * deg
@@ -136,7 +153,8 @@ def cell_pattern(grid: StructuredGrid) -> CellPattern:
     pattern = CellPattern(
         indptr.astype(_index_dtype(indices.size)),
         indices.astype(_index_dtype(indices.size), copy=False),
-        slot.reshape(nc, 4 * k * k).astype(_index_dtype(indices.size), copy=False),
+        block.astype(_index_dtype(indices.size), copy=False),
+        stride.astype(_index_dtype(indices.size), copy=False),
         (ex % 2 + 2 * (ey % 2)).astype(np.intp),
         grid.n_dofs,
     )  # fmt: skip
@@ -304,7 +322,8 @@ def _stiffness_cells(
         data = nb.cell_stiffness(
             inter.cell, inter.N, inter.dN, np.ascontiguousarray(position, dtype=float),
             np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
-            np.ascontiguousarray(weight, dtype=float), pat.slot, np.zeros(pat.indices.size),
+            np.ascontiguousarray(weight, dtype=float), pat.block, pat.stride,
+            np.zeros(pat.indices.size),
             kinematics.axisymmetric, *point_bands(inter, grid, reuse),
         )  # fmt: skip
         return csr_on_pattern(data, pat.indices, pat.indptr, pat.n_dofs)
@@ -338,7 +357,7 @@ def assemble_cell_blocks(
     colour = pat.colour[cells]
     for c in range(4):  # cells of one colour share no DOF: no duplicate in the fancy add
         sel = colour == c
-        data[pat.slot[cells[sel]]] += blocks[sel]
+        data[pat.slots(cells[sel])] += blocks[sel]
     return csr_on_pattern(data, pat.indices, pat.indptr, pat.n_dofs)
 
 

@@ -242,7 +242,8 @@ def bbar_stiffness(
         data = nb.bbar_cell_stiffness(
             test.cell, avg.group, bbar, test.N, test.dN, xs,
             np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
-            np.ascontiguousarray(volume, dtype=float), pat.slot, np.zeros(pat.indices.size),
+            np.ascontiguousarray(volume, dtype=float), pat.block, pat.stride,
+            np.zeros(pat.indices.size),
             kin.axisymmetric, *point_bands(test, grid, reuse),
         )  # fmt: skip
         return csr_on_pattern(data, pat.indices, pat.indptr, pat.n_dofs)

@@ -521,8 +521,26 @@ def test_a_released_pardiso_factor_is_made_again_on_the_kept_ordering():
     v, _ = ls.factorize(K * 2.0).solve(f)
     assert _relerr(v, np.linalg.solve(2.0 * K.toarray(), f)) < 1e-10
     assert ls.stats["analyses"] == 1 and ls.stats["factorizations"] == 3
-    ls.forget()  # the default keeps the factor's memory for the next one
-    assert ls.stats["releases"] == 2 and h.data.size > 0
+    ls.forget()  # the default keeps the factor's memory, not the values it was made of
+    assert ls.stats["releases"] == 2 and h.data.size == 0 and h.analysed
+
+
+@pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
+def test_a_factor_whose_values_were_dropped_is_made_again_before_it_solves():
+    """The default ``forget()`` lets Pardiso's copy of the values go (its solve refines
+    with them): a factor handed out before then is refactorised from its own matrix, on
+    the kept ordering, and solves that matrix; the next matrix is factorised as usual."""
+    K, f = _stiffness()
+    ls = LinearSolver("pardiso")
+    first = ls.factorize(K)
+    ls.forget()
+    assert ls._pardiso.data.size == 0 and ls.stats["releases"] == 0
+    u, _ = first.solve(f)
+    assert _relerr(u, np.linalg.solve(K.toarray(), f)) < 1e-10
+    assert ls.stats["factorizations"] == 2 and ls.stats["analyses"] == 1
+    v, _ = ls.factorize(K * 3.0).solve(f)
+    assert _relerr(v, np.linalg.solve(3.0 * K.toarray(), f)) < 1e-10
+    assert ls.stats["factorizations"] == 3 and ls.stats["analyses"] == 1
 
 
 @pytest.mark.parametrize("name", DIRECT)

@@ -348,7 +348,7 @@ def test_the_cell_pattern_is_the_assembled_pattern_of_all_cells(element):
     ref.sort_indices()
     assert (pat.indptr == ref.indptr).all() and (pat.indices == ref.indices).all()
     data = np.zeros(pat.indices.size)
-    np.add.at(data, pat.slot.ravel(), vals)
+    np.add.at(data, pat.slots(np.arange(g.n_cells)).ravel(), vals)
     assert np.allclose(data, ref.data, rtol=1e-14, atol=1e-14)
 
 
@@ -362,7 +362,7 @@ def test_the_cell_pattern_kernel_equals_the_sort_based_reference(element):
         return cell_pattern(g)  # a fresh grid: nothing cached
 
     ref, got = _both(build)
-    for name in ("indptr", "indices", "slot", "colour"):
+    for name in ("indptr", "indices", "block", "stride", "colour"):
         np.testing.assert_array_equal(getattr(got, name), getattr(ref, name))
 
 

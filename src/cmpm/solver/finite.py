@@ -147,7 +147,7 @@ class FiniteIncrementSystem(IncrementSystem):
             data_ = nb.finite_cell_stiffness(
                 s.cell, s.N, s.dN, np.ascontiguousarray(p.position, dtype=float), data.dF,
                 data.b_trial, data.tau, np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
-                self.V0, pat.slot, np.zeros(pat.indices.size), ax,
+                self.V0, pat.block, pat.stride, np.zeros(pat.indices.size), ax,
             )  # fmt: skip
             return sp.csr_matrix((data_, pat.indices, pat.indptr), shape=(pat.n_dofs, pat.n_dofs))
         if avg is not None:  # the cell's Σ_q w_q tr δl_q per strain DOF

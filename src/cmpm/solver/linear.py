@@ -349,6 +349,10 @@ class _Pardiso:
         ip[17] = -1  # report the factor's non-zeros
         ip[20] = 1  # Bunch-Kaufman pivoting for the symmetric indefinite type
         ip[34] = 1  # zero-based indices
+        # two-level factorisation: on this 2-core machine 5-15 % faster numerically
+        # than the classic one, and ~24 MiB less resident at 10⁶ points (the improved
+        # two-level variant, 10, crashed MKL 2026.2 on the footing's tangents)
+        ip[23] = 1
         self._call(11)
         self.analysed = True
 
@@ -361,6 +365,15 @@ class _Pardiso:
     def solve(self, b: FloatArray) -> FloatArray:
         """Forward and back substitution (phase 33) with the current factor."""
         return self._call(33, b)
+
+    def drop_values(self) -> None:
+        """Let the values the factor was made of go (the triangle: 36 MiB at 10⁶ points)
+        and keep the factor's memory for the next numerical factorisation to reuse.  The
+        solve refines with those values, so the factor counts as overwritten: one handed
+        out earlier is made again (from its own matrix) before it solves."""
+        if self.data.size:
+            self.data = np.zeros(0)
+            self.generation += 1
 
     def release_factor(self) -> None:
         """Free the numerical factor (phase 0) and the values it was made of; the ordering
@@ -968,16 +981,20 @@ class LinearSolver:
         """Let the last factorised matrix go (a re-assembled stiffness, never factorised
         again): its reduced copy (K_ff, or the triangle Pardiso got: 36-110 MB at 10⁶
         points) is no longer held into the next step.  The orderings and maps stay.
-        Pardiso's numerical factor stays too (the next factorisation reuses its memory:
-        fresh memory costs this machine ~0.3 s to touch at 10⁶ points) unless ``release``
-        (``Settings.memory = "low"``): then it is freed, ~0.4 GB at 10⁶ points, and the
-        C heap trimmed (:func:`cmpm.heap.trim`).  The factorisation objects handed out stay valid
-        (a released factor is made again if one of them solves)."""
+        Pardiso keeps its numerical factor, but not the values it was made of: the next
+        factorisation reuses the factor's memory (fresh memory costs this machine ~0.3 s
+        to touch at 10⁶ points).  With ``release`` (``Settings.memory = "low"``) the factor
+        is freed too, ~0.4 GB at 10⁶ points, and the C heap trimmed
+        (:func:`cmpm.heap.trim`).  The factorisation objects handed out stay valid: one
+        whose factor was dropped or released is made again if it solves."""
         self._last = None
         self._reduced = None
-        if release and self._pardiso is not None:
-            self._pardiso.release_factor()
-            self.stats["releases"] += 1
+        if self._pardiso is not None:
+            if release:
+                self._pardiso.release_factor()
+                self.stats["releases"] += 1
+            else:
+                self._pardiso.drop_values()
         if release:
             heap.trim()
 
