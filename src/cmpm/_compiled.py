@@ -643,11 +643,10 @@ def _searched_index(xs: FloatArray, v: float) -> int:
 @njit(cache=True, inline="always")
 def _place(
     xs: FloatArray, ys: FloatArray, x: FloatArray, p: int, ex: int, ey: int,
-    cell: IntArray, exs: IntArray, eys: IntArray, local: FloatArray,
+    cell: IntArray, local: FloatArray,
 ) -> None:  # fmt: skip
-    """Point p's cell, column, row and local coordinates, ``StructuredGrid.local_coordinates``."""
-    exs[p] = ex
-    eys[p] = ey
+    """Point p's cell and local coordinates in column ex, row ey
+    (``StructuredGrid.local_coordinates``)."""
     cell[p] = ey * (xs.size - 1) + ex
     local[p, 0] = 2.0 * (x[p, 0] - 0.5 * (xs[ex] + xs[ex + 1])) / (xs[ex + 1] - xs[ex])
     local[p, 1] = 2.0 * (x[p, 1] - 0.5 * (ys[ey] + ys[ey + 1])) / (ys[ey + 1] - ys[ey])
@@ -662,12 +661,12 @@ def _outside(x: FloatArray, p: int, box: FloatArray) -> bool:
 @njit(parallel=True, cache=True)
 def locate(
     xs: FloatArray, ys: FloatArray, x: FloatArray, box: FloatArray, cell: IntArray,
-    exs: IntArray, eys: IntArray, local: FloatArray,
+    local: FloatArray,
 ) -> int:  # fmt: skip
-    """The cell, column, row and local coordinates (n, 2) of points x (n, 2) on the grid
-    lines xs, ys, into ``cell``, ``exs``, ``eys``, ``local`` (intp, intp, intp, float):
-    ``StructuredGrid.locate``.  Returns how many points lie outside ``box`` (x0, x1, y0,
-    y1: the grid widened by its tolerance); their outputs are left unset.
+    """The cell and local coordinates (n, 2) of points x (n, 2) on the grid lines xs, ys,
+    into ``cell`` (intp) and ``local``: ``StructuredGrid.locate``.  Returns how many
+    points lie outside ``box`` (x0, x1, y0, y1: the grid widened by its tolerance); their
+    outputs are left unset.
 
     Evenly spaced lines (a rectangle grid) take the cell from the spacing, corrected to
     the binary search's index (one loop per case so that neither carries the other's
@@ -683,7 +682,7 @@ def locate(
             else:
                 ex = _even_index(xs, x[p, 0], sx)
                 ey = _even_index(ys, x[p, 1], sy)
-                _place(xs, ys, x, p, ex, ey, cell, exs, eys, local)
+                _place(xs, ys, x, p, ex, ey, cell, local)
     else:
         for p in prange(n):
             if _outside(x, p, box):
@@ -691,7 +690,7 @@ def locate(
             else:
                 ex = _searched_index(xs, x[p, 0])
                 ey = _searched_index(ys, x[p, 1])
-                _place(xs, ys, x, p, ex, ey, cell, exs, eys, local)
+                _place(xs, ys, x, p, ex, ey, cell, local)
     return outside
 
 

@@ -79,8 +79,7 @@ def test_gradients_match_finite_differences(element, layers, variant, nx, ny, rn
 
 
 def _cell_location(g, cells, local):
-    ex, ey = cells % g.nx, cells // g.nx
-    return Location(cells, ex, ey, local)
+    return Location(cells, local, g.nx)
 
 
 @pytest.mark.parametrize("layers,variant", [(1, "lagrange"), (2, "lagrange"), (1, "blend")])

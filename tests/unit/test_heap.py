@@ -17,24 +17,33 @@ def test_the_heap_is_trimmed_exactly_where_glibc_is():
 
 
 @pytest.mark.parametrize("memory", ["fast", "low"])
-def test_a_run_gives_its_freed_memory_back_at_its_end_and_low_before_each_factor(
-    monkeypatch, memory
+@pytest.mark.parametrize("stiffness", ["knon", "kconst"])
+@pytest.mark.parametrize("solution", ["paper", "newton"])
+def test_a_run_gives_its_freed_memory_back_at_its_end_knon_before_each_step(
+    monkeypatch, memory, stiffness, solution
 ):
+    """Every run trims once at its end (finished or abandoned); a re-assembled stiffness
+    (knon) trims before each step's assembly; ``memory = "low"`` also before each paper
+    step's solve and when a knon step's factor is released after it; a kconst run in
+    the default mode keeps its heap between steps."""
     from cmpm import Settings
     from cmpm.solver.quasistatic import steps
 
     calls: list[str] = []
     monkeypatch.setattr(heap, "trim", lambda: calls.append("trim") or True)
-    settings = Settings(stiffness="knon", solver="superlu", memory=memory)
+    settings = Settings(stiffness=stiffness, solver="superlu", memory=memory, solution=solution)
+    low = memory == "low"
+    knon = stiffness == "knon"
+    # per step: knon's before the assembly; low's before a paper solve and at the release
+    per_step = int(knon) + int(low and solution == "paper") + int(low and knon)
     out = [r.step for r, _ in steps(column_problem(3), settings)]
     assert out == [1, 2, 3]
-    # low trims before each step's factorisation, both once more at the end of the run
-    assert calls == ["trim"] * (4 if memory == "low" else 1)
+    assert calls == ["trim"] * (3 * per_step + 1)
     calls.clear()
     gen = steps(column_problem(3), settings)
     next(gen)
     gen.close()  # a run abandoned after its first step gives the memory back too
-    assert calls == ["trim"] * (2 if memory == "low" else 1)
+    assert calls == ["trim"] * (per_step + 1)
 
 
 def test_a_run_does_not_hold_its_initial_state_while_it_steps():

@@ -17,6 +17,7 @@ Q8 cell centres); composite recoveries use it to find neighbouring nodes.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,16 +54,29 @@ class Location:
     ----------
     cell : (n,) int array
         Cell id ``ey*nx + ex``.
-    ex, ey : (n,) int arrays
-        Cell column and row.
     local : (n, 2) array
         Local coordinates (ξ, η) in [-1, 1]².
+    nx : int
+        Cells per grid row.
+    ex, ey : (n,) int arrays
+        Cell column and row, formed from ``cell`` when first asked for (the composite
+        recovery and the surface markers ask; the standard path does not: 16 MB less at
+        the peak of a 10⁶-point step).
     """
 
     cell: IntArray
-    ex: IntArray
-    ey: IntArray
     local: FloatArray
+    nx: int
+
+    @functools.cached_property
+    def ex(self) -> IntArray:
+        """(n,) cell column."""
+        return self.cell % self.nx  # type: ignore[no-any-return]
+
+    @functools.cached_property
+    def ey(self) -> IntArray:
+        """(n,) cell row."""
+        return self.cell // self.nx  # type: ignore[no-any-return]
 
 
 @dataclass(frozen=True)
@@ -237,10 +251,9 @@ class StructuredGrid:
         nb = kernels.compiled()
         if nb is not None:  # the outside check in the same pass (numpy's: 10 ms at 10⁶)
             n = x.shape[0]  # the outputs from numpy (huge pages: see cmpm._compiled)
-            cell, ex, ey = (np.empty(n, dtype=np.intp) for _ in range(3))
-            local = np.empty((n, 2))
-            if nb.locate(self.xs, self.ys, np.ascontiguousarray(x), box, cell, ex, ey, local) == 0:
-                return Location(cell, ex, ey, local)
+            cell, local = np.empty(n, dtype=np.intp), np.empty((n, 2))
+            if nb.locate(self.xs, self.ys, np.ascontiguousarray(x), box, cell, local) == 0:
+                return Location(cell, local, self.nx)
         # a NaN fails every comparison, an infinity one of them: both count as outside
         # (no separate isfinite pass: its row-wise all() cost 50 ms at 10⁶ points)
         outside = ~(
@@ -251,7 +264,7 @@ class StructuredGrid:
             raise PointsOutsideGridError(idx, x[idx], self.bounds)
         ex = np.clip(np.searchsorted(self.xs, x[:, 0], side="right") - 1, 0, self.nx - 1)
         ey = np.clip(np.searchsorted(self.ys, x[:, 1], side="right") - 1, 0, self.ny - 1)
-        return Location(ey * self.nx + ex, ex, ey, self.local_coordinates(x, ex, ey))
+        return Location(ey * self.nx + ex, self.local_coordinates(x, ex, ey), self.nx)
 
     def local_coordinates(self, x: FloatArray, ex: IntArray, ey: IntArray) -> FloatArray:
         """(n, 2) local coordinates of points ``x`` in cells (ex, ey); may lie outside [-1,1]."""

@@ -340,7 +340,9 @@ class _Pardiso:
         ip = self.iparm
         ip[:] = 0
         ip[0] = 1  # the values below, not Pardiso's defaults
-        ip[1] = 2  # METIS nested-dissection ordering
+        # METIS nested dissection, its parallel version: the same ordering here (the
+        # same solutions to the bit, at one and two threads), 0.2 s faster at 10⁶ points
+        ip[1] = 3
         ip[9] = 13 if mtype == PARDISO_GEN else 8  # pivot perturbation 1e-13 / 1e-8
         # scaling and weighted matching: the general type, and the symmetric-indefinite
         # one, whose Bunch-Kaufman pivoting stays inside supernodes (MKL's advice for
