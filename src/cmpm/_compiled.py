@@ -211,19 +211,26 @@ def row_bands(cell: IntArray, n_cols: int, n_rows: int, bands: int) -> IntArray:
     about equal numbers of points, each at least one row wide, so that two bands of one
     parity (both even or both odd) are a row apart and share no node of a cell; all rows
     in band 0 when there are fewer rows than bands."""
-    band = np.zeros(n_rows, dtype=np.int64)
-    if n_rows < bands or bands < 2:
-        return band
     counts = np.zeros(n_rows + 1, dtype=np.int64)
     for p in range(cell.size):
         counts[cell[p] // n_cols + 1] += 1
+    return _bands_of_rows(counts, cell.size, n_rows, bands)
+
+
+@njit(cache=True)
+def _bands_of_rows(counts: IntArray, n: int, n_rows: int, bands: int) -> IntArray:
+    """:func:`row_bands` from ``counts`` (n_rows + 1,), counts[r + 1] the points of row r
+    (made cumulative here), for n points in all."""
+    band = np.zeros(n_rows, dtype=np.int64)
+    if n_rows < bands or bands < 2:
+        return band
     for r in range(n_rows):
         counts[r + 1] += counts[r]  # points in the rows before row r + 1
     edge = np.zeros(bands + 1, dtype=np.int64)
     edge[bands] = n_rows
     r = 0
     for b in range(1, bands):  # the first row with b/bands of the points before it
-        while r < n_rows and counts[r] * bands < b * cell.size:
+        while r < n_rows and counts[r] * bands < b * n:
             r += 1
         edge[b] = max(r, edge[b - 1] + 1)
     for b in range(bands - 1, 0, -1):
@@ -240,18 +247,32 @@ def band_order(cell: IntArray, n_cols: int, n_rows: int) -> tuple[IntArray, IntA
     (a counting sort): ``order`` (n,) and ``start`` (bands + 1,), band b's points
     order[start[b]:start[b+1]], for points in cells ``cell`` (n,) of a grid of ``n_rows``
     rows of ``n_cols`` cells, numbered row by row.  What the two cell-block scatters
-    run by; kept by a Newton increment across its tangents (``assembly.TangentReuse``)."""
-    band = row_bands(cell, n_cols, n_rows, BANDS)
-    nb = band.max() + 1 if band.size else 1
-    start = np.zeros(nb + 1, dtype=np.int64)
+    run by; kept by a Newton increment across its tangents (``assembly.TangentReuse``).
+
+    Counted by cell and looked up by cell, so that no pass over the points divides
+    (three divisions a point had taken 20 ms at 10⁶ points)."""
+    n_cells = n_cols * n_rows
+    per_cell = np.zeros(n_cells, dtype=np.int64)
     for p in range(cell.size):
-        start[band[cell[p] // n_cols] + 1] += 1
+        per_cell[cell[p]] += 1
+    counts = np.zeros(n_rows + 1, dtype=np.int64)
+    for r in range(n_rows):
+        for c in range(r * n_cols, (r + 1) * n_cols):
+            counts[r + 1] += per_cell[c]
+    band = _bands_of_rows(counts, cell.size, n_rows, BANDS)
+    nb = band.max() + 1 if band.size else 1
+    of_cell = np.empty(n_cells, dtype=np.int64)
+    start = np.zeros(nb + 1, dtype=np.int64)
+    for r in range(n_rows):
+        for c in range(r * n_cols, (r + 1) * n_cols):
+            of_cell[c] = band[r]
+            start[band[r] + 1] += per_cell[c]
     for b in range(nb):
         start[b + 1] += start[b]
     fill = start[:-1].copy()
     order: IntArray = np.empty(cell.size, dtype=np.int32)
     for p in range(cell.size):
-        b = band[cell[p] // n_cols]
+        b = of_cell[cell[p]]
         order[fill[b]] = p
         fill[b] += 1
     return order, start

@@ -215,6 +215,24 @@ def test_row_bands_are_contiguous_balanced_and_a_row_apart(rows):
 
 
 @needs_numba
+@pytest.mark.parametrize("rows", [1, 7, 8, 9, 40])
+def test_band_order_is_a_stable_sort_of_the_points_by_their_row_band(rows):
+    """``band_order`` (counted by cell) groups the points by ``row_bands``'s band of their
+    row, each band's points in their own order: numpy's stable argsort by band."""
+    from cmpm import _compiled
+
+    rng = np.random.default_rng(10 + rows)
+    cols = 6
+    weights = np.exp(2 * rng.normal(size=rows))
+    row = rng.choice(rows, size=5000, p=weights / weights.sum())
+    cell = row * cols + rng.integers(0, cols, row.size)  # shuffled: points not by cell
+    order, start = _compiled.band_order(cell, cols, rows)
+    band = _compiled.row_bands(cell, cols, rows, _compiled.BANDS)[row]
+    np.testing.assert_array_equal(order, np.argsort(band, kind="stable"))
+    np.testing.assert_array_equal(start, np.r_[0, np.cumsum(np.bincount(band))])
+
+
+@needs_numba
 def test_kernels_take_wide_node_windows():
     """GIMP points carry 16 slots (padded): the point kernels do not assume a cell's nodes."""
     g, kin, pts, x, inter, du, _ = _setup("q4", "plane_strain", basis="gimp")
