@@ -340,8 +340,9 @@ class _Pardiso:
         ip = self.iparm
         ip[:] = 0
         ip[0] = 1  # the values below, not Pardiso's defaults
-        # METIS nested dissection, its parallel version: the same ordering here (the
-        # same solutions to the bit, at one and two threads), 0.2 s faster at 10⁶ points
+        # METIS nested dissection, its parallel version: on the benchmark block it gave
+        # the serial version's solutions to the bit (one and two threads), 0.2 s sooner
+        # at 10⁶ points
         ip[1] = 3
         ip[9] = 13 if mtype == PARDISO_GEN else 8  # pivot perturbation 1e-13 / 1e-8
         # scaling and weighted matching: the general type, and the symmetric-indefinite
@@ -351,8 +352,8 @@ class _Pardiso:
         ip[17] = -1  # report the factor's non-zeros
         ip[20] = 1  # Bunch-Kaufman pivoting for the symmetric indefinite type
         ip[34] = 1  # zero-based indices
-        # two-level factorisation: on this 2-core machine 5-15 % faster numerically
-        # than the classic one, and ~24 MiB less resident at 10⁶ points (the improved
+        # two-level factorisation: on the 2-core benchmark machine 5-15 % faster than
+        # the classic one, and ~20 MiB less resident at 10⁶ points (the improved
         # two-level variant, 10, crashed MKL 2026.2 on the footing's tangents)
         ip[23] = 1
         self._call(11)
