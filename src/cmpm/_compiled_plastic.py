@@ -30,7 +30,7 @@ PARAMETERS = (
 MOHR_COULOMB, DRUCKER_PRAGER = 0, 1
 _SQ23 = np.sqrt(2.0 / 3.0)
 _SQ2 = np.sqrt(2.0)
-_S = np.array([1.0, 1.0, 1.0, 1.0 / np.sqrt(2.0)])
+_ISQ2 = 1.0 / np.sqrt(2.0)
 #: the active sets of the cut-off return: ``CUTOFF_SETS`` in order, then (3, 4, 5), padded
 #: with -1 to three planes
 _SETS = np.array([(*p, *(-1,) * (3 - len(p))) for p in (*CUTOFF_SETS, (3, 4, 5))],
@@ -456,7 +456,7 @@ def _elastic(V: FloatArray, kappa: float, model: int, prm: FloatArray, tol_rel: 
     sorting and the scratch traffic of the return, ~4x faster.  False for NaN."""
     a, b, t = V[_TR, 0], V[_TR, 1], V[_TR, 3]
     mean, half = 0.5 * (a + b), 0.5 * (a - b)
-    radius = np.hypot(half, t)
+    radius = np.sqrt(half * half + t * t)
     v0, v1, v2 = mean + radius, mean - radius, V[_TR, 2]  # v0 >= v1
     vmax = max(max(abs(v0), abs(v1)), abs(v2))
     if model == DRUCKER_PRAGER:
@@ -513,17 +513,14 @@ def principal_update(
     for a in range(3):
         Dp[a, a] += 2.0 * G
     Dinv = np.linalg.inv(Dp)
-    ratio = np.empty((4, 4))  # S_a / S_b of the Mandel scaling: once, not per point
-    for a in range(4):
-        for b in range(4):
-            ratio[a, b] = _S[a] / _S[b]
     rows = prm_rows.shape[0]  # 1: one material's parameters; n: each point's own
     for ch in prange((n + CHUNK - 1) // CHUNK):
         W = np.zeros((11, 4, 4))
         V = np.zeros((13, 4))
         # the tangent's products in arrays of their own: no aliasing with the scratch W
-        Qm, MQ, Mm, Js = np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((3, 3))
+        MQ, Mm = np.zeros((4, 4)), np.zeros((4, 4))
         idx = np.zeros((2, 3), dtype=np.int64)
+        Ee = De.copy()  # a copy of its own: no aliasing with D, so kept in registers
         prm = np.zeros(18)  # the parameters and the trigonometry of constant strength
         _load_parameters(prm, prm_rows, 0)
         for p in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
@@ -544,7 +541,7 @@ def principal_update(
                 continue
             # in-plane spectral decomposition (``principal.decompose``)
             mean, half = 0.5 * (V[_TR, 0] + V[_TR, 1]), 0.5 * (V[_TR, 0] - V[_TR, 1])
-            radius = np.hypot(half, V[_TR, 3])
+            radius = np.sqrt(half * half + V[_TR, 3] * V[_TR, 3])
             # cos θ, sin θ of θ = ½ atan2(τ, half) from the double angle, without the
             # trigonometric calls that would dominate an elastic point
             # (each from the better-conditioned half-angle formula)
@@ -603,41 +600,33 @@ def principal_update(
             out[p, 2] = V[_SIG, 2]
             out[p, 3] = cs * sn * (s0 - s1)
             # the consistent tangent (``principal.tangent``): M = Qᵀ M' Q in Mandel components,
-            # D = S M S⁻¹ De with S = diag(1, 1, 1, 1/√2)
+            # D = S M S⁻¹ De with S = diag(1, 1, 1, 1/√2); Q, the Mandel rotation, has rows
+            # (cc, ss, 0, k), (ss, cc, 0, -k), (0, 0, 1, 0), (-k, k, 0, cc - ss), k = √2 cs sn,
+            # and M' = diag(J, m33): the products are written out over Q's non-zeros
             v0, v1, v2 = V[_VALS, 0], V[_VALS, 1], V[_VALS, 2]
             gap = v0 - v1
             if abs(gap) <= equal_tol * max(max(abs(v0), abs(v1), abs(v2)), 1e-300):
                 m33 = W[_JS, 0, 0] - W[_JS, 0, 1]
             else:
                 m33 = (s0 - s1) / gap
-            cc, ss, csn = cs * cs, sn * sn, cs * sn
+            cc, ss = cs * cs, sn * sn
+            k, dd = _SQ2 * cs * sn, cc - ss
+            for a in range(3):  # M' Q, rows 0-2: J Q (Q's zeros skipped)
+                j0, j1 = W[_JS, a, 0], W[_JS, a, 1]
+                MQ[a, 0] = j0 * cc + j1 * ss
+                MQ[a, 1] = j0 * ss + j1 * cc
+                MQ[a, 2] = W[_JS, a, 2]
+                MQ[a, 3] = k * (j0 - j1)
+            MQ[3, 0], MQ[3, 1], MQ[3, 2], MQ[3, 3] = -k * m33, k * m33, 0.0, dd * m33
+            for b in range(4):  # Qᵀ (M' Q), scaled S_a / S_b
+                q0, q1, q2, q3 = MQ[0, b], MQ[1, b], MQ[2, b], MQ[3, b]
+                r = _SQ2 if b == 3 else 1.0
+                Mm[0, b] = (cc * q0 + ss * q1 - k * q3) * r
+                Mm[1, b] = (ss * q0 + cc * q1 + k * q3) * r
+                Mm[2, b] = q2 * r
+                Mm[3, b] = (k * (q0 - q1) + dd * q3) * r * _ISQ2
             for a in range(4):
+                m0, m1, m2, m3 = Mm[a, 0], Mm[a, 1], Mm[a, 2], Mm[a, 3]
                 for b in range(4):
-                    Qm[a, b] = 0.0
-            Qm[0, 0], Qm[0, 1], Qm[0, 3] = cc, ss, _SQ2 * csn
-            Qm[1, 0], Qm[1, 1], Qm[1, 3] = ss, cc, -_SQ2 * csn
-            Qm[2, 2] = 1.0
-            Qm[3, 0], Qm[3, 1], Qm[3, 3] = -_SQ2 * csn, _SQ2 * csn, cc - ss
-            for a in range(3):
-                for m in range(3):
-                    Js[a, m] = W[_JS, a, m]
-            for b in range(4):
-                for a in range(3):
-                    s_ = 0.0
-                    for m in range(3):
-                        s_ += Js[a, m] * Qm[m, b]
-                    MQ[a, b] = s_
-                MQ[3, b] = m33 * Qm[3, b]
-            for a in range(4):
-                for b in range(4):
-                    s_ = 0.0
-                    for m in range(4):
-                        s_ += Qm[m, a] * MQ[m, b]
-                    Mm[a, b] = s_ * ratio[a, b]
-            for a in range(4):
-                for b in range(4):
-                    s_ = 0.0
-                    for m in range(4):
-                        s_ += Mm[a, m] * De[m, b]
-                    D[p, a, b] = s_
+                    D[p, a, b] = m0 * Ee[0, b] + m1 * Ee[1, b] + m2 * Ee[2, b] + m3 * Ee[3, b]
     return out, ep, eq, D
