@@ -4,7 +4,8 @@ Every function here has a numpy reference elsewhere that defines it; the docstri
 it.  Array shapes: n points, k function slots per point, m nodes.  Point-wise kernels run
 in parallel over points; points of neighbouring cells add into the same entries, so the
 stiffness scatters run by bands of cell rows that share no node (:func:`row_bands`) and
-the internal force is sequential.
+the internal force and the B-bar cell sums by fixed runs of points, each into its own
+copy of the sums (:func:`sum_parts`).
 
 The outputs of the point-wise kernels of a step (location, Q4/Q8 and uGIMP functions,
 strain, elastic update, motion, domains, corners, the B-bar trace average), of the cell,
@@ -587,17 +588,25 @@ def touched_nodes(
 
 @njit(parallel=True, cache=True)
 def cell_trace_average(rows: FloatArray, group: IntArray, weight: FloatArray,
-                       n_groups: int, out: FloatArray) -> FloatArray:  # fmt: skip
+                       sums: FloatArray, out: FloatArray) -> FloatArray:  # fmt: skip
     """``rows`` (n, 4) with the trace of each point replaced by its cell's weighted
     average, spread over the three normal components, into ``out`` (n, 4)
     (``locking.bbar_strain`` and ``bbar_stress``: tr ε̄ = mean of tr ε, p̄ = mean of p).
-    The sums in point order (one thread), the points' new rows in parallel."""
+    ``sums`` (P, n_groups) zeros from the caller (P = :func:`sum_parts`): the cells' sums
+    by runs of points in parallel, each in point order, added in order (as
+    :func:`internal_force`); then the points' new rows in parallel."""
     n = rows.shape[0]
-    sums = np.zeros(n_groups)
-    for p in range(n):
-        sums[group[p]] += weight[p] * (rows[p, 0] + rows[p, 1] + rows[p, 2])
+    P = sums.shape[0]
+    size = (n + P - 1) // P
+    for c in prange(P):
+        for p in range(c * size, min(n, (c + 1) * size)):
+            sums[c, group[p]] += weight[p] * (rows[p, 0] + rows[p, 1] + rows[p, 2])
+    total = sums[0]
+    for c in range(1, P):
+        for g in range(total.size):
+            total[g] += sums[c, g]
     for p in prange(n):
-        shift = (sums[group[p]] - (rows[p, 0] + rows[p, 1] + rows[p, 2])) / 3.0
+        shift = (total[group[p]] - (rows[p, 0] + rows[p, 1] + rows[p, 2])) / 3.0
         out[p, 0] = rows[p, 0] + shift
         out[p, 1] = rows[p, 1] + shift
         out[p, 2] = rows[p, 2] + shift
@@ -605,7 +614,19 @@ def cell_trace_average(rows: FloatArray, group: IntArray, weight: FloatArray,
     return out
 
 
-@njit(cache=True)
+#: points a part of a parallel point sum holds at least (fewer points: one part)
+PART_POINTS = 20_000
+
+
+def sum_parts(n: int) -> int:
+    """The parts of a parallel sum over n points (:func:`internal_force`,
+    :func:`cell_trace_average`): fixed by n alone, never by the number of threads, so that
+    the order of every sum, and so the result, is the same on any machine: two parts
+    (this machine's cores) once each holds :data:`PART_POINTS` points."""
+    return 2 if n >= 2 * PART_POINTS else 1
+
+
+@njit(parallel=True, cache=True)
 def internal_force(
     node: IntArray,
     N: FloatArray,
@@ -613,23 +634,34 @@ def internal_force(
     x: FloatArray,
     stress: FloatArray,
     weight: FloatArray,
-    n_nodes: int,
     axisym: bool,
+    parts: FloatArray,
 ) -> FloatArray:
-    """f_int = Σ_p B_pᵀ σ_p w_p (n_nodes, 2): ``assembly.internal_force``."""
+    """f_int = Σ_p B_pᵀ σ_p w_p (n_nodes, 2): ``assembly.internal_force``.  ``parts``
+    (P, n_nodes, 2) zeros from the caller (P = :func:`sum_parts`): the points in P runs of
+    consecutive points, each summed in point order into its own part in parallel, then the
+    parts added in order per node (also in parallel); parts[0] is returned."""
     n, k = N.shape
-    f = np.zeros((n_nodes, 2))
-    for p in range(n):
-        w = weight[p]
-        sxx = stress[p, 0] * w
-        syy = stress[p, 1] * w
-        szz = stress[p, 2] * w / x[p, 0] if axisym else 0.0
-        sxy = stress[p, 3] * w
-        for a in range(k):
-            j = node[p, a]
-            f[j, 0] += dN[p, a, 0] * sxx + dN[p, a, 1] * sxy + N[p, a] * szz
-            f[j, 1] += dN[p, a, 1] * syy + dN[p, a, 0] * sxy
-    return f
+    P = parts.shape[0]
+    size = (n + P - 1) // P
+    for c in prange(P):
+        f = parts[c]
+        for p in range(c * size, min(n, (c + 1) * size)):
+            w = weight[p]
+            sxx = stress[p, 0] * w
+            syy = stress[p, 1] * w
+            szz = stress[p, 2] * w / x[p, 0] if axisym else 0.0
+            sxy = stress[p, 3] * w
+            for a in range(k):
+                j = node[p, a]
+                f[j, 0] += dN[p, a, 0] * sxx + dN[p, a, 1] * sxy + N[p, a] * szz
+                f[j, 1] += dN[p, a, 1] * syy + dN[p, a, 0] * sxy
+    if P > 1:
+        for j in prange(parts.shape[1]):
+            for c in range(1, P):
+                parts[0, j, 0] += parts[c, j, 0]
+                parts[0, j, 1] += parts[c, j, 1]
+    return parts[0]
 
 
 @njit(cache=True)

@@ -372,10 +372,11 @@ def internal_force(
     """f_int = Σ_p B_pᵀ σ_p w_p as nodal vectors (n_node, 2) [kN]."""
     nb = kernels.compiled()
     if nb is not None:
+        parts = np.zeros((nb.sum_parts(inter.n_points), n_nodes, 2))
         return nb.internal_force(  # type: ignore[no-any-return]
             inter.node, inter.N, inter.dN, np.ascontiguousarray(position, dtype=float),
             np.ascontiguousarray(stress, dtype=float), np.ascontiguousarray(weight, dtype=float),
-            n_nodes, kinematics.axisymmetric,
+            kinematics.axisymmetric, parts,
         )  # fmt: skip
     B = kinematics.b_matrix(inter.N, inter.dN, position)  # (n, 4, 2k)
     fe = np.einsum("pik,pi->pk", B, stress) * weight[:, None]  # (n, 2k)

@@ -103,8 +103,9 @@ def bbar_strain(strain: FloatArray, avg: CellAverage) -> FloatArray:
     nb = kernels.compiled()
     if nb is not None:
         rows = np.ascontiguousarray(strain, dtype=float)
+        sums = np.zeros((nb.sum_parts(rows.shape[0]), avg.n_groups))
         return nb.cell_trace_average(  # type: ignore[no-any-return]
-            rows, avg.group, avg.weight, avg.n_groups, np.empty_like(rows)
+            rows, avg.group, avg.weight, sums, np.empty_like(rows)
         )
     vol = strain[:, 0] + strain[:, 1] + strain[:, 2]  # not numpy's slow short-axis sum
     out = strain.copy()
@@ -117,8 +118,9 @@ def bbar_stress(stress: FloatArray, avg: CellAverage) -> FloatArray:
     nb = kernels.compiled()
     if nb is not None:  # the average of tr σ over 3: the same shift
         rows = np.ascontiguousarray(stress, dtype=float)
+        sums = np.zeros((nb.sum_parts(rows.shape[0]), avg.n_groups))
         return nb.cell_trace_average(  # type: ignore[no-any-return]
-            rows, avg.group, avg.weight, avg.n_groups, np.empty_like(rows)
+            rows, avg.group, avg.weight, sums, np.empty_like(rows)
         )
     p = (stress[:, 0] + stress[:, 1] + stress[:, 2]) / 3.0
     out = stress.copy()

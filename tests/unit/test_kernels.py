@@ -166,6 +166,42 @@ def test_tangents_that_reuse_an_increments_bands_and_averages_are_unchanged(lock
 
 
 @needs_numba
+def test_the_point_sums_in_parts_equal_numpy_and_do_not_depend_on_the_threads(monkeypatch):
+    """The internal force and the B-bar cell sums split into two runs of points (parts
+    made small here): the numpy sums to round-off, and the same bits on one thread as on
+    two (the parts are fixed by the points, not by the threads)."""
+    import numba
+
+    from cmpm import _compiled
+    from cmpm.locking import CellAverage, bbar_strain
+
+    monkeypatch.setattr(_compiled, "PART_POINTS", 50)
+    g, kin, pts, x, inter, _, rng = _setup("q4", "axisymmetric", shuffle=True)
+    n = x.shape[0]
+    assert _compiled.sum_parts(n) == 2
+    sig = rng.normal(size=(n, 4)) * 100
+    w = pts.volume * kin.weight(x)
+    avg = CellAverage.of(inter.cell, w)
+    rows = rng.normal(size=(n, 4))
+    ref = _both(lambda: internal_force(inter, kin, x, sig, w, g.n_nodes))[0]
+    ref_b = _both(lambda: bbar_strain(rows, avg))[0]
+    threads = numba.get_num_threads()
+    outs = []
+    try:
+        for t in sorted({1, threads}):
+            numba.set_num_threads(t)
+            with kernels.use("numba"):
+                f = internal_force(inter, kin, x, sig, w, g.n_nodes)
+                outs.append((f, bbar_strain(rows, avg)))
+    finally:
+        numba.set_num_threads(threads)
+    for f, b in outs:
+        assert np.allclose(f, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        assert np.allclose(b, ref_b, rtol=0, atol=1e-14)
+        assert np.array_equal(f, outs[0][0]) and np.array_equal(b, outs[0][1])
+
+
+@needs_numba
 def test_the_bbar_trace_average_kernel_equals_the_numpy_reference():
     """ε̄ and σ̄ of B-bar: each point's trace replaced by its cell's volume-weighted mean
     (cells in any order, one point alone in its cell), the shear and the deviatoric part
