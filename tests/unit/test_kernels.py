@@ -702,6 +702,35 @@ def test_the_upper_triangle_product_kernel_equals_scipy(n):
 
 
 @needs_numba
+@pytest.mark.parametrize("shape", [(1, 1), (40, 57), (300, 300)])
+def test_the_parallel_csr_product_equals_scipy(shape):
+    """``linear.matvec``: a CSR matrix's rows in parallel equal scipy's product (empty rows,
+    unsorted and duplicate entries, int32 and int64 indices); a matrix of another format
+    and a block of vectors go to scipy."""
+    import scipy.sparse as sp
+
+    from cmpm.solver.linear import matvec
+
+    rng = np.random.default_rng(shape[1])
+    m = shape[0] * shape[1] // 10 + 1
+    rows = np.sort(rng.integers(0, shape[0], m))  # some rows empty
+    cols = rng.integers(0, shape[1], m)  # unsorted within a row, some repeated
+    indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=shape[0]))]
+    K = sp.csr_matrix((rng.normal(size=m), cols, indptr), shape=shape)
+    u = rng.normal(size=shape[1])
+    ref = K.toarray() @ u
+    for dtype in (np.int32, np.int64):
+        K.indices, K.indptr = K.indices.astype(dtype), K.indptr.astype(dtype)
+        for fmt in (K, K.tocsc()):
+            with kernels.use("numba"):
+                got = matvec(fmt, u)
+            assert np.allclose(got, ref, rtol=1e-13, atol=1e-14)
+    with kernels.use("numba"):
+        block = matvec(K, np.stack([u, 2 * u], axis=1))
+    assert np.allclose(block, np.stack([ref, 2 * ref], axis=1), rtol=1e-13, atol=1e-14)
+
+
+@needs_numba
 def test_the_upper_pattern_kernel_equals_the_numpy_reference():
     """The upper triangle of a CSR pattern (rows with and without entries left of the
     diagonal, an empty row, a row without its diagonal) is numpy's, entry for entry."""

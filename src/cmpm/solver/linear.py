@@ -86,6 +86,19 @@ class SymmetricUpper:
         return A
 
 
+def matvec(K: sp.spmatrix | SymmetricUpper, u: FloatArray) -> FloatArray:
+    """K u for a vector u (n,): a CSR matrix's rows in parallel (compiled), else ``K @ u``."""
+    nb = kernels.compiled()
+    if (
+        nb is not None and isinstance(K, sp.csr_matrix) and u.ndim == 1
+        and u.dtype == np.float64 and K.dtype == np.float64
+    ):  # fmt: skip
+        return nb.csr_matvec(  # type: ignore[no-any-return]
+            K.indptr, K.indices, K.data, np.ascontiguousarray(u), np.empty(K.shape[0])
+        )
+    return K @ u  # type: ignore[no-any-return]
+
+
 def _whole(K: sp.csr_matrix | SymmetricUpper) -> sp.csr_matrix:
     return K.full() if isinstance(K, SymmetricUpper) else K
 
@@ -156,7 +169,7 @@ class Factorization:
         factor that refinement cannot rescue is left to the fallback and the residual check.
         """
         for _ in range(3):
-            du, _r = self._try(f - self.K @ u)
+            du, _r = self._try(f - matvec(self.K, u))
             if not np.all(np.isfinite(du)):
                 break
             v = u + du
@@ -180,7 +193,7 @@ class Factorization:
         if not np.all(np.isfinite(u)):
             return float("inf")
         norm_f = float(np.linalg.norm(f))
-        r = float(np.linalg.norm(self.K @ u - f))
+        r = float(np.linalg.norm(matvec(self.K, u) - f))
         return r / norm_f if norm_f > 0 else r
 
 
