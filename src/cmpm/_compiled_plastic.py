@@ -478,6 +478,46 @@ def _elastic(V: FloatArray, kappa: float, model: int, prm: FloatArray, tol_rel: 
     return f_main <= tol and hi <= ts + tol
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _main_plane_in_slots(
+    W: FloatArray, V: FloatArray, order: np.ndarray, kappa_n: float, Dp: FloatArray,
+    prm: FloatArray, tol_rel: float,
+) -> tuple[bool, float]:  # fmt: skip
+    """:func:`_mc_return` at constant strength without the cut-off when it ends on the main
+    plane (most plastic points), in scalars and written straight in slot order (``order``
+    the sorted slots): V[_SIG], V[_DEP], W[_JS] and (True, κ), the same values as the
+    general path.  (False, κ_n) with nothing written when the trial is inside the surface
+    or the return leaves the sextant (an edge): the general path then decides."""
+    t0, t1, t2 = V[_RANK, 0], V[_RANK, 1], V[_RANK, 2]
+    c, sp, cp, ss = prm[0], prm[14], prm[15], prm[16]
+    tol = tol_rel * (max(max(abs(t0), abs(t1), abs(t2)), c) + 1e-300)
+    f = (1.0 + sp) * t0 - (1.0 - sp) * t2 - 2.0 * c * cp
+    if not f > tol:
+        return False, kappa_n
+    a0, a2 = 1.0 + sp, -(1.0 - sp)
+    n0, n2 = 1.0 + ss, -(1.0 - ss)
+    u0 = Dp[0, 0] * n0 + Dp[0, 2] * n2  # Dp n (symmetric Dp), as _main_plane
+    u1 = Dp[1, 0] * n0 + Dp[1, 2] * n2
+    u2 = Dp[2, 0] * n0 + Dp[2, 2] * n2
+    h = a0 * u0 + a2 * u2
+    dg = f / h
+    s0, s1, s2 = t0 - dg * u0, t1 - dg * u1, t2 - dg * u2
+    if not (s0 - s1 >= -tol and s1 - s2 >= -tol):
+        return False, kappa_n
+    e0, e2 = dg * n0, dg * n2
+    mean = (e0 + e2) / 3.0
+    kappa = kappa_n + _SQ23 * np.sqrt((e0 - mean) ** 2 + mean**2 + (e2 - mean) ** 2)
+    o0, o1, o2 = order[0], order[1], order[2]
+    V[_SIG, o0], V[_SIG, o1], V[_SIG, o2] = s0, s1, s2
+    V[_DEP, o0], V[_DEP, o1], V[_DEP, o2] = e0, 0.0, e2
+    # ∂σ/∂σ^tr = I − (Dp n) aᵀ / (a·Dp·n), a = (a0, 0, a2) in sorted order
+    k0, k2 = a0 / h, a2 / h
+    W[_JS, o0, o0], W[_JS, o0, o1], W[_JS, o0, o2] = 1.0 - u0 * k0, 0.0, -u0 * k2
+    W[_JS, o1, o0], W[_JS, o1, o1], W[_JS, o1, o2] = -u1 * k0, 1.0, -u1 * k2
+    W[_JS, o2, o0], W[_JS, o2, o1], W[_JS, o2, o2] = -u2 * k0, 0.0, 1.0 - u2 * k2
+    return True, kappa
+
+
 #: points per chunk of the parallel loop (scratch arrays are allocated once per chunk)
 CHUNK = 512
 
@@ -569,13 +609,20 @@ def principal_update(
                         j -= 1
                 for a in range(3):
                     V[_RANK, a] = V[_VALS, idx[1, a]]
-                if prm[10] != 0.0:
+                # most plastic points of a constant strength: the main plane, in scalars
+                fast, kappa = False, eps_q[p]
+                if prm[10] == 0.0 and prm[8] == 0.0:
+                    fast, kappa = _main_plane_in_slots(W, V, idx[1], eps_q[p], Dp, prm, tol_rel)
+                plastic = fast
+                if fast:
+                    pass
+                elif prm[10] != 0.0:
                     kappa, plastic = _cutoff_return(W, V, eps_q[p], Dp, G, prm, iterations, tol_rel)
                 else:
                     kappa, plastic = _mc_return(
                         W, V, eps_q[p], Dp, Dinv, G, prm, idx[0], iterations, tol_rel
                     )
-                for a in range(3):  # back to slot order
+                for a in range(0 if fast else 3):  # back to slot order
                     oa = idx[1, a]
                     V[_SIG, oa] = V[_SR, a]
                     V[_DEP, oa] = V[_DR, a]
