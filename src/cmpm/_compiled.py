@@ -379,7 +379,7 @@ def cell_stiffness(
 def _bbar_band(
     data: FloatArray, points: IntArray, cell: IntArray, group: IntArray, bbar: FloatArray,
     N: FloatArray, dN: FloatArray, x: FloatArray, D: FloatArray, volume: FloatArray,
-    block: IntArray, stride: IntArray, axisym: bool, symmetric: bool,
+    block: IntArray, stride: IntArray, axisym: bool,
 ) -> None:  # fmt: skip
     """:func:`bbar_cell_stiffness` of the points ``points`` (one band's, in order)."""
     k = N.shape[1]
@@ -393,8 +393,6 @@ def _bbar_band(
         p = points[t]
         if cell[p] != current:
             if current >= 0:
-                if symmetric:
-                    _mirror(acc, m)
                 _flush(data, block[current], stride[current], acc)
             current = cell[p]
         g = group[p]
@@ -421,20 +419,10 @@ def _bbar_band(
         for r in range(m):
             b0, b1, b2, b3 = B[0, r], B[1, r], B[2, r], B[3, r]
             o = r * m
-            for c in range(r if symmetric else 0, m):  # symmetric: the upper half alone
+            for c in range(m):
                 acc[o + c] += b0 * DB[0, c] + b1 * DB[1, c] + b2 * DB[2, c] + b3 * DB[3, c]
     if current >= 0:
-        if symmetric:
-            _mirror(acc, m)
         _flush(data, block[current], stride[current], acc)
-
-
-@njit(cache=True, inline="always")
-def _mirror(acc: FloatArray, m: int) -> None:
-    """The lower half of the summed block acc (m, m) (flat) from its upper half."""
-    for r in range(1, m):
-        for c in range(r):
-            acc[r * m + c] = acc[c * m + r]
 
 
 @njit(cache=True)
@@ -472,7 +460,6 @@ def bbar_cell_stiffness(
     axisym: bool,
     order: IntArray,
     start: IntArray,
-    symmetric: bool = False,
 ) -> FloatArray:
     """CSR data, added to ``data`` (nnz,) (zeros from the caller), of
     K = Σ_p B̄_pᵀ D_p B̄_p V_p with B̄_p = B_p + ⅓ m (b̄_e − mᵀ B_p), ``bbar`` the cells'
@@ -480,15 +467,13 @@ def bbar_cell_stiffness(
     ``locking.bbar_stiffness`` on the cell path, the B̄ formed per point instead of the
     point part plus the cells' rank-two blocks, a run of points in one cell summed into
     one block before it is scattered, by row bands in two parallel passes (``order``,
-    ``start``: the points' :func:`band_order`, as :func:`cell_stiffness`).  ``symmetric``:
-    every D_p is symmetric (an elastic or associated tangent), so each summed cell block
-    is too: its upper half is formed (36 of the 64 entries a Q4 point) and mirrored."""
+    ``start``: the points' :func:`band_order`, as :func:`cell_stiffness`)."""
     nb = start.size - 1
     for parity in range(2):
         for h in prange((nb + 1 - parity) // 2):
             b = parity + 2 * h
             _bbar_band(data, order[start[b]:start[b + 1]], cell, group, bbar, N, dN, x, D,
-                       volume, block, stride, axisym, symmetric)  # fmt: skip
+                       volume, block, stride, axisym)  # fmt: skip
     return data
 
 

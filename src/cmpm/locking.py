@@ -213,7 +213,6 @@ def bbar_stiffness(
     n_dofs: int,
     grid: StructuredGrid | None = None,
     reuse: TangentReuse | None = None,
-    symmetric: bool = False,
 ) -> sp.csr_matrix:
     """K = Σ_p B̄_pᵀ D_p B̄*_p V_p (the B-bar tangent; B̄* from the trial functions).
 
@@ -222,9 +221,7 @@ def bbar_stiffness(
     one cell node set (the standard basis) and B* = B, B̄_p is formed per point and summed
     straight into the grid's cell pattern instead; ``reuse`` keeps the points' band order
     and the cells' averages b̄_e across the tangents of one increment (same points, same
-    functions, same volumes).  ``symmetric``: every D_p is symmetric (an elastic or
-    associated tangent; the caller's promise), so the compiled cell path forms each cell
-    block's upper half and mirrors it; the reference ignores it.
+    functions, same volumes).
     """
     from .assembly import (
         cell_pattern,
@@ -249,7 +246,7 @@ def bbar_stiffness(
             np.ascontiguousarray(D, dtype=float).reshape(-1, 4, 4),
             np.ascontiguousarray(volume, dtype=float), pat.block, pat.stride,
             np.zeros(pat.indices.size),
-            kin.axisymmetric, *point_bands(test, grid, reuse), symmetric,
+            kin.axisymmetric, *point_bands(test, grid, reuse),
         )  # fmt: skip
         return csr_on_pattern(data, pat.indices, pat.indptr, pat.n_dofs)
     D_point = deviatoric_projection(D)

@@ -134,15 +134,6 @@ def test_the_fused_bbar_stiffness_equals_point_part_plus_cell_blocks(
         K1 = bbar_stiffness(sub, sub, kin, x[p], D[p], w[p], one, g.n_dofs, g)
     dofs = sub.dofs()[0]
     assert np.allclose(K1[np.ix_(dofs, dofs)].toarray(), Ke, rtol=1e-12, atol=1e-12 * scale)
-    # symmetric D: the cell blocks' upper halves mirrored give the full sum, and an
-    # exactly symmetric matrix
-    Ds = D + D.transpose(0, 2, 1)
-    ref = _both(lambda: bbar_stiffness(inter, inter, kin, x, Ds, w, avg, g.n_dofs, g))[0]
-    with kernels.use("numba"):
-        half = bbar_stiffness(inter, inter, kin, x, Ds, w, avg, g.n_dofs, g, symmetric=True)
-    assert (half.indptr == ref.indptr).all() and (half.indices == ref.indices).all()
-    assert abs(half - ref).max() <= 1e-12 * np.abs(ref.data).max()
-    assert abs(half - half.T).max() == 0.0
 
 
 @needs_numba

@@ -148,7 +148,7 @@ class IncrementSystem:
         if self.average is not None:
             return bbar_stiffness(
                 self.basis, self.strain, self.kinematics, p.position, D, p.volume,
-                self.average, self.grid.n_dofs, self.grid, self.reuse, self.symmetric,
+                self.average, self.grid.n_dofs, self.grid, self.reuse,
             )  # fmt: skip
         if self.petrov_galerkin:
             return petrov_galerkin_stiffness(
