@@ -613,9 +613,8 @@ def principal_update(
                 fast, kappa = False, eps_q[p]
                 if prm[10] == 0.0 and prm[8] == 0.0:
                     fast, kappa = _main_plane_in_slots(W, V, idx[1], eps_q[p], Dp, prm, tol_rel)
-                plastic = fast
                 if fast:
-                    pass
+                    plastic = True
                 elif prm[10] != 0.0:
                     kappa, plastic = _cutoff_return(W, V, eps_q[p], Dp, G, prm, iterations, tol_rel)
                 else:

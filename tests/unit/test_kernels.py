@@ -719,6 +719,8 @@ def test_the_parallel_csr_product_equals_scipy(shape):
     with kernels.use("numba"):
         block = matvec(K, np.stack([u, 2 * u], axis=1))
     assert np.allclose(block, np.stack([ref, 2 * ref], axis=1), rtol=1e-13, atol=1e-14)
+    with kernels.use("numba"), pytest.raises(ValueError):  # the wrong length: scipy refuses
+        matvec(K, np.ones(shape[1] + 1))
 
 
 @needs_numba

@@ -90,9 +90,13 @@ def matvec(K: sp.spmatrix | SymmetricUpper, u: FloatArray) -> FloatArray:
     """K u for a vector u (n,): a CSR matrix's rows in parallel (compiled), else ``K @ u``."""
     nb = kernels.compiled()
     if (
-        nb is not None and isinstance(K, sp.csr_matrix) and u.ndim == 1
-        and u.dtype == np.float64 and K.dtype == np.float64
-    ):  # fmt: skip
+        nb is not None
+        and isinstance(K, sp.csr_matrix)
+        and u.ndim == 1
+        and u.dtype == np.float64
+        and K.dtype == np.float64
+        and u.shape[0] == K.shape[1]
+    ):  # fmt: skip (any other u: scipy's product, which checks it)
         return nb.csr_matvec(  # type: ignore[no-any-return]
             K.indptr, K.indices, K.data, np.ascontiguousarray(u), np.empty(K.shape[0])
         )
