@@ -257,16 +257,32 @@ class StepConstraints:
         rf = r[self.free]
         if first and (np.any(self.fixed_values != 0) or np.any(self.t0 != 0)):
             assert K is not None
-            u = np.zeros(self.n_dofs)
-            u[self.fixed] = self.fixed_values
-            u[self.free] = self.t0
             if symmetric:
-                s = np.flatnonzero(u)
-                Ku = K[s].T @ u[s]
+                rf = rf - self._free_part_of_product(K)
             else:  # one product with the full matrix: slicing its columns costs more
-                Ku = K @ u
-            rf = rf - Ku[self.free]
+                u = np.zeros(self.n_dofs)
+                u[self.fixed] = self.fixed_values
+                u[self.free] = self.t0
+                rf = rf - (K @ u)[self.free]
         return rf if self.T is None else self.T.T @ rf
+
+    def _free_part_of_product(self, K: sp.csr_matrix) -> FloatArray:
+        """(K u)[free] (n_free,) for the symmetric K and u the prescribed values and t₀:
+        Σ_s K[s, free]ᵀ u_s over the few DOFs s where u is non-zero, in ascending s (the
+        sums of ``K[s].T @ u[s]``, to the bit), with no vector of every DOF formed
+        (~4 ms a step at 10⁶ points)."""
+        nz_fixed = self.fixed_values != 0
+        nz_free = np.flatnonzero(self.t0)
+        s = np.concatenate([self.fixed[nz_fixed], self.free[nz_free]])
+        v = np.concatenate([self.fixed_values[nz_fixed], self.t0[nz_free]])
+        order = np.argsort(s, kind="stable")
+        s, v = s[order], v[order]
+        Ks = sp.csr_matrix(K[s])
+        w = Ks.data * np.repeat(v, np.diff(Ks.indptr))
+        at = np.searchsorted(self.free, Ks.indices).clip(max=max(self.free.size - 1, 0))
+        on = self.free[at] == Ks.indices if self.free.size else np.zeros(Ks.nnz, dtype=bool)
+        out: FloatArray = np.bincount(at[on], weights=w[on], minlength=self.free.size)
+        return out
 
     def expand(self, v: FloatArray, first: bool = False) -> FloatArray:
         """The full correction (n_dof,) of a reduced solution ``v``."""

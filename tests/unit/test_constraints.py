@@ -227,3 +227,9 @@ def test_the_symmetric_right_hand_side_equals_the_full_product(element, rng):
         full = con.reduce_vector(f, K, first=True)
         rows = con.reduce_vector(f, K, first=True, symmetric=True)
         assert np.allclose(rows, full, rtol=1e-13, atol=1e-13 * np.abs(full).max())
+        # the sums of the rows' transposed product K[s]ᵀ u[s], in the same order: the bits
+        u = np.zeros(g.n_dofs)
+        u[con.fixed], u[con.free] = con.fixed_values, con.t0
+        s = np.flatnonzero(u)
+        rf = f[con.free] - (K[s].T @ u[s])[con.free]
+        assert np.array_equal(rows, rf if con.T is None else con.T.T @ rf)
