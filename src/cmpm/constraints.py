@@ -281,8 +281,7 @@ class StepConstraints:
         w = Ks.data * np.repeat(v, np.diff(Ks.indptr))
         at = np.searchsorted(self.free, Ks.indices).clip(max=max(self.free.size - 1, 0))
         on = self.free[at] == Ks.indices if self.free.size else np.zeros(Ks.nnz, dtype=bool)
-        out: FloatArray = np.bincount(at[on], weights=w[on], minlength=self.free.size)
-        return out
+        return np.asarray(np.bincount(at[on], weights=w[on], minlength=self.free.size), float)
 
     def expand(self, v: FloatArray, first: bool = False) -> FloatArray:
         """The full correction (n_dof,) of a reduced solution ``v``."""
