@@ -551,7 +551,7 @@ def upper_matvec(
                 j = uint64(indices[k])  # unsigned: no wrap-around test (20 % faster)
                 s += data[k] * u[j]
                 b[j - shift] += data[k] * ui
-            b[i - shift] += s
+            b[uint64(i) - shift] += s  # i >= shift: unsigned like j - shift
     for i in prange(n - h):
         out[h + i] += tail[i]
     return out
