@@ -375,6 +375,9 @@ def cell_stiffness(
     return data
 
 
+_THIRD = 1.0 / 3.0
+
+
 @njit(cache=True)
 def _bbar_band(
     data: FloatArray, points: IntArray, cell: IntArray, group: IntArray, bbar: FloatArray,
@@ -398,8 +401,8 @@ def _bbar_band(
         g = group[p]
         for a in range(k):
             hoop = N[p, a] / x[p, 0] if axisym else 0.0
-            cx = (bbar[g, 2 * a] - dN[p, a, 0] - hoop) / 3.0
-            cy = (bbar[g, 2 * a + 1] - dN[p, a, 1]) / 3.0
+            cx = (bbar[g, 2 * a] - dN[p, a, 0] - hoop) * _THIRD  # no division a slot
+            cy = (bbar[g, 2 * a + 1] - dN[p, a, 1]) * _THIRD
             B[0, 2 * a] = dN[p, a, 0] + cx
             B[1, 2 * a] = cx
             B[2, 2 * a] = hoop + cx
