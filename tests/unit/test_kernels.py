@@ -695,9 +695,9 @@ def test_the_upper_triangle_product_kernel_equals_scipy(n):
 @needs_numba
 @pytest.mark.parametrize("shape", [(1, 1), (40, 57), (300, 300)])
 def test_the_parallel_csr_product_equals_scipy(shape):
-    """``linear.matvec``: a CSR matrix's rows in parallel equal scipy's product (empty rows,
-    unsorted and duplicate entries, int32 and int64 indices); a matrix of another format
-    and a block of vectors go to scipy."""
+    """``linear.matvec``: a CSR matrix's rows in parallel equal scipy's product to the bit
+    (empty rows, unsorted and duplicate entries, int32 and int64 indices); a matrix of
+    another format, a block of vectors and a vector of the wrong length go to scipy."""
     import scipy.sparse as sp
 
     from cmpm.solver.linear import matvec
@@ -716,6 +716,8 @@ def test_the_parallel_csr_product_equals_scipy(shape):
             with kernels.use("numba"):
                 got = matvec(fmt, u)
             assert np.allclose(got, ref, rtol=1e-13, atol=1e-14)
+        with kernels.use("numba"):  # each row summed in its entries' order, as scipy's
+            assert np.array_equal(matvec(K, u), K @ u)
     with kernels.use("numba"):
         block = matvec(K, np.stack([u, 2 * u], axis=1))
     assert np.allclose(block, np.stack([ref, 2 * ref], axis=1), rtol=1e-13, atol=1e-14)
