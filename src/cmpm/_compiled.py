@@ -585,6 +585,139 @@ def upper_pattern(
 
 
 @njit(cache=True)
+def plan_count(
+    ptr: IntArray, idx: IntArray, simple: BoolArray, col: IntArray, nk: int
+) -> tuple[int, IntArray, bool]:
+    """Of a reduced K_ff's pattern (``ptr``, ``idx``: its gather map's, see
+    ``solver.linear._reduction_map``): how many entries have a simple row and column of T
+    (the plain ones), the positions ``eb`` of the others, and whether the plain keys
+    ``col[row] * nk + col[column]`` strictly rise; ``_ProductPlan``'s repeat, compare and
+    selection, reading only."""
+    nf = ptr.size - 1
+    n_a = 0
+    rising = True
+    last = -1
+    for r in range(nf):
+        if simple[r]:
+            base = col[r] * nk
+            for e in range(ptr[r], ptr[r + 1]):
+                c = idx[e]
+                if simple[c]:
+                    n_a += 1
+                    key = base + col[c]
+                    if key <= last:
+                        rising = False
+                    last = key
+    eb = np.empty(ptr[nf] - ptr[0] - n_a, dtype=np.int64)
+    ib = 0
+    for r in range(nf):
+        sr = simple[r]
+        for e in range(ptr[r], ptr[r + 1]):
+            if not (sr and simple[idx[e]]):
+                eb[ib] = e
+                ib += 1
+    return n_a, eb, rising
+
+
+@njit(cache=True)
+def plan_fill(
+    sel: IntArray, ptr: IntArray, idx: IntArray, simple: BoolArray, col: IntArray, nk: int,
+    extra: IntArray, a_src: IntArray, a_dst: IntArray, cols: IntArray, indptr: IntArray,
+) -> int:  # fmt: skip
+    """The plain entries (rising keys, :func:`plan_count`) merged with the rising,
+    distinct ``extra`` keys, those that are plain keys too left out: each plain entry's
+    source ``a_src`` and place ``a_dst``, the merged columns ``cols`` and the row pointer
+    ``indptr`` (nk + 1, zeros) filled in place; returns the merged count.
+    ``_ProductPlan``'s selections, its three inserts, the shift of the plain entries and
+    the row count in one pass."""
+    nf = ptr.size - 1
+    n_e = extra.size
+    i = j = o = 0
+    for r in range(nf):
+        if not simple[r]:
+            continue
+        cr = col[r]
+        for e in range(ptr[r], ptr[r + 1]):
+            c = idx[e]
+            if not simple[c]:
+                continue
+            k = cr * nk + col[c]
+            while j < n_e and extra[j] < k:  # the extra keys before this one
+                q = extra[j] // nk
+                cols[o] = extra[j] - q * nk
+                indptr[q + 1] += 1
+                o += 1
+                j += 1
+            if j < n_e and extra[j] == k:
+                j += 1  # a plain key already
+            a_src[i] = sel[e]
+            a_dst[i] = o
+            cols[o] = col[c]
+            indptr[cr + 1] += 1
+            i += 1
+            o += 1
+    while j < n_e:
+        q = extra[j] // nk
+        cols[o] = extra[j] - q * nk
+        indptr[q + 1] += 1
+        o += 1
+        j += 1
+    for r in range(nk):
+        indptr[r + 1] += indptr[r]
+    return o
+
+
+@njit(cache=True)
+def row_positions(indptr: IntArray, cols: IntArray, rows: IntArray, at: IntArray,
+                  out: IntArray) -> IntArray:  # fmt: skip
+    """Where entry (``rows[i]``, ``at[i]``) is stored in a CSR pattern with sorted
+    columns, into ``out`` (a binary search in its row; ``np.searchsorted`` of its key
+    among the pattern's keys)."""
+    for i in range(rows.size):
+        lo = indptr[rows[i]]
+        hi = indptr[rows[i] + 1]
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if cols[mid] < at[i]:
+                lo = mid + 1
+            else:
+                hi = mid
+        out[i] = lo
+    return out
+
+
+@njit(cache=True)
+def kept_upper_count(mask: BoolArray, dst: IntArray) -> int:
+    """How many of the entries ``dst`` the upper-triangle ``mask`` keeps."""
+    m = 0
+    for i in range(dst.size):
+        if mask[dst[i]]:
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def kept_upper(mask: BoolArray, src: IntArray, dst: IntArray, out_src: IntArray,
+               out_dst: IntArray) -> None:  # fmt: skip
+    """``src[keep]`` and ``pos[dst[keep]]`` into ``out_src``, ``out_dst`` for the rising
+    entries ``dst`` of a pattern that its upper-triangle ``mask`` keeps, ``pos`` an
+    entry's place in the triangle (``_ProductPlan._upper_part``'s prefix count and
+    selections, the count kept as ``dst`` rises)."""
+    t = 0  # mask's True entries before k
+    k = 0
+    m = 0
+    for i in range(dst.size):
+        d = dst[i]
+        while k < d:
+            t += mask[k]
+            k += 1
+        if mask[d]:
+            out_src[m] = src[i]
+            out_dst[m] = t
+            m += 1
+
+
+@njit(cache=True)
 def touched_nodes(
     node: IntArray, N: FloatArray, dN: FloatArray, n_nodes: int, floor: float
 ) -> BoolArray:

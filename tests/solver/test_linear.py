@@ -7,6 +7,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 import cmpm.solver.linear as linear
+from cmpm import kernels
 from cmpm.solver.linear import Factorization, factorize
 
 
@@ -442,6 +443,71 @@ def test_a_t_of_the_same_structure_reweights_the_plan_and_any_other_rebuilds_it(
             assert new.b_src is plan.b_src and new.applies(K, free.tobytes(), T)
         ref = (T.T @ Kff @ T).tocsr()
         assert abs(new.apply(K) - ref).max() <= 1e-13 * abs(ref).max()
+
+
+def _plan_arrays(plan) -> dict:
+    """A product plan's index and weight arrays and those of its upper part."""
+    out = {k: v for k, v in vars(plan).items() if isinstance(v, np.ndarray)}
+    up = plan._upper_part()
+    if up is not None:
+        out.update({f"up_{k}": v for k, v in up.items() if isinstance(v, np.ndarray)})
+    out["dense"], out["up"] = plan.dense, None if up is None else up["dense"]
+    return out
+
+
+@pytest.mark.skipif(not kernels.numba_available(), reason="numba not installed")
+@pytest.mark.parametrize("case", ["coupled", "plain_extra", "permuted", "tied"])
+def test_the_compiled_product_plan_is_the_numpy_plan_array_for_array(case):
+    """The compiled plan (counted, then filled in one merge) holds the numpy plan's arrays,
+    value for value and dtype for dtype, for T's kept DOFs ascending (markers coupling
+    DOFs; a master row whose products land only on plain entries), permuted, and two unit
+    rows on one column; so the reductions are the same bits."""
+    from cmpm.solver.linear import _ProductPlan, _reduction_map
+
+    if case in ("coupled", "plain_extra"):
+        K, rng, free, nk, rows = _two_masters(21)
+        nf = free.size
+        # plain_extra: the masters spread onto kept DOFs next to each other, whose
+        # products are entries of K_ff's pattern already (no new key)
+        spread = [0, 3, 5, 1] if case == "coupled" else [0, 1, 0, 1]
+        cols = np.concatenate([np.arange(nk), spread])
+        vals = np.concatenate([np.ones(nk), rng.uniform(0.2, 0.9, size=4)])
+    else:
+        K, rng, free, nk, rows = _two_masters(22)
+        nf = free.size
+        cols = np.concatenate([rng.permutation(nk), [0, 3, 5, 1]])
+        vals = np.concatenate([np.ones(nk), [0.3, 0.0, -0.7, 0.4]])
+    T = sp.csr_matrix((vals, (rows, cols)), shape=(nf, nk))
+    if case == "tied":
+        tied = T.tolil()
+        tied[1, :] = 0.0
+        tied[1, T.indices[T.indptr[0]]] = 1.0
+        T = sp.csr_matrix(tied)
+    T.sort_indices()
+    K2 = K.copy()
+    K2.data = rng.normal(size=K.nnz)
+    with kernels.use("numpy"):
+        ref = _ProductPlan(K, free.tobytes(), T, _reduction_map(K, free))
+        ref_arrays = _plan_arrays(ref)
+        ref_upper = ref.apply_upper(K2)
+    with kernels.use("numba"):
+        plan = _ProductPlan(K, free.tobytes(), T, _reduction_map(K, free))
+        arrays = _plan_arrays(plan)
+        upper = plan.apply_upper(K2)
+    assert arrays.keys() == ref_arrays.keys()
+    for name, a in ref_arrays.items():
+        b = arrays[name]
+        if isinstance(a, np.ndarray):
+            assert a.dtype == b.dtype and np.array_equal(a, b), name
+        else:
+            assert a == b, name
+    Kff = K2[free][:, free]
+    full = (T.T @ Kff @ T).tocsr()
+    assert abs(plan.apply(K2) - full).max() <= 1e-13 * abs(full).max()
+    assert (upper is None) == (ref_upper is None)
+    if upper is not None:
+        assert np.array_equal(upper.upper.data, ref_upper.upper.data)
+        assert np.array_equal(upper.upper.indices, ref_upper.upper.indices)
 
 
 def test_the_linear_solver_reweights_its_plan_for_a_t_of_the_same_structure():

@@ -553,20 +553,28 @@ class _ProductPlan:
     ) -> None:
         self.indptr_ref, self.indices_ref, self.key = K.indptr, K.indices, key
         self.T = (T.indptr.copy(), T.indices.copy(), T.data.copy())
-        sel, ptr, idx = (np.asarray(a, dtype=np.int64) for a in gather)
         Tc = _structural(T)
         nf, nk = Tc.shape
         self.n = nk
         tlen, first, simple = _unit_rows(Tc)
         col = np.where(simple, Tc.indices[first] if Tc.nnz else 0, -1).astype(np.int64)
-        rows = np.repeat(np.arange(nf, dtype=np.int64), np.diff(ptr))
-        plain = simple[rows] & simple[idx]
-        self.a_src = sel[plain]
-        a_row, a_col = col[rows[plain]], col[idx[plain]]
-        a_key = a_row * nk + a_col
+        nb = kernels.compiled()
+        if nb is not None:  # counted, then filled below in one pass (numpy: ~12 passes)
+            sel, ptr, idx = gather
+            n_a, eb, rising = nb.plan_count(ptr, idx, simple, col, nk)
+            rb = np.searchsorted(ptr, eb, side="right") - 1
+        if nb is None or not rising:
+            sel, ptr, idx = (np.asarray(a, dtype=np.int64) for a in gather)
+            rows = np.repeat(np.arange(nf, dtype=np.int64), np.diff(ptr))
+            plain = simple[rows] & simple[idx]
+            self.a_src = sel[plain]
+            a_row, a_col = col[rows[plain]], col[idx[plain]]
+            eb = np.flatnonzero(~plain)
+            rb = rows[eb]
+            a_key = a_row * nk + a_col
+            rising = a_key.size < 2 or bool(np.all(a_key[1:] > a_key[:-1]))
         # the entries that touch a non-simple row: every product of their two rows of T
-        eb = np.flatnonzero(~plain)
-        rb, cb = rows[eb], idx[eb]
+        cb = np.asarray(idx[eb], dtype=np.int64)
         lr, lc = tlen[rb], tlen[cb]
         cnt = lr * lc
         rep = np.repeat(np.arange(eb.size), cnt)
@@ -575,14 +583,28 @@ class _ProductPlan:
         tj = Tc.indptr[cb[rep]] + local % lc[rep]
         b_key = Tc.indices[ti].astype(np.int64) * nk + Tc.indices[tj]
         self.b_weight = Tc.data[ti] * Tc.data[tj]
-        self.b_src = sel[eb[rep]]
+        self.b_src = np.asarray(sel[eb[rep]], dtype=np.int64)
         # what a T of the same structure needs to be planned by new weights alone
         self.t_pattern, self.simple, self.ti, self.tj = (Tc.indptr, Tc.indices), simple, ti, tj
         self.units = 0  # leading unit weights of b_weight (the general path below)
-        if a_key.size < 2 or np.all(a_key[1:] > a_key[:-1]):
+        if rising:
             # the plain entries already in CSR order (T numbers the kept DOFs ascending):
             # merge in the few keys only the spread entries create, without a global sort
             extra = np.unique(b_key)
+            if nb is not None:  # the fill leaves out the extra keys that are plain keys
+                it = np.int32 if n_a + extra.size < 2**31 - 1 else np.int64
+                self.a_src = np.empty(n_a, dtype=np.int64)
+                self.a_dst = np.empty(n_a, dtype=np.int64)
+                cols = np.empty(n_a + extra.size, dtype=it)
+                self.indptr: IntArray = np.zeros(nk + 1, dtype=it)
+                o = nb.plan_fill(sel, ptr, idx, simple, col, nk, extra, self.a_src,
+                                 self.a_dst, cols, self.indptr)  # fmt: skip
+                self.indices: IntArray = cols if o == cols.size else cols[:o].copy()
+                b_row, b_col = b_key // nk, b_key % nk
+                b_at = np.empty(b_key.size, dtype=np.int64)
+                self.b_dst = nb.row_positions(self.indptr, self.indices, b_row, b_col, b_at)
+                self.dense = n_a == o  # every entry has a plain part: a gather
+                return
             if a_key.size:
                 at = np.searchsorted(a_key, extra).clip(max=a_key.size - 1)
                 extra = extra[a_key[at] != extra]
@@ -606,8 +628,8 @@ class _ProductPlan:
         self.b_dst = np.searchsorted(keys, b_key)
         self.dense = self.a_dst.size == keys.size  # every entry has a plain part: a gather
         it = np.int32 if keys.size < 2**31 - 1 else np.int64
-        self.indices: IntArray = out_cols.astype(it)
-        self.indptr: IntArray = np.zeros(nk + 1, dtype=it)
+        self.indices = out_cols.astype(it)
+        self.indptr = np.zeros(nk + 1, dtype=it)
         np.cumsum(np.bincount(out_rows, minlength=nk), out=self.indptr[1:])
 
     def applies(self, K: sp.csr_matrix, key: bytes, T: sp.csr_matrix) -> bool:
@@ -659,14 +681,25 @@ class _ProductPlan:
             uptr, uidx, mask = _upper_of(self.indptr, self.indices)
             up: dict[str, Any] | None = None
             if _has_diagonal(uptr, uidx):
-                pos = np.cumsum(mask) - 1  # an upper entry's place in the triangle
-                a_keep = np.flatnonzero(mask[self.a_dst])
                 b_keep = np.flatnonzero(mask[self.b_dst])
+                b_dst = self.b_dst[b_keep]
+                nb = kernels.compiled()
+                if nb is not None:  # a_dst rises: the plain entries counted as it goes
+                    m = nb.kept_upper_count(mask, self.a_dst)
+                    a_src, a_dst = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+                    nb.kept_upper(mask, self.a_src, self.a_dst, a_src, a_dst)
+                    # a row's upper entries end it: entry e of row r is e + uptr[r+1] − indptr[r+1]
+                    r1 = np.searchsorted(self.indptr, b_dst, side="right")
+                    b_dst = b_dst + (uptr[r1].astype(np.int64) - self.indptr[r1])
+                else:
+                    pos = np.cumsum(mask) - 1  # an upper entry's place in the triangle
+                    a_keep = np.flatnonzero(mask[self.a_dst])
+                    a_src, a_dst = self.a_src[a_keep], pos[self.a_dst[a_keep]]
+                    b_dst = pos[b_dst]
                 up = {
-                    "indptr": uptr, "indices": uidx,
-                    "a_src": self.a_src[a_keep], "a_dst": pos[self.a_dst[a_keep]],
-                    "b_src": self.b_src[b_keep], "b_dst": pos[self.b_dst[b_keep]],
-                    "b_keep": b_keep, "dense": a_keep.size == uidx.size,
+                    "indptr": uptr, "indices": uidx, "a_src": a_src, "a_dst": a_dst,
+                    "b_src": self.b_src[b_keep], "b_dst": b_dst, "b_keep": b_keep,
+                    "dense": a_src.size == uidx.size,
                 }  # fmt: skip
             self._up = up
         return self._up

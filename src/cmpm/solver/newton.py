@@ -67,13 +67,22 @@ class Trial:
     finite: object | None = None  # what a finite-strain tangent needs (solver.finite)
     inverted: int = 0  # points this trial would turn inside out (det ΔF <= 0)
     norm: float | None = None  # ‖Tᵀ r_f‖ once asked for (:func:`residual_norm`)
+    reduced: FloatArray | None = None  # Tᵀ r_f once asked for (:func:`reduced_residual`)
+
+
+def reduced_residual(con: StepConstraints, trial: Trial) -> FloatArray:
+    """``con.reduce_vector(trial.residual)`` (n_unknowns,), formed once per trial: its norm
+    and the next correction's right-hand side are both made from it."""
+    if trial.reduced is None:
+        trial.reduced = con.reduce_vector(trial.residual)
+    return trial.reduced
 
 
 def residual_norm(con: StepConstraints, trial: Trial) -> float:
     """``con.residual_norm(trial.residual)``, formed once per trial: an iteration asks for
     it up to four times (its line search, the convergence test, the next line search)."""
     if trial.norm is None:
-        trial.norm = con.residual_norm(trial.residual)
+        trial.norm = float(np.linalg.norm(reduced_residual(con, trial)))
     return trial.norm
 
 
@@ -200,7 +209,11 @@ def solve_increment(system: IncrementSystem, con: StepConstraints, label: str) -
                 fac = _factor(system, con, K)
                 clock.lap("factorize")
             assert K is not None
-            rhs = con.reduce_vector(trial.residual, K, first)
+            # past the first correction the prescribed values are in Δu: Tᵀ r_f alone
+            if first:
+                rhs = con.reduce_vector(trial.residual, K, True)
+            else:
+                rhs = reduced_residual(con, trial)
             # elastic: the residual check detects an unsupported body; plastic: an
             # inexact correction (a tangent near a mechanism) still leads to equilibrium
             limit = RESIDUAL_LIMIT if _elastic_tangent(system) else INEXACT_LIMIT
