@@ -1080,6 +1080,12 @@ def fill_cell_blocks(
 # -- CSV text (textfmt.format_rows): %.12g floats and decimal integers --------------------
 #: 10.0 ** k for k = -300 … 304 (index k + 300): g12_parts's scalings by table, not pow
 _POW10 = 10.0 ** np.arange(-300, 305)
+#: floor(log10 2^(b − 1)) for frexp exponents b = -1100 … 1100 (index b + 1100): for v
+#: in [2^(b−1), 2^b), floor(log10 v) is this or one more ((b − 1) log10 2 is never
+#: within 10⁻⁴ of an integer here, far above the rounding of the product)
+_LOG10_OF_BINARY = np.floor((np.arange(-1100, 1101) - 1) * np.log10(2.0)).astype(np.int64)
+#: the two-digit strings "00" … "99" as bytes, for _digits
+_PAIRS = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode(), dtype=np.uint8).copy()
 
 
 @njit(parallel=True, cache=True)
@@ -1105,7 +1111,8 @@ def g12_parts(F: FloatArray, is_float: np.ndarray) -> tuple[IntArray, IntArray, 
             continue
         if not (v > 1e-290 and v < 1e290):  # tiny, huge, inf, nan
             continue
-        e = int(np.floor(np.log10(v)))
+        # the decimal exponent from the binary one (a table, not log10: ~25 % of the pass)
+        e = _LOG10_OF_BINARY[math.frexp(v)[1] + 1100]
         x = v * _POW10[311 - e]
         if x < lo_m:
             e -= 1
@@ -1129,11 +1136,17 @@ def g12_parts(F: FloatArray, is_float: np.ndarray) -> tuple[IntArray, IntArray, 
 @njit(cache=True, inline="always")
 def _digits(out: np.ndarray, t: int, keep: int, at: int, gap: int) -> None:
     """The ``keep`` decimal digits of t, most significant first, at out[at + k], one place
-    further on from digit ``gap`` on (a decimal point before it); right to left, by
-    divisions by the constant 10."""
-    for k in range(keep - 1, -1, -1):
-        out[at + k + (1 if k >= gap else 0)] = 48 + t % 10
-        t //= 10
+    further on from digit ``gap`` on (a decimal point before it); right to left, two at a
+    time by divisions by the constant 100 (:data:`_PAIRS`)."""
+    k = keep - 1
+    while k >= 1:
+        r = 2 * (t % 100)
+        t //= 100
+        out[at + k + (1 if k >= gap else 0)] = _PAIRS[r + 1]
+        out[at + k - 1 + (1 if k - 1 >= gap else 0)] = _PAIRS[r]
+        k -= 2
+    if k == 0:
+        out[at + (1 if gap <= 0 else 0)] = 48 + t % 10
 
 
 @njit(cache=True, inline="always")

@@ -32,6 +32,24 @@ def test_rows_equal_the_reference_writer():
         assert bytes(format_rows([c[:0] for c in cols])) == b""
 
 
+@pytest.mark.skipif(not kernels.numba_available(), reason="numba not installed")
+def test_decades_and_binades_equal_the_reference_writer():
+    """Powers of ten and the doubles either side of them, and the bottom, top and random
+    values of every binade over the range the kernel formats: its decimal exponent comes
+    from the binary one, one below the true exponent in part of each binade, and is
+    corrected once; these are where that correction is taken or not."""
+    k = np.arange(-289, 290)
+    p10 = 10.0**k
+    p2 = 2.0 ** np.arange(-960, 960)
+    rng = np.random.default_rng(4)
+    tops = np.nextafter(2.0 * p2, 0.0)
+    inside = p2 * rng.uniform(1.0, 2.0, p2.size)
+    v = np.concatenate([p10, np.nextafter(p10, 0.0), np.nextafter(p10, np.inf), p2, tops, inside])
+    cols = [v, -v[::-1]]
+    with kernels.use("numba"):
+        assert bytes(format_rows(cols)) == reference_rows(cols)
+
+
 def test_text_columns_take_the_reference_writer():
     cols = [np.array(["a", 'b,"c"', "d"]), np.array([1.5, 2.0, 1e-7])]
     assert bytes(format_rows(cols)) == b'a,1.5\n"b,""c""",2\nd,1e-07\n' == reference_rows(cols)
