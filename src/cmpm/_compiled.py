@@ -1090,47 +1090,55 @@ _PAIRS = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode(), dtype=n
 
 @njit(parallel=True, cache=True)
 def g12_parts(F: FloatArray, is_float: np.ndarray) -> tuple[IntArray, IntArray, np.ndarray]:
-    """(mantissa, exponent, decided) of every float with |v| ≈ m 10^(X − 11), m of 12
-    digits rounded half-even, and m = X = 0 for a zero (written "0" or "-0" by its sign
-    bit); ``decided`` is False where Python must format the value (near a rounding tie,
-    non-finite, beyond 1e±290)."""
-    c, n = F.shape
-    M = np.zeros((c, n), dtype=np.int64)
-    X = np.zeros((c, n), dtype=np.int64)
-    ok = np.zeros((c, n), dtype=np.bool_)
+    """(mantissa, exponent, decided), each (n, c) like the rows F (n, c), of every float
+    with |v| ≈ m 10^(X − 11), m of 12 digits rounded half-even, and m = X = 0 for a zero
+    (written "0" or "-0" by its sign bit); ``decided`` is False where Python must format
+    the value (near a rounding tie, non-finite, beyond 1e±290).  By rows, so that
+    :func:`csv_rows` reads each row's fields side by side."""
+    n, c = F.shape
+    M = np.zeros((n, c), dtype=np.int64)
+    X = np.zeros((n, c), dtype=np.int64)
+    ok = np.zeros((n, c), dtype=np.bool_)
     lo_m = 1e11
     hi_m = 1e12
-    for q in prange(c * n):
-        k = q // n
-        p = q % n
-        if not is_float[k]:
-            continue
-        v = abs(F[k, p])
-        if v == 0.0:  # m = X = 0: "0" (a zero stress, an unset mass: whole columns of them)
-            ok[k, p] = True
-            continue
-        if not (v > 1e-290 and v < 1e290):  # tiny, huge, inf, nan
-            continue
-        # the decimal exponent from the binary one (a table, not log10: ~25 % of the pass)
-        e = _LOG10_OF_BINARY[math.frexp(v)[1] + 1100]
-        x = v * _POW10[311 - e]
-        if x < lo_m:
-            e -= 1
-            x = v * _POW10[311 - e]
-        elif x >= hi_m:
-            e += 1
-            x = v * _POW10[311 - e]
-        fr = x - np.floor(x)
-        if abs(fr - 0.5) <= 1e-3:
-            continue
-        m = np.int64(np.floor(x + 0.5))
-        if m >= 1000000000000:
-            m //= 10
-            e += 1
-        M[k, p] = m
-        X[k, p] = e
-        ok[k, p] = True
+    for p in prange(n):
+        for k in range(c):
+            if is_float[k]:
+                _g12_field(F, M, X, ok, p, k, lo_m, hi_m)
     return M, X, ok
+
+
+@njit(cache=True, inline="always")
+def _g12_field(
+    F: FloatArray, M: IntArray, X: IntArray, ok: np.ndarray, p: int, k: int, lo_m: float,
+    hi_m: float,
+) -> None:  # fmt: skip
+    """:func:`g12_parts` of the float F[p, k]."""
+    v = abs(F[p, k])
+    if v == 0.0:  # m = X = 0: "0" (a zero stress, an unset mass: whole columns of them)
+        ok[p, k] = True
+        return
+    if not (v > 1e-290 and v < 1e290):  # tiny, huge, inf, nan
+        return
+    # the decimal exponent from the binary one (a table, not log10: ~25 % of the pass)
+    e = _LOG10_OF_BINARY[math.frexp(v)[1] + 1100]
+    x = v * _POW10[311 - e]
+    if x < lo_m:
+        e -= 1
+        x = v * _POW10[311 - e]
+    elif x >= hi_m:
+        e += 1
+        x = v * _POW10[311 - e]
+    fr = x - np.floor(x)
+    if abs(fr - 0.5) <= 1e-3:
+        return
+    m = np.int64(np.floor(x + 0.5))
+    if m >= 1000000000000:
+        m //= 10
+        e += 1
+    M[p, k] = m
+    X[p, k] = e
+    ok[p, k] = True
 
 
 @njit(cache=True, inline="always")
@@ -1238,21 +1246,22 @@ def csv_rows(
     ext_off: IntArray,
     ext_len: IntArray,
 ) -> np.ndarray:
-    """All rows as one byte array: fields joined by ',' and rows ended by '\\n'.  An ok
-    float is written from (M, X), an ok integer column holds its value in M; where ok is
-    False, M indexes Python's text in ``extra`` (``ext_off``, ``ext_len``)."""
-    c, n = F.shape
+    """All rows as one byte array: fields joined by ',' and rows ended by '\\n'; F, M, X
+    and ok are (n, c), by rows (:func:`g12_parts`).  An ok float is written from (M, X),
+    an ok integer column holds its value in M; where ok is False, M indexes Python's text
+    in ``extra`` (``ext_off``, ``ext_len``)."""
+    n, c = F.shape
     dummy = np.empty(0, dtype=np.uint8)
     length = np.empty(n, dtype=np.int64)
     for p in prange(n):
         s = c  # c − 1 commas and the newline
         for k in range(c):
-            if not ok[k, p]:
-                s += ext_len[M[k, p]]
+            if not ok[p, k]:
+                s += ext_len[M[p, k]]
             elif is_float[k]:
-                s += _float_field(dummy, 0, M[k, p], X[k, p], _negative(F[k, p]), False)
+                s += _float_field(dummy, 0, M[p, k], X[p, k], _negative(F[p, k]), False)
             else:
-                s += _int_field(dummy, 0, M[k, p], False)
+                s += _int_field(dummy, 0, M[p, k], False)
         length[p] = s
     start = np.zeros(n + 1, dtype=np.int64)
     for p in range(n):
@@ -1264,16 +1273,16 @@ def csv_rows(
             if k:
                 out[q] = 44
                 q += 1
-            if not ok[k, p]:
-                i = M[k, p]
+            if not ok[p, k]:
+                i = M[p, k]
                 o = ext_off[i]
                 for j in range(ext_len[i]):
                     out[q + j] = extra[o + j]
                 q += ext_len[i]
             elif is_float[k]:
-                q += _float_field(out, q, M[k, p], X[k, p], _negative(F[k, p]), True)
+                q += _float_field(out, q, M[p, k], X[p, k], _negative(F[p, k]), True)
             else:
-                q += _int_field(out, q, M[k, p], True)
+                q += _int_field(out, q, M[p, k], True)
         out[q] = 10
     return out
 
