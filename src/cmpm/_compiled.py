@@ -1081,8 +1081,9 @@ def fill_cell_blocks(
 #: 10.0 ** k for k = -300 … 304 (index k + 300): g12_parts's scalings by table, not pow
 _POW10 = 10.0 ** np.arange(-300, 305)
 #: floor(log10 2^(b − 1)) for frexp exponents b = -1100 … 1100 (index b + 1100): for v
-#: in [2^(b−1), 2^b), floor(log10 v) is this or one more ((b − 1) log10 2 is never
-#: within 10⁻⁴ of an integer here, far above the rounding of the product)
+#: in [2^(b−1), 2^b), floor(log10 v) is this or one more.  (b − 1) log10 2 is 0 at b = 1
+#: and otherwise never within 4·10⁻⁴ of an integer here, far above the product's
+#: rounding, so the table is exact (checked against 40-digit arithmetic)
 _LOG10_OF_BINARY = np.floor((np.arange(-1100, 1101) - 1) * np.log10(2.0)).astype(np.int64)
 #: the two-digit strings "00" … "99" as bytes, for _digits
 _PAIRS = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode(), dtype=np.uint8).copy()
