@@ -643,9 +643,7 @@ def plan_fill(
                 continue
             k = cr * nk + col[c]
             while j < n_e and extra[j] < k:  # the extra keys before this one
-                q = extra[j] // nk
-                cols[o] = extra[j] - q * nk
-                indptr[q + 1] += 1
+                _put_key(extra[j], nk, cols, indptr, o)
                 o += 1
                 j += 1
             if j < n_e and extra[j] == k:
@@ -657,14 +655,21 @@ def plan_fill(
             i += 1
             o += 1
     while j < n_e:
-        q = extra[j] // nk
-        cols[o] = extra[j] - q * nk
-        indptr[q + 1] += 1
+        _put_key(extra[j], nk, cols, indptr, o)
         o += 1
         j += 1
     for r in range(nk):
         indptr[r + 1] += indptr[r]
     return o
+
+
+@njit(cache=True, inline="always")
+def _put_key(key: int, nk: int, cols: IntArray, indptr: IntArray, o: int) -> None:
+    """Entry o of :func:`plan_fill`'s merge from its key row * nk + column: its column,
+    and one more entry counted in its row."""
+    q = key // nk
+    cols[o] = key - q * nk
+    indptr[q + 1] += 1
 
 
 @njit(cache=True)
