@@ -38,14 +38,16 @@ def test_every_example_runs_and_meets_its_analytic_solution(path, tmp_path):
     elif (
         errors["solution"] == "prandtl_footing"
         and config.load(path)["analysis"]["strain"] == "finite"
-    ):  # pushed to 1 B on h = B/4 (docs/finite-strain): the curve scatters by ±0.5 su from
-        # cell crossing (its last value differs between the kernel backends), so check the
-        # whole curve: above 2 + π at every step, and higher over the second half (embedding)
+    ):  # pushed to 0.75 B on h = B/4 (docs/finite-strain): the curve scatters by ±0.5 su
+        # from cell crossing (its values differ between round-off trajectories: kernel
+        # backend, CPU), so check the whole curve: above 2 + π at every step, and higher
+        # over the second half (embedding: 0.80-0.87 su higher in eight trajectories)
         with open(out / "reactions.csv", newline="") as fh:
             rows = [r for r in csv.DictReader(fh) if r["type"] == "surface"]
         q = np.array([-float(r["Fy"]) for r in rows]) / 0.5 / 10.0  # / (B/2) / su
-        assert q.size == 100 and np.all(q > errors["prandtl"])
-        assert q[50:].mean() > q[:50].mean() + 0.5
+        n = config.load(path)["analysis"]["steps"]
+        assert q.size == n and np.all(q > errors["prandtl"])
+        assert q[n // 2 :].mean() > q[: n // 2].mean() + 0.5
     elif errors["solution"] == "prandtl_footing":  # uniform h = B/10, from above
         drained = "N_c" in errors["measure"]  # c N_c converges more slowly (docs/plasticity)
         assert 0.0 < errors["error"] < (0.3 if drained else 0.15)
