@@ -19,7 +19,7 @@ from cmpm import (
 from cmpm.analytic.lame import LameCylinder
 from cmpm.materials import MohrCoulomb, Tresca, VonMises
 from cmpm.problems.cylinder import CylinderCase, build_cylinder
-from cmpm.solver.newton import IncrementSystem
+from cmpm.solver.newton import LINE_TRIALS, IncrementSystem
 from cmpm.solver.step import Method
 
 E, NU, RHO = 1.0e4, 0.25, 2.0
@@ -303,3 +303,68 @@ def test_bbar_is_refused_where_it_cannot_act():
         Settings("knon", basis="gimp", locking="bbar")
     with pytest.raises(CmpmInputError, match="newton"):
         Settings("knon", solution="paper", locking="bbar")
+
+
+class _Coupled:
+    """Constraints whose Tᵀ sums DOFs of both signs (a sliding surface's markers)."""
+
+    T = np.array([[1.0, 0.0], [-1.0, 1.0], [0.0, 1.0]])  # (n_dof, n_unknowns)
+
+    def reduce_vector(self, r):
+        return self.T.T @ r
+
+
+class _Valley:
+    """evaluate(Δu) of a 1-unknown problem along d = 1: the trial inverts points for
+    Δu > ``inverts``, else its residual is (Δu − ``root``) on every DOF."""
+
+    def __init__(self, inverts, root):
+        self.inverts, self.root, self.calls = inverts, root, 0
+
+    def evaluate(self, du):
+        from cmpm.solver.newton import Trial
+
+        self.calls += 1
+        z = np.zeros((1, 4))
+        if du[0] > self.inverts:  # as solver.finite's inverted trial: an infinite residual
+            inf = np.full(3, np.inf)
+            t = Trial(du, z, z, {}, np.zeros((4, 4)), inf, inf)
+            t.inverted = 1
+            return t
+        return Trial(du, z, z, {}, np.zeros((4, 4)), np.zeros(3), np.full(3, du[0] - self.root))
+
+
+def _search(system, du0=0.0):
+    from cmpm.solver.newton import _line_search
+
+    trial, d = system.evaluate(np.full(3, du0)), np.ones(3)
+    return _line_search(system, _Coupled(), trial, d, system.evaluate(trial.du + d))
+
+
+def test_a_correction_that_inverts_points_and_never_decreases_is_returned_to_cut_back():
+    # α = 1 and 1/2 invert, every shorter step raises the residual: Newton gets the
+    # inverting step back (and stops, so the increment is cut back), not an ascent
+    system = _Valley(inverts=0.3, root=-5.0)
+    alpha, cand = _search(system)
+    assert alpha == 1.0 and cand.inverted
+    assert system.calls == 2 + LINE_TRIALS - 1  # the start, then α = 1 … 2⁻⁷: no more
+
+
+def test_a_shorter_step_that_decreases_the_residual_is_taken_past_inverting_ones():
+    alpha, cand = _search(_Valley(inverts=0.3, root=0.2))  # φ(1/4) = φ(0)/4
+    assert alpha == 0.25 and not cand.inverted
+
+
+def test_without_a_sufficient_decrease_the_least_residual_is_taken():
+    # the root at 0.75·2⁻⁸: no α ≥ 2⁻⁷ decreases φ, the smallest comes closest
+    system = _Valley(inverts=np.inf, root=0.75 * 2.0**-8)
+    alpha, _ = _search(system)
+    assert alpha == 2.0**-7 and system.calls == 1 + LINE_TRIALS
+
+
+def test_an_inverting_trial_has_an_infinite_residual_norm_through_coupled_constraints():
+    from cmpm.solver.newton import residual_norm
+
+    # Tᵀ r of an infinite residual is inf − inf = NaN, which no comparison ranks
+    alpha, cand = _search(_Valley(inverts=-2.0 + 2.0**-9, root=0.0), du0=-2.0)
+    assert alpha == 1.0 and cand.inverted and residual_norm(_Coupled(), cand) == np.inf

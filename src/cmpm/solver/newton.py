@@ -40,9 +40,10 @@ from ..points import MaterialPoints
 from .linear import INEXACT_LIMIT, RESIDUAL_LIMIT, Factorization, check_residual
 from .step import Clock, Method, PointsInvertedError
 
-#: Armijo constant and halvings of the backtracking line search
+#: Armijo constant and the number of step lengths the backtracking line search tries
+#: (α = 1, 1/2, … 1/128)
 ARMIJO = 1e-4
-MAX_HALVINGS = 8
+LINE_TRIALS = 8
 
 
 class NotConverged(SolverError):
@@ -80,9 +81,15 @@ def reduced_residual(con: StepConstraints, trial: Trial) -> FloatArray:
 
 def residual_norm(con: StepConstraints, trial: Trial) -> float:
     """``con.residual_norm(trial.residual)``, formed once per trial: an iteration asks for
-    it up to four times (its line search, the convergence test, the next line search)."""
+    it up to four times (its line search, the convergence test, the next line search).
+
+    Infinite for a trial that inverts points: its residual is infinite everywhere, and
+    through surface constraints (Tᵀ r_f sums entries of both signs) it would reduce to
+    NaN, which no comparison can rank."""
     if trial.norm is None:
-        trial.norm = float(np.linalg.norm(reduced_residual(con, trial)))
+        trial.norm = (
+            float("inf") if trial.inverted else float(np.linalg.norm(reduced_residual(con, trial)))
+        )
     return trial.norm
 
 
@@ -281,19 +288,24 @@ def _line_search(
     d: FloatArray,
     full: Trial,
 ) -> tuple[float, Trial]:
-    """Backtracking on φ(α) = ‖Tᵀ r_f(Δu + α d)‖: the first α with φ ≤ (1 − c α) φ(0),
-    else the best α tried."""
+    """Backtracking on φ(α) = ‖Tᵀ r_f(Δu + α d)‖ over α = 1, 1/2, … 2^−(LINE_TRIALS−1):
+    the first α with φ ≤ (1 − c α) φ(0); else the α of the least φ tried, unless the full
+    step inverts points: a correction that turns points inside out and whose shorter
+    versions never decrease the residual enough is returned as it is, and Newton stops
+    so that the increment is cut back (continuing from the least residual then wandered:
+    the finite-strain footing failed at 0.13 B instead of 0.9 B)."""
     phi0 = residual_norm(con, trial)
     alpha, cand = 1.0, full
-    best = (residual_norm(con, full), 1.0, full)
-    for _ in range(MAX_HALVINGS):
+    best = (float("inf"), 1.0, full)
+    for k in range(LINE_TRIALS):
+        if k:
+            alpha *= 0.5
+            cand = system.evaluate(trial.du + alpha * d)
         phi = residual_norm(con, cand)
         if np.isfinite(phi) and phi <= (1.0 - ARMIJO * alpha) * phi0:
             return alpha, cand
-        if np.isfinite(phi) and phi < best[0]:
+        if not full.inverted and np.isfinite(phi) and phi < best[0]:
             best = (phi, alpha, cand)
-        alpha *= 0.5
-        cand = system.evaluate(trial.du + alpha * d)
     return best[1], best[2]
 
 
