@@ -341,12 +341,13 @@ def _search(system, du0=0.0):
     return _line_search(system, _Coupled(), trial, d, system.evaluate(trial.du + d))
 
 
-def test_a_correction_that_inverts_points_and_never_decreases_is_returned_to_cut_back():
-    # α = 1 and 1/2 invert, every shorter step raises the residual: Newton gets the
-    # inverting step back (and stops, so the increment is cut back), not an ascent
+def test_the_least_finite_residual_is_taken_past_corrections_that_invert_points():
+    # α = 1 and 1/2 invert, every shorter step raises the residual: the least finite one.
+    # Tᵀ r of an infinite residual is inf − inf = NaN through coupling constraints, and
+    # a NaN "least so far" had kept the inverting step (the footing at 0.92 B failed)
     system = _Valley(inverts=0.3, root=-5.0)
     alpha, cand = _search(system)
-    assert alpha == 1.0 and cand.inverted
+    assert alpha == 2.0**-7 and not cand.inverted
     assert system.calls == 2 + LINE_TRIALS - 1  # the start, then α = 1 … 2⁻⁷: no more
 
 

@@ -289,11 +289,9 @@ def _line_search(
     full: Trial,
 ) -> tuple[float, Trial]:
     """Backtracking on φ(α) = ‖Tᵀ r_f(Δu + α d)‖ over α = 1, 1/2, … 2^−(LINE_TRIALS−1):
-    the first α with φ ≤ (1 − c α) φ(0); else the α of the least φ tried, unless the full
-    step inverts points: a correction that turns points inside out and whose shorter
-    versions never decrease the residual enough is returned as it is, and Newton stops
-    so that the increment is cut back (continuing from the least residual then wandered:
-    the finite-strain footing failed at 0.13 B instead of 0.9 B)."""
+    the first α with φ ≤ (1 − c α) φ(0), else the α of the least finite φ tried (a trial
+    that inverts points counts as infinite); α = 1 when every trial inverts points, which
+    Newton then reports so that the increment is cut back."""
     phi0 = residual_norm(con, trial)
     alpha, cand = 1.0, full
     best = (float("inf"), 1.0, full)
@@ -304,7 +302,7 @@ def _line_search(
         phi = residual_norm(con, cand)
         if np.isfinite(phi) and phi <= (1.0 - ARMIJO * alpha) * phi0:
             return alpha, cand
-        if not full.inverted and np.isfinite(phi) and phi < best[0]:
+        if np.isfinite(phi) and phi < best[0]:
             best = (phi, alpha, cand)
     return best[1], best[2]
 
