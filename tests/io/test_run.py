@@ -41,7 +41,7 @@ def test_every_example_runs_and_meets_its_analytic_solution(path, tmp_path):
     ):  # pushed to 0.75 B on h = B/4 (docs/finite-strain): the curve scatters by ±0.5 su
         # from cell crossing (its values differ between round-off trajectories: kernel
         # backend, CPU), so check the whole curve: above 2 + π at every step, and higher
-        # over the second half (embedding: 0.80-0.87 su higher in eight trajectories)
+        # over the second half (embedding: 0.79-0.88 su higher in six trajectories)
         with open(out / "reactions.csv", newline="") as fh:
             rows = [r for r in csv.DictReader(fh) if r["type"] == "surface"]
         q = np.array([-float(r["Fy"]) for r in rows]) / 0.5 / 10.0  # / (B/2) / su
