@@ -19,7 +19,7 @@ from cmpm import (
 from cmpm.analytic.lame import LameCylinder
 from cmpm.materials import MohrCoulomb, Tresca, VonMises
 from cmpm.problems.cylinder import CylinderCase, build_cylinder
-from cmpm.solver.newton import LINE_TRIALS, IncrementSystem
+from cmpm.solver.newton import LINE_TRIALS, IncrementSystem, Trial, _line_search, residual_norm
 from cmpm.solver.step import Method
 
 E, NU, RHO = 1.0e4, 0.25, 2.0
@@ -322,8 +322,6 @@ class _Valley:
         self.inverts, self.root, self.calls = inverts, root, 0
 
     def evaluate(self, du):
-        from cmpm.solver.newton import Trial
-
         self.calls += 1
         z = np.zeros((1, 4))
         if du[0] > self.inverts:  # as solver.finite's inverted trial: an infinite residual
@@ -335,8 +333,6 @@ class _Valley:
 
 
 def _search(system, du0=0.0):
-    from cmpm.solver.newton import _line_search
-
     trial, d = system.evaluate(np.full(3, du0)), np.ones(3)
     return _line_search(system, _Coupled(), trial, d, system.evaluate(trial.du + d))
 
@@ -348,7 +344,7 @@ def test_the_least_finite_residual_is_taken_past_corrections_that_invert_points(
     system = _Valley(inverts=0.3, root=-5.0)
     alpha, cand = _search(system)
     assert alpha == 2.0**-7 and not cand.inverted
-    assert system.calls == 2 + LINE_TRIALS - 1  # the start, then α = 1 … 2⁻⁷: no more
+    assert system.calls == 1 + LINE_TRIALS  # the start, then α = 1 … 2⁻⁷: no more
 
 
 def test_a_shorter_step_that_decreases_the_residual_is_taken_past_inverting_ones():
@@ -364,8 +360,6 @@ def test_without_a_sufficient_decrease_the_least_residual_is_taken():
 
 
 def test_an_inverting_trial_has_an_infinite_residual_norm_through_coupled_constraints():
-    from cmpm.solver.newton import residual_norm
-
     # Tᵀ r of an infinite residual is inf − inf = NaN, which no comparison ranks
     alpha, cand = _search(_Valley(inverts=-2.0 + 2.0**-9, root=0.0), du0=-2.0)
     assert alpha == 1.0 and cand.inverted and residual_norm(_Coupled(), cand) == np.inf
